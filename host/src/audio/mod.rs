@@ -1,0 +1,7 @@
+//! Audio input.
+
+mod file;
+mod resample;
+
+pub use file::{AudioError, DecodedAudio, decode_file, load_for_features};
+pub use resample::resample_mono;

@@ -1,0 +1,63 @@
+//! Offline resampling of whole clips with rubato's FFT (synchronous, band-limited) resampler.
+
+use rubato::audioadapter_buffers::direct::InterleavedSlice;
+use rubato::{Fft, FixedSync, Resampler, WindowFunction};
+
+/// Frames per resampler chunk; larger chunks give a steeper anti-aliasing filter.
+const CHUNK_FRAMES: usize = 4096;
+
+/// Resamples mono `samples` from `from_hz` to `to_hz`. The output has
+/// `ceil(len · to_hz / from_hz)` samples and no added delay.
+pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f32>, String> {
+    if from_hz == to_hz {
+        return Ok(samples.to_vec());
+    }
+    if from_hz == 0 || to_hz == 0 {
+        return Err(format!("invalid sample rates {from_hz} Hz → {to_hz} Hz"));
+    }
+    let mut resampler = Fft::<f32>::new_custom(
+        from_hz as usize,
+        to_hz as usize,
+        CHUNK_FRAMES,
+        1,
+        1,
+        WindowFunction::BlackmanHarris2,
+        FixedSync::Both,
+    )
+    .map_err(|e| e.to_string())?;
+    let input = InterleavedSlice::new(samples, 1, samples.len()).map_err(|e| e.to_string())?;
+    let output = resampler.process_all(&input, samples.len(), None).map_err(|e| e.to_string())?;
+    Ok(output.take_data())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sine(freq_hz: f64, rate_hz: u32, seconds: f64) -> Vec<f32> {
+        let n = (seconds * rate_hz as f64) as usize;
+        (0..n).map(|i| (2.0 * std::f64::consts::PI * freq_hz * i as f64 / rate_hz as f64).sin() as f32).collect()
+    }
+
+    #[test]
+    fn a_sine_keeps_its_frequency_amplitude_and_phase() {
+        let out = resample_mono(&sine(440.0, 44_100, 1.0), 44_100, 22_050).expect("resample");
+        assert!((out.len() as i64 - 22_050).abs() <= 1, "{} samples", out.len());
+        let expected = sine(440.0, 22_050, 1.0);
+        // Away from the ends, the band-limited resampler reproduces the tone closely.
+        let worst = out[2000..20000]
+            .iter()
+            .zip(&expected[2000..20000])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-3, "max error {worst}");
+    }
+
+    #[test]
+    fn content_above_the_new_nyquist_is_removed() {
+        // 15 kHz cannot be represented at 22.05 kHz; it must be filtered out, not aliased to 7 kHz.
+        let out = resample_mono(&sine(15_000.0, 48_000, 1.0), 48_000, 22_050).expect("resample");
+        let rms = (out[2000..20000].iter().map(|v| v * v).sum::<f32>() / 18000.0).sqrt();
+        assert!(rms < 1e-3, "rms {rms}");
+    }
+}

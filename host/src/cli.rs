@@ -1,0 +1,84 @@
+//! Command-line options of `conductor`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Make a robot conduct the music it hears.
+#[derive(Debug, Parser)]
+#[command(name = "conductor", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Compute the network's mel features of an audio file: (T90, 128) float32 .npy.
+    Mel(MelArgs),
+    /// Generate a conductor's motion for a whole piece: (T30, 13, 2) float32 .npy at 30 Hz.
+    Generate(GenerateArgs),
+    /// Measure the runtime against the Python references (librosa, onnxruntime), one thread each.
+    Bench(BenchArgs),
+}
+
+/// `conductor mel`.
+#[derive(Debug, Args)]
+pub struct MelArgs {
+    /// Audio file: wav, flac, mp3 or ogg/vorbis, any sample rate and channel count.
+    pub audio: PathBuf,
+    /// Output .npy file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// `conductor generate`.
+#[derive(Debug, Args)]
+#[command(after_long_help = "\
+NOISE
+  The generator takes one 8-d standard-normal vector per second of music. Without --noise, they
+  are drawn from a ChaCha8 generator seeded with --seed (a random seed, printed, if none is given),
+  one per started second of the whole piece, so the same seed gives the same motion.
+
+LONG PIECES
+  The network is run on 60 s windows that overlap by 10 s; in each overlap the earlier window
+  fades out as the later fades in (raised cosine), so there is no seam. Every window uses the
+  noise of the seconds it covers. A piece that does not end on a whole second is extended by
+  mirroring its last frames and the extra output is cut off: every 3 mel frames give one
+  keypoint frame.")]
+pub struct GenerateArgs {
+    /// Audio file (omit with --mel).
+    #[arg(required_unless_present = "mel", conflicts_with = "mel")]
+    pub audio: Option<PathBuf>,
+    /// Precomputed mel features, (T90, 128) or (1, T90, 128) .npy, instead of an audio file.
+    #[arg(long)]
+    pub mel: Option<PathBuf>,
+    /// Noise, (S, 8) or (1, S, 8) .npy with at least one vector per started second.
+    #[arg(long, conflicts_with = "seed")]
+    pub noise: Option<PathBuf>,
+    /// Seed of the noise generator.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// ONNX generator model (make one with `conductor-train import-official`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Output .npy file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// `conductor bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// ONNX generator model; without it only the features are measured.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Python interpreter with librosa 0.11 and onnxruntime (see host/bench/requirements.txt).
+    #[arg(long, default_value = "python3")]
+    pub python: String,
+    /// Timed runs per side (after one warm-up).
+    #[arg(long, default_value_t = 10)]
+    pub runs: usize,
+}

@@ -1,0 +1,145 @@
+//! The M²S-GAN generator run with tract on an ONNX model (`mel`, `noise` → `motion`).
+//!
+//! The model is loaded with a symbolic length `S` (seconds) and specialised to each window
+//! length it is run on: a concrete shape lets tract choose its convolution kernels and layouts
+//! for that length, and the specialised plans are kept for reuse.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use tract_onnx::prelude::*;
+
+use conductor_models::contract::{MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM};
+
+/// Name of the symbolic length, in seconds, of the model's inputs.
+pub const SECONDS_SYMBOL: &str = "S";
+
+/// Errors of model loading and inference.
+#[derive(Debug, thiserror::Error)]
+pub enum InferenceError {
+    /// The model file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The model file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// tract cannot load or prepare the model.
+    #[error("{path}: not a usable generator model: {reason}")]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// tract's message, with its causes.
+        reason: String,
+    },
+    /// The inputs do not fit the model.
+    #[error("{0}")]
+    Input(String),
+    /// tract failed while running.
+    #[error("inference failed: {0}")]
+    Run(String),
+    /// The network produced NaN or infinite keypoints.
+    #[error("the network produced a non-finite keypoint at frame {frame} of a {seconds} s window")]
+    NonFinite {
+        /// Frame of the window.
+        frame: usize,
+        /// Window length.
+        seconds: usize,
+    },
+}
+
+fn chain(e: &anyhow::Error) -> String {
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+/// A loaded generator with its plans per window length.
+pub struct GeneratorModel {
+    path: PathBuf,
+    typed: TypedModel,
+    seconds: Symbol,
+    plans: HashMap<usize, Arc<TypedRunnableModel>>,
+}
+
+impl GeneratorModel {
+    /// Loads an ONNX generator and checks its inputs and output.
+    pub fn load(path: &Path) -> Result<Self, InferenceError> {
+        let bytes = std::fs::read(path).map_err(|source| InferenceError::Io { path: path.to_path_buf(), source })?;
+        let model_error = |e: anyhow::Error| InferenceError::Model { path: path.to_path_buf(), reason: chain(&e) };
+        let typed = tract_onnx::onnx()
+            .model_for_read(&mut bytes.as_slice())
+            .and_then(|m| m.into_typed())
+            .and_then(|m| m.into_decluttered())
+            .map_err(model_error)?;
+        let seconds = typed.symbols.sym(SECONDS_SYMBOL);
+        let this = Self { path: path.to_path_buf(), typed, seconds, plans: HashMap::new() };
+        this.check_signature()?;
+        Ok(this)
+    }
+
+    fn check_signature(&self) -> Result<(), InferenceError> {
+        let bad = |reason: String| InferenceError::Model { path: self.path.clone(), reason };
+        if self.typed.inputs.len() != 2 || self.typed.outputs.len() != 1 {
+            return Err(bad(format!(
+                "expected inputs (mel, noise) and one output, found {} inputs and {} outputs",
+                self.typed.inputs.len(),
+                self.typed.outputs.len()
+            )));
+        }
+        let fact = |outlet| self.typed.outlet_fact(outlet).map(|f| f.shape.to_tvec()).map_err(|e| bad(chain(&e)));
+        let s = TDim::from(self.seconds.clone());
+        let want = [
+            (self.typed.inputs[0], tvec![1.into(), s.clone() * MEL_FRAME_HZ as i64, (N_MELS as i64).into()], "mel"),
+            (self.typed.inputs[1], tvec![1.into(), s.clone(), (NOISE_DIM as i64).into()], "noise"),
+            (self.typed.outputs[0], tvec![1.into(), s * MOTION_FRAME_HZ as i64, 13.into(), 2.into()], "motion"),
+        ];
+        for (outlet, expected, name) in want {
+            let got = fact(outlet)?;
+            if got != expected {
+                return Err(bad(format!(
+                    "{name} has shape {got:?}, expected {expected:?} (S = seconds, symbolic)"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn plan(&mut self, seconds: usize) -> Result<Arc<TypedRunnableModel>, InferenceError> {
+        if let Some(plan) = self.plans.get(&seconds) {
+            return Ok(plan.clone());
+        }
+        let values = HashMap::from([(self.seconds.clone(), TDim::from(seconds as i64))]);
+        let plan = self
+            .typed
+            .set_symbols(&values)
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| InferenceError::Model { path: self.path.clone(), reason: chain(&e) })?;
+        self.plans.insert(seconds, plan.clone());
+        Ok(plan)
+    }
+
+    /// Runs one window: `mel` is `(90·S, 128)` row-major and `noise` `(S, 8)`; returns
+    /// `(30·S, 26)` keypoint values.
+    pub fn run(&mut self, mel: &[f32], noise: &[f32]) -> Result<Vec<f32>, InferenceError> {
+        let seconds = noise.len() / NOISE_DIM;
+        if noise.len() != seconds * NOISE_DIM || mel.len() != seconds * MEL_FRAME_HZ as usize * N_MELS {
+            return Err(InferenceError::Input(format!(
+                "a window needs 90·S mel frames of 128 bands and S noise vectors of 8; got {} mel values and {} noise values",
+                mel.len(),
+                noise.len()
+            )));
+        }
+        let plan = self.plan(seconds)?;
+        let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
+        let mel = Tensor::from_shape(&[1, seconds * MEL_FRAME_HZ as usize, N_MELS], mel).map_err(run)?;
+        let noise = Tensor::from_shape(&[1, seconds, NOISE_DIM], noise).map_err(run)?;
+        let outputs = plan.run(tvec![mel.into_tvalue(), noise.into_tvalue()]).map_err(run)?;
+        let motion = outputs[0].try_as_plain_ram().and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec)).map_err(run)?;
+        if let Some(i) = motion.iter().position(|v| !v.is_finite()) {
+            return Err(InferenceError::NonFinite { frame: i / MOTION_VALUES_PER_FRAME, seconds });
+        }
+        Ok(motion)
+    }
+}

@@ -1,0 +1,15 @@
+//! The `conductor` runtime: from sound to keypoints (and, as the project grows, to servos).
+//!
+//! - [`audio`]: audio input: files of any common format, rate and channel count, decoded, mixed
+//!   down and resampled to the feature rate;
+//! - [`inference`]: the M²S-GAN generator run with tract on ONNX models;
+//! - [`generate`]: whole pieces of any length, in overlapping windows cross-faded without seams;
+//! - [`bench`]: the measured comparisons against the Python reference implementations.
+//!
+//! The binary (`src/main.rs`) is a thin command line over these modules.
+#![warn(missing_docs)]
+
+pub mod audio;
+pub mod bench;
+pub mod generate;
+pub mod inference;

@@ -1,0 +1,115 @@
+//! `conductor`: the command line of the runtime.
+
+mod cli;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+
+use conductor_host::audio::load_for_features;
+use conductor_host::generate::{draw_noise, generate_motion, noise_seconds_for};
+use conductor_host::inference::GeneratorModel;
+use conductor_host::{audio, bench};
+use conductor_models::contract::{N_MELS, NOISE_DIM};
+use conductor_models::npy::{self, NpyError};
+use conductor_models::{MelExtractor, MelSpectrogram};
+
+use cli::{BenchArgs, Cli, Command, GenerateArgs, MelArgs};
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Mel(args) => mel(args),
+        Command::Generate(args) => generate(args),
+        Command::Bench(args) => run_bench(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn features_of(path: &Path) -> Result<MelSpectrogram> {
+    let samples = load_for_features(path)?;
+    MelExtractor::new()
+        .extract(&samples)
+        .map_err(|source| audio::AudioError::TooShort { path: path.to_path_buf(), source }.into())
+}
+
+fn mel(args: MelArgs) -> Result<()> {
+    let mel = features_of(&args.audio)?;
+    npy::write_f32(&args.output, &[mel.frames() as u64, N_MELS as u64], mel.as_flat())?;
+    eprintln!("{}: {} mel frames at 90 Hz → {}", args.audio.display(), mel.frames(), args.output.display());
+    Ok(())
+}
+
+/// Reads a `(T, C)` or `(1, T, C)` array.
+fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>, NpyError> {
+    let array = npy::read_f32(path)?;
+    let shape = if array.shape.len() == 3 { [Some(1), None, Some(columns)].to_vec() } else { vec![None, Some(columns)] };
+    Ok(array.expect_shape(path, &shape)?.values)
+}
+
+fn default_model() -> Result<PathBuf> {
+    bail!(
+        "no model given, and conductor has no bundled model yet: pass --model M.onnx \
+         (make one from the official weights with `conductor-train import-official M2SGAN_official_pretrained.pt -o m2sgan.onnx`)"
+    )
+}
+
+fn generate(args: GenerateArgs) -> Result<()> {
+    let model_path = match &args.model {
+        Some(path) => path.clone(),
+        None => default_model()?,
+    };
+    let mel = match (&args.mel, &args.audio) {
+        (Some(path), _) => read_sequence(path, N_MELS as u64)?,
+        (None, Some(path)) => features_of(path)?.into_flat(),
+        (None, None) => bail!("give an audio file or --mel"),
+    };
+    let frames = mel.len() / N_MELS;
+    let noise = match &args.noise {
+        Some(path) => read_sequence(path, NOISE_DIM as u64)?,
+        None => {
+            let seed = args.seed.unwrap_or_else(rand::random);
+            if args.seed.is_none() {
+                eprintln!("noise seed {seed} (pass --seed {seed} to repeat this motion)");
+            }
+            draw_noise(noise_seconds_for(frames), seed)
+        }
+    };
+    let mut model = GeneratorModel::load(&model_path)?;
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} windows")
+            .context("progress bar template")?,
+    );
+    bar.set_message("generating");
+    let motion = generate_motion(&mut model, &mel, &noise, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    let shape = motion.shape().map(|d| d as u64);
+    npy::write_f32(&args.output, &shape, motion.as_flat())?;
+    eprintln!("{} keypoint frames at 30 Hz ({:.2} s) → {}", motion.frames(), motion.duration_s(), args.output.display());
+    Ok(())
+}
+
+fn run_bench(args: BenchArgs) -> Result<()> {
+    let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench").join("reference.py");
+    let options = bench::BenchOptions {
+        model: args.model,
+        python: args.python,
+        script,
+        runs: args.runs,
+        work_dir: work_dir.path().to_path_buf(),
+    };
+    let results = bench::run(&options)?;
+    print!("{}", bench::report(&results));
+    Ok(())
+}

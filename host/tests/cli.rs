@@ -1,0 +1,96 @@
+//! The command line's behaviour on good and bad input.
+
+use std::process::Command;
+
+fn conductor() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_conductor"))
+}
+
+fn write_tone_wav(path: &std::path::Path, seconds: f64) {
+    let rate = 22_050u32;
+    let n = (seconds * rate as f64) as usize;
+    let mut bytes = Vec::new();
+    let data_len = (n * 2) as u32;
+    bytes.extend_from_slice(b"RIFF");
+    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
+    bytes.extend_from_slice(b"WAVEfmt ");
+    bytes.extend_from_slice(&16u32.to_le_bytes());
+    bytes.extend_from_slice(&1u16.to_le_bytes());
+    bytes.extend_from_slice(&1u16.to_le_bytes());
+    bytes.extend_from_slice(&rate.to_le_bytes());
+    bytes.extend_from_slice(&(rate * 2).to_le_bytes());
+    bytes.extend_from_slice(&2u16.to_le_bytes());
+    bytes.extend_from_slice(&16u16.to_le_bytes());
+    bytes.extend_from_slice(b"data");
+    bytes.extend_from_slice(&data_len.to_le_bytes());
+    for i in 0..n {
+        let v = (0.3 * (2.0 * std::f64::consts::PI * 440.0 * i as f64 / rate as f64).sin() * 32767.0) as i16;
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, bytes).expect("write wav");
+}
+
+#[test]
+fn mel_writes_t90_by_128() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("tone.wav");
+    write_tone_wav(&wav, 2.0);
+    let out = dir.path().join("mel.npy");
+    let run = conductor().arg("mel").arg(&wav).arg("-o").arg(&out).output().expect("run");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let mel = conductor_models::npy::read_f32(&out).expect("mel.npy");
+    assert_eq!(mel.shape, vec![180, 128]);
+}
+
+#[test]
+fn a_missing_file_is_named_and_fails() {
+    let run = conductor().args(["mel", "/no/such/piece.flac", "-o", "/tmp/never.npy"]).output().expect("run");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("/no/such/piece.flac"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn generate_without_a_model_says_how_to_get_one() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("tone.wav");
+    write_tone_wav(&wav, 4.0);
+    let run = conductor()
+        .arg("generate")
+        .arg(&wav)
+        .args(["-o", "/tmp/never.npy"])
+        .output()
+        .expect("run");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("--model") && stderr.contains("import-official"), "{stderr}");
+}
+
+#[test]
+fn a_model_that_is_not_onnx_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("tone.wav");
+    write_tone_wav(&wav, 4.0);
+    let model = dir.path().join("model.onnx");
+    std::fs::write(&model, b"definitely not protobuf").expect("write");
+    let run = conductor()
+        .arg("generate")
+        .arg(&wav)
+        .arg("--model")
+        .arg(&model)
+        .args(["--seed", "1", "-o"])
+        .arg(dir.path().join("out.npy"))
+        .output()
+        .expect("run");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("model.onnx") && stderr.contains("not a usable generator model"), "{stderr}");
+}
+
+#[test]
+fn generate_help_explains_the_noise() {
+    let run = conductor().args(["generate", "--help"]).output().expect("run");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("ChaCha8") && stdout.contains("fades"), "{stdout}");
+}

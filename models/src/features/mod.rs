@@ -1,0 +1,267 @@
+//! The official M²S-GAN mel features: the network's input contract.
+//!
+//! Exactly the pipeline of the official code, which uses librosa 0.11 and OpenCV:
+//! 1. STFT with a 2048-point periodic Hann window, hop 256, centred frames with zero padding;
+//!    power spectrum (`|X|²`);
+//! 2. 128 Slaney mel bands over 0–11 025 Hz with Slaney area normalisation;
+//! 3. `power_to_db(ref=max)`: `10·log10(max(1e-10, P)) − 10·log10(max(1e-10, max P))`, floored at
+//!    80 dB below the peak;
+//! 4. `|dB + 80| / 80`, so the features lie in [0, 1] (1 at the loudest band of the file);
+//! 5. the frequency axis flipped (column 0 is the highest band);
+//! 6. the time axis resized linearly from 86.13 Hz to `int(len / 22 050 · 90)` frames at 90 Hz,
+//!    as OpenCV's `INTER_LINEAR` does.
+//!
+//! The input is mono audio at [`SAMPLE_RATE_HZ`]; decoding and resampling are the caller's job.
+
+mod filterbank;
+mod resize;
+
+use std::sync::Arc;
+
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
+
+pub use filterbank::{FFT_BINS, MelFilterBank};
+pub use resize::resize_rows_linear;
+
+use crate::contract::{HOP_SAMPLES, N_FFT, N_MELS, SAMPLE_RATE_HZ, mel_frames_for_samples};
+
+/// Floor of the power before taking logarithms (librosa's `amin`).
+pub const AMIN: f32 = 1e-10;
+/// Dynamic range kept below the peak, in dB (librosa's `top_db`).
+pub const TOP_DB: f32 = 80.0;
+
+/// Errors of feature extraction.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MelError {
+    /// The audio is shorter than one 90 Hz frame.
+    #[error(
+        "audio too short for one mel frame: {samples} samples at {SAMPLE_RATE_HZ} Hz, need at least {required}"
+    )]
+    TooShort {
+        /// Samples given.
+        samples: usize,
+        /// Samples needed for one frame.
+        required: usize,
+    },
+    /// A sample is NaN or infinite.
+    #[error("audio sample {index} is not finite ({value})")]
+    NonFinite {
+        /// Index of the first bad sample.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
+}
+
+/// Mel features at [`MEL_FRAME_HZ`](crate::contract::MEL_FRAME_HZ): `(frames, 128)` values in
+/// [0, 1], row-major, column 0 the highest band.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MelSpectrogram {
+    frames: usize,
+    values: Vec<f32>,
+}
+
+impl MelSpectrogram {
+    /// Wraps `(frames, 128)` row-major values. Returns `None` unless the length is a multiple of 128.
+    pub fn from_flat(values: Vec<f32>) -> Option<Self> {
+        values.len().is_multiple_of(N_MELS).then(|| Self { frames: values.len() / N_MELS, values })
+    }
+
+    /// Number of 90 Hz frames.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The row-major `(frames, 128)` values.
+    pub fn as_flat(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// Frame `t` (128 bands, highest first).
+    pub fn frame(&self, t: usize) -> &[f32] {
+        &self.values[t * N_MELS..(t + 1) * N_MELS]
+    }
+
+    /// Consumes the spectrogram, returning its values.
+    pub fn into_flat(self) -> Vec<f32> {
+        self.values
+    }
+}
+
+/// Computes the official features. Holds the FFT plan, window and filter bank, so build it once
+/// and reuse it.
+pub struct MelExtractor {
+    fft: Arc<dyn RealToComplex<f32>>,
+    window: Vec<f32>,
+    filters: MelFilterBank,
+    frame: Vec<f32>,
+    spectrum: Vec<Complex<f32>>,
+    scratch: Vec<Complex<f32>>,
+    power: Vec<f32>,
+}
+
+impl Default for MelExtractor {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MelExtractor {
+    /// Plans the FFT and precomputes the window and filter bank.
+    pub fn new() -> Self {
+        let fft = RealFftPlanner::<f32>::new().plan_fft_forward(N_FFT);
+        // scipy.signal.get_window("hann", N, fftbins=True): the periodic Hann window.
+        let window = (0..N_FFT)
+            .map(|n| {
+                let phase = 2.0 * std::f64::consts::PI * n as f64 / N_FFT as f64;
+                (0.5 - 0.5 * phase.cos()) as f32
+            })
+            .collect();
+        let spectrum = fft.make_output_vec();
+        let scratch = fft.make_scratch_vec();
+        Self {
+            fft,
+            window,
+            filters: MelFilterBank::official(),
+            frame: vec![0.0; N_FFT],
+            spectrum,
+            scratch,
+            power: vec![0.0; FFT_BINS],
+        }
+    }
+
+    /// The filter bank in use.
+    pub fn filters(&self) -> &MelFilterBank {
+        &self.filters
+    }
+
+    /// Mel band powers of one STFT frame: `window` holds [`N_FFT`] samples centred on the frame's
+    /// time; writes [`N_MELS`] powers, lowest band first.
+    pub fn frame_power(&mut self, window: &[f32], mel: &mut [f32]) {
+        for ((dst, &x), &w) in self.frame.iter_mut().zip(window).zip(&self.window) {
+            *dst = x * w;
+        }
+        // Lengths are fixed at construction, so the FFT cannot fail.
+        let _ = self.fft.process_with_scratch(&mut self.frame, &mut self.spectrum, &mut self.scratch);
+        for (p, c) in self.power.iter_mut().zip(&self.spectrum) {
+            *p = c.re * c.re + c.im * c.im;
+        }
+        self.filters.apply(&self.power, mel);
+    }
+
+    /// Mel band powers of the centred STFT at 86.13 Hz: `(1 + len / 256, 128)`, lowest band first.
+    pub fn power_spectrogram(&mut self, samples: &[f32]) -> Vec<f32> {
+        let half = N_FFT / 2;
+        let mut padded = vec![0.0; samples.len() + N_FFT];
+        padded[half..half + samples.len()].copy_from_slice(samples);
+        let frames = 1 + samples.len() / HOP_SAMPLES;
+        let mut out = vec![0.0; frames * N_MELS];
+        for (t, mel) in out.chunks_exact_mut(N_MELS).enumerate() {
+            let start = t * HOP_SAMPLES;
+            self.frame_power(&padded[start..start + N_FFT], mel);
+        }
+        out
+    }
+
+    /// The official features of mono audio at [`SAMPLE_RATE_HZ`].
+    pub fn extract(&mut self, samples: &[f32]) -> Result<MelSpectrogram, MelError> {
+        let frames_90 = mel_frames_for_samples(samples.len());
+        if frames_90 == 0 {
+            return Err(MelError::TooShort {
+                samples: samples.len(),
+                required: (SAMPLE_RATE_HZ as usize).div_ceil(crate::contract::MEL_FRAME_HZ as usize),
+            });
+        }
+        if let Some((index, &value)) = samples.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(MelError::NonFinite { index, value });
+        }
+        let mut power = self.power_spectrogram(samples);
+        let peak = power.iter().copied().fold(0.0f32, f32::max);
+        normalise_db(&mut power, peak);
+        flip_bands(&mut power);
+        let frames_stft = power.len() / N_MELS;
+        let values = resize_rows_linear(&power, frames_stft, N_MELS, frames_90);
+        Ok(MelSpectrogram { frames: frames_90, values })
+    }
+}
+
+/// Converts band powers in place to the network's [0, 1] scale against the reference power
+/// `reference` (the file's peak in the official features): `(max(dB, −80) + 80) / 80`.
+pub fn normalise_db(power: &mut [f32], reference: f32) {
+    let ref_db = 10.0 * reference.max(AMIN).log10();
+    // librosa floors at (max of the dB values) − top_db; the max is 0 dB when the reference is
+    // the peak, and lower for a reference above every value.
+    let mut max_db = f32::NEG_INFINITY;
+    for p in power.iter_mut() {
+        *p = 10.0 * p.max(AMIN).log10() - ref_db;
+        max_db = max_db.max(*p);
+    }
+    let floor = max_db - TOP_DB;
+    for p in power.iter_mut() {
+        *p = (p.max(floor) + TOP_DB).abs() / TOP_DB;
+    }
+}
+
+/// Reverses the band order of each 128-band row (the official features put the highest band first).
+pub fn flip_bands(rows: &mut [f32]) {
+    for row in rows.chunks_exact_mut(N_MELS) {
+        row.reverse();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contract::MEL_FRAME_HZ;
+
+    fn tone(freq_hz: f64, seconds: f64) -> Vec<f32> {
+        let n = (seconds * SAMPLE_RATE_HZ as f64) as usize;
+        (0..n)
+            .map(|i| (2.0 * std::f64::consts::PI * freq_hz * i as f64 / SAMPLE_RATE_HZ as f64).sin() as f32 * 0.5)
+            .collect()
+    }
+
+    #[test]
+    fn frame_count_follows_the_official_formula() {
+        let mut mel = MelExtractor::new();
+        let samples = tone(440.0, 2.5);
+        let out = mel.extract(&samples).expect("long enough");
+        assert_eq!(out.frames(), (2.5 * MEL_FRAME_HZ as f64) as usize);
+        assert!(out.as_flat().iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn a_tone_peaks_in_its_band() {
+        let mut mel = MelExtractor::new();
+        let out = mel.extract(&tone(1000.0, 1.0)).expect("long enough");
+        let frame = out.frame(out.frames() / 2);
+        let (loudest, value) = frame
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .expect("128 bands");
+        assert!((value - 1.0).abs() < 0.01);
+        // 1 kHz is mel 15; the 128 bands span 0..~44.6 mel, so it falls in band ~42 (low first),
+        // that is column 127 - 42 = 85 after the flip.
+        let band_low_first = 127 - loudest;
+        assert!((40..=44).contains(&band_low_first), "peak in band {band_low_first}");
+    }
+
+    #[test]
+    fn too_short_and_non_finite_input_are_errors() {
+        let mut mel = MelExtractor::new();
+        assert!(matches!(mel.extract(&[0.0; 100]), Err(MelError::TooShort { samples: 100, .. })));
+        let mut samples = tone(440.0, 0.5);
+        samples[7] = f32::NAN;
+        assert!(matches!(mel.extract(&samples), Err(MelError::NonFinite { index: 7, .. })));
+    }
+
+    #[test]
+    fn silence_is_uniform() {
+        // librosa gives 0 dB everywhere for silence (the reference is the floor itself).
+        let mut mel = MelExtractor::new();
+        let out = mel.extract(&vec![0.0; 22050]).expect("long enough");
+        assert!(out.as_flat().iter().all(|&v| v == 1.0));
+    }
+}

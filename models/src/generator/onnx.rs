@@ -1,0 +1,479 @@
+//! Writes the generator as an ONNX graph that tract runs, straight from the burn module's weights.
+//!
+//! burn's own ONNX exporter lacks `ConvTranspose1d`, so the graph is assembled here from the
+//! protobuf types that `tract-onnx` exposes. Inputs are `mel` `(1, 90·S, 128)` and `noise`
+//! `(1, S, 8)`, the output `motion` `(1, 30·S, 13, 2)`, with `S` symbolic (seconds).
+//!
+//! The graph is the inference form of the network, with the same arithmetic up to rounding:
+//! batch norms that follow a convolution are folded into it, weight normalisation is folded into
+//! the kernels, and the TCN's output layer is merged with the first layer of the head (no
+//! non-linearity sits between them). Everything stays channels-first, so the only transposes are
+//! the ones the official code's layout needs.
+
+use std::path::Path;
+
+use burn::nn::conv::{Conv1d, Conv2d, ConvTranspose1d};
+use burn::nn::{BatchNorm, Linear};
+use burn::tensor::Tensor;
+use prost::Message;
+use tract_onnx::pb;
+
+use super::Generator;
+use super::music_encoder::ConvResLayer;
+use super::pose_decoder::{TemporalBlock, WeightNormConv1d};
+use crate::contract::{MEL_FRAME_HZ, N_MELS, NOISE_DIM};
+
+/// The ONNX opset the graph uses.
+pub const OPSET: i64 = 17;
+/// Name of the mel input.
+pub const MEL_INPUT: &str = "mel";
+/// Name of the noise input.
+pub const NOISE_INPUT: &str = "noise";
+/// Name of the keypoint output.
+pub const MOTION_OUTPUT: &str = "motion";
+
+/// Errors of the export.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// A weight could not be read back from burn.
+    #[error("cannot read weight {name}: {reason}")]
+    Weight {
+        /// Which weight.
+        name: String,
+        /// burn's message.
+        reason: String,
+    },
+    /// The file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The output file.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// A weight read back from burn: shape and row-major values.
+struct Weight {
+    dims: Vec<usize>,
+    values: Vec<f32>,
+}
+
+fn read<const D: usize>(name: &str, tensor: Tensor<D>) -> Result<Weight, ExportError> {
+    let data = tensor.into_data();
+    let dims = data.shape().to_vec();
+    let values = data
+        .try_to_vec::<f32>()
+        .map_err(|e| ExportError::Weight { name: name.to_string(), reason: format!("{e:?}") })?;
+    Ok(Weight { dims, values })
+}
+
+/// Per-channel `(scale, shift)` of a batch norm in inference mode.
+fn batch_norm_affine(name: &str, bn: &BatchNorm) -> Result<(Vec<f32>, Vec<f32>), ExportError> {
+    let gamma = read(name, bn.gamma.val())?.values;
+    let beta = read(name, bn.beta.val())?.values;
+    let mean = read(name, bn.running_mean.value())?.values;
+    let var = read(name, bn.running_var.value())?.values;
+    let mut scale = Vec::with_capacity(gamma.len());
+    let mut shift = Vec::with_capacity(gamma.len());
+    for i in 0..gamma.len() {
+        let s = gamma[i] as f64 / (var[i] as f64 + bn.epsilon).sqrt();
+        scale.push(s as f32);
+        shift.push((beta[i] as f64 - mean[i] as f64 * s) as f32);
+    }
+    Ok((scale, shift))
+}
+
+/// A convolution kernel `(C_out, ...)` and bias, with an optional batch norm folded in.
+struct FoldedConv {
+    weight: Weight,
+    bias: Vec<f32>,
+}
+
+impl FoldedConv {
+    fn new(name: &str, weight: Weight, bias: Option<Vec<f32>>, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
+        let out_channels = weight.dims[0];
+        let mut weight = weight;
+        let mut bias = bias.unwrap_or_else(|| vec![0.0; out_channels]);
+        if let Some(bn) = bn {
+            let (scale, shift) = batch_norm_affine(name, bn)?;
+            let per_channel = weight.values.len() / out_channels;
+            for (c, kernel) in weight.values.chunks_exact_mut(per_channel).enumerate() {
+                kernel.iter_mut().for_each(|w| *w = (*w as f64 * scale[c] as f64) as f32);
+                bias[c] = (bias[c] as f64 * scale[c] as f64 + shift[c] as f64) as f32;
+            }
+        }
+        Ok(Self { weight, bias })
+    }
+
+    fn conv2d(name: &str, conv: &Conv2d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
+        let bias = conv.bias.as_ref().map(|b| read(name, b.val())).transpose()?.map(|b| b.values);
+        Self::new(name, read(name, conv.weight.val())?, bias, bn)
+    }
+
+    fn conv1d(name: &str, conv: &Conv1d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
+        let bias = conv.bias.as_ref().map(|b| read(name, b.val())).transpose()?.map(|b| b.values);
+        Self::new(name, read(name, conv.weight.val())?, bias, bn)
+    }
+
+    fn weight_norm(name: &str, conv: &WeightNormConv1d, bn: &BatchNorm) -> Result<Self, ExportError> {
+        let bias = read(name, conv.bias.val())?.values;
+        Self::new(name, read(name, conv.weight())?, Some(bias), Some(bn))
+    }
+
+    /// A linear layer `y = W x + b` as a 1×1 convolution over channels-first sequences.
+    fn linear(name: &str, linear: &Linear) -> Result<Self, ExportError> {
+        // burn stores linear weights as (in, out).
+        let w = read(name, linear.weight.val())?;
+        let (inputs, outputs) = (w.dims[0], w.dims[1]);
+        let mut values = vec![0.0; inputs * outputs];
+        for i in 0..inputs {
+            for o in 0..outputs {
+                values[o * inputs + i] = w.values[i * outputs + o];
+            }
+        }
+        let bias = match &linear.bias {
+            Some(b) => read(name, b.val())?.values,
+            None => vec![0.0; outputs],
+        };
+        Ok(Self { weight: Weight { dims: vec![outputs, inputs, 1], values }, bias })
+    }
+
+    /// `second ∘ first` for two 1×1 convolutions with nothing between them.
+    fn compose(first: Self, second: Self) -> Self {
+        let (mid, inputs) = (first.weight.dims[0], first.weight.dims[1]);
+        let outputs = second.weight.dims[0];
+        let mut values = vec![0.0; outputs * inputs];
+        let mut bias = second.bias.clone();
+        for o in 0..outputs {
+            for m in 0..mid {
+                let w2 = second.weight.values[o * mid + m] as f64;
+                bias[o] = (bias[o] as f64 + w2 * first.bias[m] as f64) as f32;
+                for i in 0..inputs {
+                    values[o * inputs + i] += (w2 * first.weight.values[m * inputs + i] as f64) as f32;
+                }
+            }
+        }
+        Self { weight: Weight { dims: vec![outputs, inputs, 1], values }, bias }
+    }
+}
+
+/// Assembles nodes and initialisers with unique names.
+#[derive(Default)]
+struct GraphBuilder {
+    nodes: Vec<pb::NodeProto>,
+    initializers: Vec<pb::TensorProto>,
+    next_id: usize,
+}
+
+fn ints(name: &str, values: &[i64]) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.to_string(),
+        r#type: pb::attribute_proto::AttributeType::Ints as i32,
+        ints: values.to_vec(),
+        ..Default::default()
+    }
+}
+
+fn int(name: &str, value: i64) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.to_string(),
+        r#type: pb::attribute_proto::AttributeType::Int as i32,
+        i: value,
+        ..Default::default()
+    }
+}
+
+fn string(name: &str, value: &str) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.to_string(),
+        r#type: pb::attribute_proto::AttributeType::String as i32,
+        s: value.as_bytes().to_vec(),
+        ..Default::default()
+    }
+}
+
+impl GraphBuilder {
+    fn fresh(&mut self, hint: &str) -> String {
+        self.next_id += 1;
+        format!("{hint}_{}", self.next_id)
+    }
+
+    fn float_constant(&mut self, hint: &str, dims: &[usize], values: Vec<f32>) -> String {
+        let name = self.fresh(hint);
+        self.initializers.push(pb::TensorProto {
+            name: name.clone(),
+            dims: dims.iter().map(|&d| d as i64).collect(),
+            data_type: pb::tensor_proto::DataType::Float as i32,
+            raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        });
+        name
+    }
+
+    fn int_constant(&mut self, hint: &str, values: &[i64]) -> String {
+        let name = self.fresh(hint);
+        self.initializers.push(pb::TensorProto {
+            name: name.clone(),
+            dims: vec![values.len() as i64],
+            data_type: pb::tensor_proto::DataType::Int64 as i32,
+            raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        });
+        name
+    }
+
+    fn node(&mut self, op: &str, inputs: &[&str], attributes: Vec<pb::AttributeProto>) -> String {
+        let output = self.fresh(&op.to_lowercase());
+        self.nodes.push(pb::NodeProto {
+            name: output.clone(),
+            op_type: op.to_string(),
+            input: inputs.iter().map(|s| s.to_string()).collect(),
+            output: vec![output.clone()],
+            attribute: attributes,
+            ..Default::default()
+        });
+        output
+    }
+
+    fn reflect_pad(&mut self, x: &str, pads: &[i64]) -> String {
+        let pads = self.int_constant("pads", pads);
+        self.node("Pad", &[x, &pads], vec![string("mode", "reflect")])
+    }
+
+    fn conv(&mut self, x: &str, conv: FoldedConv, dilation: i64) -> String {
+        let spatial = conv.weight.dims.len() - 2;
+        let out_channels = conv.weight.dims[0];
+        let kernel: Vec<i64> = conv.weight.dims[2..].iter().map(|&d| d as i64).collect();
+        let w = self.float_constant("w", &conv.weight.dims, conv.weight.values);
+        let b = self.float_constant("b", &[out_channels], conv.bias);
+        self.node(
+            "Conv",
+            &[x, &w, &b],
+            vec![ints("kernel_shape", &kernel), ints("dilations", &vec![dilation; spatial])],
+        )
+    }
+
+    fn relu(&mut self, x: &str) -> String {
+        self.node("Relu", &[x], vec![])
+    }
+
+    fn transpose(&mut self, x: &str, perm: &[i64]) -> String {
+        self.node("Transpose", &[x], vec![ints("perm", perm)])
+    }
+
+    fn reshape(&mut self, x: &str, shape: &[i64]) -> String {
+        let shape = self.int_constant("shape", shape);
+        self.node("Reshape", &[x, &shape], vec![])
+    }
+
+    fn rename_output(&mut self, from: &str, to: &str) {
+        if let Some(node) = self.nodes.iter_mut().find(|n| n.output.first().is_some_and(|o| o == from)) {
+            node.output = vec![to.to_string()];
+        }
+    }
+}
+
+fn res_layer(g: &mut GraphBuilder, x: &str, layer: &ConvResLayer, name: &str) -> Result<String, ExportError> {
+    let padded = g.reflect_pad(x, &[0, 0, 1, 1, 0, 0, 1, 1]);
+    let conv = g.conv(&padded, FoldedConv::conv2d(name, &layer.conv, Some(&layer.bn))?, 1);
+    let out = g.relu(&conv);
+    Ok(match (&layer.residual, layer.skip) {
+        (Some(p), _) => {
+            let skip = g.conv(x, FoldedConv::conv2d(name, &p.conv, Some(&p.bn))?, 1);
+            g.node("Add", &[&out, &skip], vec![])
+        }
+        (None, true) => g.node("Add", &[&out, x], vec![]),
+        (None, false) => out,
+    })
+}
+
+fn temporal_block(g: &mut GraphBuilder, x: &str, block: &TemporalBlock, name: &str) -> Result<String, ExportError> {
+    let mut h = x.to_string();
+    for (conv, bn) in [(&block.conv1, &block.bn1), (&block.conv2, &block.bn2)] {
+        let pad = conv.padding() as i64;
+        let padded = g.reflect_pad(&h, &[0, 0, pad, 0, 0, pad]);
+        let out = g.conv(&padded, FoldedConv::weight_norm(name, conv, bn)?, conv.dilation as i64);
+        h = g.relu(&out);
+    }
+    let pooled = g.node(
+        "AveragePool",
+        &[&h],
+        vec![ints("kernel_shape", &[3]), ints("strides", &[1]), ints("pads", &[1, 1]), int("count_include_pad", 1)],
+    );
+    let skip = match &block.downsample {
+        Some(conv) => g.conv(x, FoldedConv::conv1d(name, conv, None)?, 1),
+        None => x.to_string(),
+    };
+    let sum = g.node("Add", &[&pooled, &skip], vec![]);
+    Ok(g.relu(&sum))
+}
+
+fn conv_transpose(g: &mut GraphBuilder, x: &str, layer: &ConvTranspose1d, name: &str) -> Result<String, ExportError> {
+    let weight = read(name, layer.weight.val())?;
+    let out_channels = weight.dims[1];
+    let bias = match &layer.bias {
+        Some(b) => read(name, b.val())?.values,
+        None => vec![0.0; out_channels],
+    };
+    let w = g.float_constant("w", &weight.dims, weight.values);
+    let b = g.float_constant("b", &[out_channels], bias);
+    let pad = layer.padding as i64;
+    Ok(g.node(
+        "ConvTranspose",
+        &[x, &w, &b],
+        vec![
+            ints("kernel_shape", &[layer.kernel_size as i64]),
+            ints("strides", &[layer.stride as i64]),
+            ints("pads", &[pad, pad]),
+        ],
+    ))
+}
+
+fn value_info(name: &str, dims: &[&str]) -> pb::ValueInfoProto {
+    use pb::tensor_shape_proto::{Dimension, dimension::Value};
+    let dim = dims
+        .iter()
+        .map(|d| Dimension {
+            value: Some(match d.parse::<i64>() {
+                Ok(v) => Value::DimValue(v),
+                Err(_) => Value::DimParam(d.to_string()),
+            }),
+            ..Default::default()
+        })
+        .collect();
+    pb::ValueInfoProto {
+        name: name.to_string(),
+        r#type: Some(pb::TypeProto {
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                elem_type: pb::tensor_proto::DataType::Float as i32,
+                shape: Some(pb::TensorShapeProto { dim }),
+            })),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// Builds the ONNX model of `generator`.
+pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
+    let mut g = GraphBuilder::default();
+
+    // Music encoder: (1, T90, 128) → (1, 1, T90, 128) → ... → (1, 32, T30, 16).
+    let axes = g.int_constant("axes", &[1]);
+    let mut h = g.node("Unsqueeze", &[MEL_INPUT, &axes], vec![]);
+    let enc = &generator.music_encoder;
+    for (group, (layers, pool)) in [&enc.conv1, &enc.conv2, &enc.conv3].into_iter().zip(&enc.pools).enumerate() {
+        for (i, layer) in layers.iter().enumerate() {
+            h = res_layer(&mut g, &h, layer, &format!("music_encoder.conv{}.{i}", group + 1))?;
+        }
+        let pad: Vec<i64> = (0..4).map(|_| (pool.kernel_size[0] / 2) as i64).collect();
+        h = g.node(
+            "MaxPool",
+            &[&h],
+            vec![
+                ints("kernel_shape", &pool.kernel_size.map(|k| k as i64)),
+                ints("strides", &pool.stride.map(|s| s as i64)),
+                ints("pads", &pad),
+            ],
+        );
+    }
+    // (1, 32, T30, 16) → (1, 32, 16, T30) → (1, 512, T30): channel index c · 16 + f, as the
+    // official flatten of (N, T, C, F) gives.
+    let h = g.transpose(&h, &[0, 1, 3, 2]);
+    let h = g.reshape(&h, &[0, super::music_encoder::FLAT_FEATURES as i64, -1]);
+    let projection = FoldedConv::conv1d("music_encoder.projection", &enc.projection.conv, Some(&enc.projection.bn))?;
+    let music = g.conv(&h, projection, 1);
+
+    // Noise: (1, S, 8) → (1, 8, S) → (1, 64, 30·S).
+    let mut n = g.transpose(NOISE_INPUT, &[0, 2, 1]);
+    for (i, layer) in generator.noise.upsample.iter().enumerate() {
+        let up = conv_transpose(&mut g, &n, layer, &format!("noise.upsample.{i}"))?;
+        n = g.relu(&up);
+    }
+    let (scale, shift) = batch_norm_affine("noise.bn", &generator.noise.bn)?;
+    let scale = g.float_constant("bn_scale", &[scale.len(), 1], scale);
+    let shift = g.float_constant("bn_shift", &[shift.len(), 1], shift);
+    let n = g.node("Mul", &[&n, &scale], vec![]);
+    let noise = g.node("Add", &[&n, &shift], vec![]);
+
+    // Pose decoder on (1, 128, L).
+    let mut h = g.node("Concat", &[&music, &noise], vec![int("axis", 1)]);
+    let dec = &generator.decoder;
+    for (i, block) in dec.blocks.iter().enumerate() {
+        h = temporal_block(&mut g, &h, block, &format!("decoder.blocks.{i}"))?;
+    }
+    let mut head = dec.head.iter().enumerate();
+    let merged = match head.next() {
+        Some((_, first)) => FoldedConv::compose(
+            FoldedConv::linear("decoder.linear", &dec.linear)?,
+            FoldedConv::linear("decoder.head.0", first)?,
+        ),
+        None => FoldedConv::linear("decoder.linear", &dec.linear)?,
+    };
+    h = g.conv(&h, merged, 1);
+    h = g.relu(&h);
+    let last = dec.head.len() - 1;
+    for (i, layer) in head {
+        h = g.conv(&h, FoldedConv::linear(&format!("decoder.head.{i}"), layer)?, 1);
+        h = if i == last { g.node("Sigmoid", &[&h], vec![]) } else { g.relu(&h) };
+    }
+    // (1, 26, L) → (1, L, 26) → (1, L, 13, 2)
+    let h = g.transpose(&h, &[0, 2, 1]);
+    let out = g.reshape(&h, &[0, 0, firmware_shared::KEYPOINT_COUNT as i64, 2]);
+    g.rename_output(&out, MOTION_OUTPUT);
+
+    let mel_frames = format!("{MEL_FRAME_HZ}*S");
+    let motion_frames = format!("{}*S", crate::contract::MOTION_FRAME_HZ);
+    let graph = pb::GraphProto {
+        name: "m2sgan_generator".into(),
+        node: g.nodes,
+        initializer: g.initializers,
+        input: vec![
+            value_info(MEL_INPUT, &["1", &mel_frames, &N_MELS.to_string()]),
+            value_info(NOISE_INPUT, &["1", "S", &NOISE_DIM.to_string()]),
+        ],
+        output: vec![value_info(MOTION_OUTPUT, &["1", &motion_frames, "13", "2"])],
+        ..Default::default()
+    };
+    Ok(pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: OPSET }],
+        producer_name: "conductor-train".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        doc_string: "M²S-GAN generator (Liu, Chen et al., JCST 2022). mel: (1, 90*S, 128) official features; noise: (1, S, 8) standard normal, one vector per second; motion: (1, 30*S, 13, 2) COCO upper-body keypoints in [0, 1].".into(),
+        graph: Some(graph),
+        ..Default::default()
+    })
+}
+
+/// Writes the ONNX model of `generator` to `path`.
+pub fn write_onnx(generator: &Generator, path: &Path) -> Result<(), ExportError> {
+    let bytes = to_onnx(generator)?.encode_to_vec();
+    std::fs::write(path, bytes).map_err(|source| ExportError::Io { path: path.to_path_buf(), source })
+}
+
+/// Runs `generator` with burn and the ONNX file at `path` with tract on the same input, and
+/// returns the largest absolute difference of their keypoints.
+pub fn max_difference_with_tract(
+    generator: &Generator,
+    path: &Path,
+    mel: Tensor<3>,
+    noise: Tensor<3>,
+) -> anyhow::Result<f32> {
+    use tract_onnx::prelude::*;
+    let [_, frames, _] = mel.dims();
+    let [_, seconds, _] = noise.dims();
+    let mel_values = read("mel", mel.clone())?.values;
+    let noise_values = read("noise", noise.clone())?.values;
+    let expected = read("motion", generator.forward(mel, noise))?.values;
+    let model = tract_onnx::onnx().model_for_path(path)?.into_optimized()?.into_runnable()?;
+    let outputs = model.run(tvec![
+        tract_onnx::prelude::Tensor::from_shape(&[1, frames, N_MELS], &mel_values)?.into_tvalue(),
+        tract_onnx::prelude::Tensor::from_shape(&[1, seconds, NOISE_DIM], &noise_values)?.into_tvalue(),
+    ])?;
+    let view = outputs[0].try_as_plain_ram()?;
+    let got = view.as_slice::<f32>()?;
+    anyhow::ensure!(got.len() == expected.len(), "tract gave {} values, burn {}", got.len(), expected.len());
+    Ok(got.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max))
+}

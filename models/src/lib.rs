@@ -1,0 +1,24 @@
+//! The model contract of conductor and the companion training crate.
+//!
+//! Always built (the runtime links it):
+//! - [`contract`]: rates and shapes the network expects and produces;
+//! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
+//!   code (librosa + OpenCV), which is the network's input contract;
+//! - [`motion`]: keypoint sequences, the network's output;
+//! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout.
+//!
+//! Behind the `train` cargo feature (never enabled by the runtime):
+//! - [`generator`]: the M²S-GAN generator defined with burn, the import of the official PyTorch
+//!   checkpoint, and the ONNX export that the runtime runs with tract.
+#![warn(missing_docs)]
+
+pub mod contract;
+pub mod features;
+pub mod motion;
+pub mod npy;
+
+#[cfg(feature = "train")]
+pub mod generator;
+
+pub use features::{MelError, MelExtractor, MelSpectrogram};
+pub use motion::Motion;

@@ -1,0 +1,145 @@
+//! Reading and writing float32 `.npy` arrays (the ConductorMotion100 layout).
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use npyz::WriterBuilder;
+
+/// Errors reading or writing an array file; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum NpyError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not a float32 `.npy` array.
+    #[error("{path}: not a float32 .npy array: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The array has the wrong shape.
+    #[error("{path}: array of shape {got:?}, expected {expected}")]
+    Shape {
+        /// The file.
+        path: PathBuf,
+        /// The shape found.
+        got: Vec<u64>,
+        /// The shape wanted, in words.
+        expected: String,
+    },
+}
+
+/// A float32 array read from a `.npy` file: its shape and its values in row-major order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NpyArray {
+    /// Dimensions.
+    pub shape: Vec<u64>,
+    /// Values, row-major.
+    pub values: Vec<f32>,
+}
+
+impl NpyArray {
+    /// Checks the trailing dimensions (`None` matches any size) and the rank.
+    pub fn expect_shape(self, path: &Path, expected: &[Option<u64>]) -> Result<Self, NpyError> {
+        let fits = self.shape.len() == expected.len()
+            && self.shape.iter().zip(expected).all(|(&got, want)| want.is_none_or(|w| w == got));
+        if fits {
+            Ok(self)
+        } else {
+            let words: Vec<String> = expected
+                .iter()
+                .map(|d| d.map_or_else(|| "N".to_string(), |v| v.to_string()))
+                .collect();
+            Err(NpyError::Shape {
+                path: path.to_path_buf(),
+                got: self.shape,
+                expected: format!("({})", words.join(", ")),
+            })
+        }
+    }
+}
+
+/// Reads a float32 (or float64, converted) `.npy` file in C order.
+pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
+    let io = |source| NpyError::Io { path: path.to_path_buf(), source };
+    let format = |reason: String| NpyError::Format { path: path.to_path_buf(), reason };
+    let file = File::open(path).map_err(io)?;
+    let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| format(e.to_string()))?;
+    if npy.order() != npyz::Order::C {
+        return Err(format("Fortran-ordered arrays are not supported".into()));
+    }
+    let shape = npy.shape().to_vec();
+    let values = match npy.dtype() {
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
+            npy.into_vec::<f32>().map_err(|e| format(e.to_string()))?
+        }
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 8 => npy
+            .into_vec::<f64>()
+            .map_err(|e| format(e.to_string()))?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+        other => return Err(format(format!("dtype {}", other.descr()))),
+    };
+    Ok(NpyArray { shape, values })
+}
+
+/// Writes `values` as a float32 `.npy` array of the given shape.
+pub fn write_f32(path: &Path, shape: &[u64], values: &[f32]) -> Result<(), NpyError> {
+    let io = |source| NpyError::Io { path: path.to_path_buf(), source };
+    let expected: u64 = shape.iter().product();
+    if expected != values.len() as u64 {
+        return Err(NpyError::Shape {
+            path: path.to_path_buf(),
+            got: shape.to_vec(),
+            expected: format!("{} values", values.len()),
+        });
+    }
+    let file = File::create(path).map_err(io)?;
+    let mut writer = npyz::WriteOptions::<f32>::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(BufWriter::new(file))
+        .begin_nd()
+        .map_err(io)?;
+    writer.extend(values.iter().copied()).map_err(io)?;
+    writer.finish().map_err(io)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_keeps_shape_and_values() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("a.npy");
+        let values: Vec<f32> = (0..24).map(|v| v as f32 * 0.5).collect();
+        write_f32(&path, &[2, 3, 4], &values).expect("write");
+        let back = read_f32(&path).expect("read");
+        assert_eq!(back.shape, vec![2, 3, 4]);
+        assert_eq!(back.values, values);
+        assert!(back.clone().expect_shape(&path, &[None, Some(3), Some(4)]).is_ok());
+        let err = back.expect_shape(&path, &[None, Some(128)]).expect_err("wrong rank");
+        assert!(err.to_string().contains("(N, 128)"), "{err}");
+    }
+
+    #[test]
+    fn a_text_file_is_a_format_error_naming_the_file() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("bad.npy");
+        std::fs::write(&path, "not numpy").expect("write");
+        let err = read_f32(&path).expect_err("not npy");
+        assert!(matches!(err, NpyError::Format { .. }));
+        assert!(err.to_string().contains("bad.npy"));
+    }
+}

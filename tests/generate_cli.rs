@@ -1,0 +1,126 @@
+//! `conductor generate` end to end: official weights imported to ONNX, run with tract on whole
+//! pieces, against the official outputs.
+#![cfg(feature = "train")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use burn::tensor::Device;
+
+use conductor_host::generate::generate_motion;
+use conductor_host::inference::GeneratorModel;
+use conductor_models::generator::{self, onnx};
+use conductor_models::npy;
+use conductor_tests::{conductor_binary, max_abs_diff, reference_dir, write_wav_i16};
+
+/// Imports the official generator once per test process.
+fn official_onnx(dir: &Path) -> PathBuf {
+    static MODEL: std::sync::OnceLock<(tempfile::TempDir, PathBuf)> = std::sync::OnceLock::new();
+    MODEL
+        .get_or_init(|| {
+            let tmp = tempfile::tempdir().expect("temp dir");
+            let path = tmp.path().join("m2sgan.onnx");
+            let generator = generator::load_official(&dir.join("M2SGAN_official_pretrained.pt"), &Device::default())
+                .expect("import the official checkpoint");
+            onnx::write_onnx(&generator, &path).expect("export");
+            (tmp, path)
+        })
+        .1
+        .clone()
+}
+
+#[test]
+fn tract_reproduces_the_official_motion_within_1e_4() {
+    let Some(dir) = reference_dir("tract_reproduces_the_official_motion_within_1e_4") else {
+        return;
+    };
+    let mut model = GeneratorModel::load(&official_onnx(&dir)).expect("tract loads the export");
+    for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
+        let out = dir.join("outputs");
+        let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
+        let seconds = noise.shape[1] as usize;
+        let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
+        let expected = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
+        // The official code runs the network on the first 90·S mel frames.
+        let mel = &mel.values[..seconds * 90 * 128];
+        let direct = model.run(mel, &noise.values).expect("one window");
+        let worst = max_abs_diff(&direct, &expected.values);
+        eprintln!("{name}: tract max |Δ| = {worst:.2e}");
+        assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
+        // A piece of at most 60 s is one window: the windowed path is the same computation.
+        let windowed = generate_motion(&mut model, mel, &noise.values, |_, _| {}).expect("generate");
+        assert_eq!(windowed.frames(), seconds * 30);
+        assert!(max_abs_diff(windowed.as_flat(), &expected.values) <= 1e-4);
+    }
+}
+
+/// Largest frame-to-frame change of any coordinate between frames `t` and `t + 1`.
+fn step(values: &[f32], t: usize) -> f32 {
+    let (a, b) = (&values[t * 26..(t + 1) * 26], &values[(t + 1) * 26..(t + 2) * 26]);
+    max_abs_diff(a, b)
+}
+
+#[test]
+fn a_three_minute_file_gives_5400_frames_without_a_seam() {
+    let Some(dir) = reference_dir("a_three_minute_file_gives_5400_frames_without_a_seam") else {
+        return;
+    };
+    let model = official_onnx(&dir);
+    let tmp = tempfile::tempdir().expect("temp dir");
+    // Three minutes of music: the two reference pieces, looped, at 44.1 kHz stereo.
+    let mut mono = Vec::new();
+    while mono.len() < 180 * 22_050 {
+        for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
+            let piece = conductor_host::audio::load_for_features(&dir.join("outputs").join(format!("{name}.wav")))
+                .expect("reference audio");
+            mono.extend(piece);
+        }
+    }
+    mono.truncate(180 * 22_050);
+    let upsampled = conductor_host::audio::resample_mono(&mono, 22_050, 44_100).expect("resample");
+    let interleaved: Vec<f32> = upsampled.iter().flat_map(|&v| [v, v * 0.8]).collect();
+    let wav = tmp.path().join("three_minutes.wav");
+    write_wav_i16(&wav, &interleaved, 2, 44_100).expect("write wav");
+    let output = tmp.path().join("motion.npy");
+
+    let run = Command::new(conductor_binary())
+        .args(["generate"])
+        .arg(&wav)
+        .arg("--model")
+        .arg(&model)
+        .args(["--seed", "11", "-o"])
+        .arg(&output)
+        .output()
+        .expect("run conductor");
+    assert!(run.status.success(), "conductor failed: {}", String::from_utf8_lossy(&run.stderr));
+    let motion = npy::read_f32(&output).expect("motion.npy");
+    assert_eq!(motion.shape, vec![5400, 13, 2]);
+    let values = &motion.values;
+    assert!(values.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+
+    // No seam: around every window boundary (windows start every 50 s, the last at 120 s) the
+    // motion moves no faster than it does elsewhere in the piece.
+    let steps: Vec<f32> = (0..5399).map(|t| step(values, t)).collect();
+    let mut sorted = steps.clone();
+    sorted.sort_by(f32::total_cmp);
+    let p99 = sorted[sorted.len() * 99 / 100];
+    for boundary_s in [50usize, 60, 100, 110, 120] {
+        let t = boundary_s * 30;
+        let local = steps[t - 15..t + 15].iter().fold(0.0f32, |m, &v| m.max(v));
+        assert!(local <= 1.5 * p99, "step of {local} at {boundary_s} s, 99th percentile {p99}");
+    }
+
+    // Same seed, same motion.
+    let again = tmp.path().join("again.npy");
+    let status = Command::new(conductor_binary())
+        .arg("generate")
+        .arg(&wav)
+        .arg("--model")
+        .arg(&model)
+        .args(["--seed", "11", "-o"])
+        .arg(&again)
+        .status()
+        .expect("run conductor");
+    assert!(status.success());
+    assert_eq!(npy::read_f32(&again).expect("again").values, motion.values);
+}
