@@ -73,9 +73,7 @@ pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
     let format = |reason: String| NpyError::Format { path: path.to_path_buf(), reason };
     let file = File::open(path).map_err(io)?;
     let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| format(e.to_string()))?;
-    if npy.order() != npyz::Order::C {
-        return Err(format("Fortran-ordered arrays are not supported".into()));
-    }
+    let fortran = npy.order() == npyz::Order::Fortran;
     let shape = npy.shape().to_vec();
     let values = match npy.dtype() {
         npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
@@ -89,7 +87,34 @@ pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
             .collect(),
         other => return Err(format(format!("dtype {}", other.descr()))),
     };
+    let values = if fortran { fortran_to_c(&shape, &values) } else { values };
     Ok(NpyArray { shape, values })
+}
+
+/// Reorders column-major values of an array of `shape` into row-major order.
+fn fortran_to_c(shape: &[u64], values: &[f32]) -> Vec<f32> {
+    let dims: Vec<usize> = shape.iter().map(|&d| d as usize).collect();
+    let mut out = vec![0.0; values.len()];
+    let mut index = vec![0usize; dims.len()];
+    for value in out.iter_mut() {
+        // Column-major offset of the row-major position `index`.
+        let mut offset = 0;
+        let mut stride = 1;
+        for (i, &d) in index.iter().zip(&dims) {
+            offset += i * stride;
+            stride *= d;
+        }
+        *value = values[offset];
+        // Advance `index` in row-major order (last axis fastest).
+        for axis in (0..dims.len()).rev() {
+            index[axis] += 1;
+            if index[axis] < dims[axis] {
+                break;
+            }
+            index[axis] = 0;
+        }
+    }
+    out
 }
 
 /// Writes `values` as a float32 `.npy` array of the given shape.
@@ -131,6 +156,27 @@ mod tests {
         assert!(back.clone().expect_shape(&path, &[None, Some(3), Some(4)]).is_ok());
         let err = back.expect_shape(&path, &[None, Some(128)]).expect_err("wrong rank");
         assert!(err.to_string().contains("(N, 128)"), "{err}");
+    }
+
+    #[test]
+    fn fortran_order_is_read_row_major() {
+        // The 2 × 3 array [[0, 1, 2], [3, 4, 5]] stored column by column.
+        let column_major = [0.0, 3.0, 1.0, 4.0, 2.0, 5.0];
+        assert_eq!(fortran_to_c(&[2, 3], &column_major), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("f.npy");
+        let mut writer = npyz::WriteOptions::<f32>::new()
+            .default_dtype()
+            .shape(&[2, 3])
+            .order(npyz::Order::Fortran)
+            .writer(std::fs::File::create(&path).expect("create"))
+            .begin_nd()
+            .expect("header");
+        writer.extend(column_major).expect("data");
+        writer.finish().expect("finish");
+        let back = read_f32(&path).expect("read");
+        assert_eq!(back.shape, vec![2, 3]);
+        assert_eq!(back.values, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
     }
 
     #[test]

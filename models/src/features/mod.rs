@@ -242,10 +242,10 @@ mod tests {
             .max_by(|a, b| a.1.total_cmp(b.1))
             .expect("128 bands");
         assert!((value - 1.0).abs() < 0.01);
-        // 1 kHz is mel 15; the 128 bands span 0..~44.6 mel, so it falls in band ~42 (low first),
-        // that is column 127 - 42 = 85 after the flip.
+        // 1 kHz is mel 15; the 130 band edges split 0..49.9 mel in steps of 0.387, so band 38
+        // (low first, centre mel 15.07) holds it: column 127 - 38 = 89 after the flip.
         let band_low_first = 127 - loudest;
-        assert!((40..=44).contains(&band_low_first), "peak in band {band_low_first}");
+        assert!((37..=39).contains(&band_low_first), "peak in band {band_low_first}");
     }
 
     #[test]

@@ -367,7 +367,12 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
         for (i, layer) in layers.iter().enumerate() {
             h = res_layer(&mut g, &h, layer, &format!("music_encoder.conv{}.{i}", group + 1))?;
         }
-        let pad: Vec<i64> = (0..4).map(|_| (pool.kernel_size[0] / 2) as i64).collect();
+        // Pads are (time begin, frequency begin, time end, frequency end). The time-striding pool
+        // never reaches its end padding (the last window ends on the last frame), so it is left
+        // out: the output length is then (90·S − 3)/3 + 1 = 30·S exactly, which tract can prove.
+        let half = (pool.kernel_size[0] / 2) as i64;
+        let time_end = if pool.stride[0] > 1 { 0 } else { half };
+        let pad = [half, half, time_end, half];
         h = g.node(
             "MaxPool",
             &[&h],
