@@ -20,8 +20,11 @@ fn official_onnx(dir: &Path) -> PathBuf {
         .get_or_init(|| {
             let tmp = tempfile::tempdir().expect("temp dir");
             let path = tmp.path().join("m2sgan.onnx");
-            let generator = generator::load_official(&dir.join("M2SGAN_official_pretrained.pt"), &Device::default())
-                .expect("import the official checkpoint");
+            let generator = generator::load_official(
+                &dir.join("M2SGAN_official_pretrained.pt"),
+                &Device::default(),
+            )
+            .expect("import the official checkpoint");
             onnx::write_onnx(&generator, &path).expect("export");
             (tmp, path)
         })
@@ -48,7 +51,8 @@ fn tract_reproduces_the_official_motion_within_1e_4() {
         eprintln!("{name}: tract max |Δ| = {worst:.2e}");
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
         // A piece of at most 60 s is one window: the windowed path is the same computation.
-        let windowed = generate_motion(&mut model, mel, &noise.values, |_, _| {}).expect("generate");
+        let windowed =
+            generate_motion(&mut model, mel, &noise.values, |_, _| {}).expect("generate");
         assert_eq!(windowed.frames(), seconds * 30);
         assert!(max_abs_diff(windowed.as_flat(), &expected.values) <= 1e-4);
     }
@@ -56,7 +60,10 @@ fn tract_reproduces_the_official_motion_within_1e_4() {
 
 /// Largest frame-to-frame change of any coordinate between frames `t` and `t + 1`.
 fn step(values: &[f32], t: usize) -> f32 {
-    let (a, b) = (&values[t * 26..(t + 1) * 26], &values[(t + 1) * 26..(t + 2) * 26]);
+    let (a, b) = (
+        &values[t * 26..(t + 1) * 26],
+        &values[(t + 1) * 26..(t + 2) * 26],
+    );
     max_abs_diff(a, b)
 }
 
@@ -71,8 +78,10 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
     let mut mono = Vec::new();
     while mono.len() < 180 * 22_050 {
         for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
-            let piece = conductor_host::audio::load_for_features(&dir.join("outputs").join(format!("{name}.wav")))
-                .expect("reference audio");
+            let piece = conductor_host::audio::load_for_features(
+                &dir.join("outputs").join(format!("{name}.wav")),
+            )
+            .expect("reference audio");
             mono.extend(piece);
         }
     }
@@ -92,11 +101,19 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
         .arg(&output)
         .output()
         .expect("run conductor");
-    assert!(run.status.success(), "conductor failed: {}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "conductor failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let motion = npy::read_f32(&output).expect("motion.npy");
     assert_eq!(motion.shape, vec![5400, 13, 2]);
     let values = &motion.values;
-    assert!(values.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+    assert!(
+        values
+            .iter()
+            .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
+    );
 
     // No seam: around every window boundary (windows start every 50 s, the last at 120 s) the
     // motion moves no faster than it does elsewhere in the piece.
@@ -107,7 +124,10 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
     for boundary_s in [50usize, 60, 100, 110, 120] {
         let t = boundary_s * 30;
         let local = steps[t - 15..t + 15].iter().fold(0.0f32, |m, &v| m.max(v));
-        assert!(local <= 1.5 * p99, "step of {local} at {boundary_s} s, 99th percentile {p99}");
+        assert!(
+            local <= 1.5 * p99,
+            "step of {local} at {boundary_s} s, 99th percentile {p99}"
+        );
     }
 
     // Same seed, same motion.

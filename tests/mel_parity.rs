@@ -11,15 +11,27 @@ fn mel_matches_the_official_features_within_1e_4() {
         return;
     };
     let pieces = reference_pieces(&dir);
-    assert!(!pieces.is_empty(), "no reference pieces in {}", dir.display());
+    assert!(
+        !pieces.is_empty(),
+        "no reference pieces in {}",
+        dir.display()
+    );
     let mut extractor = MelExtractor::new();
     for name in pieces {
         let outputs = dir.join("outputs");
-        let samples = load_for_features(&outputs.join(format!("{name}.wav"))).expect("reference audio decodes");
+        let samples = load_for_features(&outputs.join(format!("{name}.wav")))
+            .expect("reference audio decodes");
         let ours = extractor.extract(&samples).expect("features");
         let path = outputs.join(format!("{name}.mel.npy"));
-        let reference = npy::read_f32(&path).expect("reference mel").expect_shape(&path, &[None, Some(128)]).expect("(T, 128)");
-        assert_eq!(ours.frames() as u64, reference.shape[0], "{name}: frame count");
+        let reference = npy::read_f32(&path)
+            .expect("reference mel")
+            .expect_shape(&path, &[None, Some(128)])
+            .expect("(T, 128)");
+        assert_eq!(
+            ours.frames() as u64,
+            reference.shape[0],
+            "{name}: frame count"
+        );
         // Every frame is compared; the whole file is within tolerance, edges included.
         let worst = max_abs_diff(ours.as_flat(), &reference.values);
         eprintln!("{name}: {} frames, max |Δ| = {worst:.2e}", ours.frames());

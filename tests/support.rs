@@ -5,7 +5,10 @@ use std::path::{Path, PathBuf};
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 /// `../shared/reference/virtualconductor` beside the workspace (or `$CONDUCTOR_REFERENCE_DIR`),
@@ -31,7 +34,12 @@ pub fn reference_pieces(dir: &Path) -> Vec<String> {
         .map(|entries| {
             entries
                 .filter_map(|e| e.ok())
-                .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_suffix(".wav")).map(str::to_string))
+                .filter_map(|e| {
+                    e.file_name()
+                        .to_str()
+                        .and_then(|n| n.strip_suffix(".wav"))
+                        .map(str::to_string)
+                })
                 .collect()
         })
         .unwrap_or_default();
@@ -40,7 +48,12 @@ pub fn reference_pieces(dir: &Path) -> Vec<String> {
 }
 
 /// Writes interleaved samples in [-1, 1] as a 16-bit PCM wav file.
-pub fn write_wav_i16(path: &Path, samples: &[f32], channels: u16, rate_hz: u32) -> std::io::Result<()> {
+pub fn write_wav_i16(
+    path: &Path,
+    samples: &[f32],
+    channels: u16,
+    rate_hz: u32,
+) -> std::io::Result<()> {
     let data_len = (samples.len() * 2) as u32;
     let mut bytes = Vec::with_capacity(44 + samples.len() * 2);
     bytes.extend_from_slice(b"RIFF");
@@ -64,7 +77,10 @@ pub fn write_wav_i16(path: &Path, samples: &[f32], channels: u16, rate_hz: u32) 
 /// The largest absolute difference of two equally long slices.
 pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len(), "lengths differ");
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 /// The `conductor` binary of this build (`target/<profile>/conductor`), built on demand when a
@@ -75,7 +91,10 @@ pub fn conductor_binary() -> PathBuf {
         .get_or_init(|| {
             let exe = std::env::current_exe().expect("test executable path");
             // target/<profile>/deps/<test> → target/<profile>/conductor
-            let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+            let profile_dir = exe
+                .parent()
+                .and_then(Path::parent)
+                .expect("target/<profile>");
             let binary = profile_dir.join(format!("conductor{}", std::env::consts::EXE_SUFFIX));
             if !binary.is_file() {
                 let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
@@ -84,7 +103,10 @@ pub fn conductor_binary() -> PathBuf {
                 if profile_dir.file_name().is_some_and(|n| n == "release") {
                     build.arg("--release");
                 }
-                let status = build.current_dir(workspace_root()).status().expect("run cargo build");
+                let status = build
+                    .current_dir(workspace_root())
+                    .status()
+                    .expect("run cargo build");
                 assert!(status.success(), "building conductor failed");
             }
             binary

@@ -140,7 +140,9 @@ mod tests {
 
     #[test]
     fn non_finite_frames_are_detected() {
-        let mut frame = KeypointFrame { xy: [[0.5; 2]; KEYPOINT_COUNT] };
+        let mut frame = KeypointFrame {
+            xy: [[0.5; 2]; KEYPOINT_COUNT],
+        };
         assert!(frame.is_finite());
         frame.xy[3][1] = f32::NAN;
         assert!(!frame.is_finite());

@@ -48,7 +48,10 @@ pub struct Comparison {
 impl Comparison {
     /// Reference time over ours (best runs): above 1 means we are faster.
     pub fn speedup(&self) -> Option<f64> {
-        self.reference.as_ref().ok().map(|r| r.best_s / self.ours.best_s)
+        self.reference
+            .as_ref()
+            .ok()
+            .map(|r| r.best_s / self.ours.best_s)
     }
 }
 
@@ -63,14 +66,23 @@ pub fn time_runs<T>(runs: usize, mut f: impl FnMut() -> T) -> Timing {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    Timing { best_s: times[0], median_s: times[times.len() / 2], runs: times.len() }
+    Timing {
+        best_s: times[0],
+        median_s: times[times.len() / 2],
+        runs: times.len(),
+    }
 }
 
 /// A deterministic minute of music-like audio: a chord progression with attacks, plus a little
 /// noise, at [`SAMPLE_RATE_HZ`].
 pub fn bench_audio(seconds: usize) -> Vec<f32> {
     let sr = SAMPLE_RATE_HZ as f64;
-    let chords = [[261.63, 329.63, 392.0], [220.0, 261.63, 329.63], [174.61, 220.0, 261.63], [196.0, 246.94, 293.66]];
+    let chords = [
+        [261.63, 329.63, 392.0],
+        [220.0, 261.63, 329.63],
+        [174.61, 220.0, 261.63],
+        [196.0, 246.94, 293.66],
+    ];
     let mut state: u32 = 0x1234_5678;
     (0..seconds * SAMPLE_RATE_HZ as usize)
         .map(|i| {
@@ -78,7 +90,11 @@ pub fn bench_audio(seconds: usize) -> Vec<f32> {
             let beat = t * 2.0; // 120 BPM
             let chord = chords[(beat / 4.0) as usize % chords.len()];
             let envelope = (-(beat.fract()) * 3.0).exp();
-            let tone: f64 = chord.iter().map(|f| (2.0 * std::f64::consts::PI * f * t).sin()).sum::<f64>() / 3.0;
+            let tone: f64 = chord
+                .iter()
+                .map(|f| (2.0 * std::f64::consts::PI * f * t).sin())
+                .sum::<f64>()
+                / 3.0;
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             let noise = (state >> 8) as f64 / (1u32 << 24) as f64 - 0.5;
             (0.5 * envelope * tone + 0.01 * noise) as f32
@@ -95,7 +111,11 @@ fn run_reference(script: &Path, python: &str, args: &[&str]) -> Result<Timing, S
     if !output.status.success() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         let last = stderr.lines().last().unwrap_or("").to_string();
-        return Err(format!("{} exited with {}: {last}", script.display(), output.status));
+        return Err(format!(
+            "{} exited with {}: {last}",
+            script.display(),
+            output.status
+        ));
     }
     serde_json::from_slice(&output.stdout).map_err(|e| format!("unreadable reference output: {e}"))
 }
@@ -126,7 +146,11 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
     npy::write_f32(&audio_path, &[audio.len() as u64], &audio)?;
     let mut extractor = MelExtractor::new();
     let ours = time_runs(options.runs, || extractor.extract(&audio));
-    let reference = run_reference(&options.script, &options.python, &["mel", path_str(&audio_path)?, &runs]);
+    let reference = run_reference(
+        &options.script,
+        &options.python,
+        &["mel", path_str(&audio_path)?, &runs],
+    );
     results.push(Comparison {
         task: format!("mel features of {BENCH_SECONDS} s of audio"),
         ours,
@@ -136,14 +160,20 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
 
     if let Some(model_path) = &options.model {
         let mut model = GeneratorModel::load(model_path)?;
-        let mel = extractor.extract(&audio).context("features of the benchmark audio")?;
+        let mel = extractor
+            .extract(&audio)
+            .context("features of the benchmark audio")?;
         let frames = BENCH_SECONDS * MEL_FRAME_HZ as usize;
         let mel = &mel.as_flat()[..frames * N_MELS];
         let noise = draw_noise(BENCH_SECONDS, 0);
         let mel_path = options.work_dir.join("bench_mel.npy");
         let noise_path = options.work_dir.join("bench_noise.npy");
         npy::write_f32(&mel_path, &[1, frames as u64, N_MELS as u64], mel)?;
-        npy::write_f32(&noise_path, &[1, BENCH_SECONDS as u64, NOISE_DIM as u64], &noise)?;
+        npy::write_f32(
+            &noise_path,
+            &[1, BENCH_SECONDS as u64, NOISE_DIM as u64],
+            &noise,
+        )?;
         // The first call specialises the plan to 60 s; time_runs' warm-up absorbs it.
         let mut failure = None;
         let ours = time_runs(options.runs, || {
@@ -157,7 +187,13 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
         let reference = run_reference(
             &options.script,
             &options.python,
-            &["generate", path_str(model_path)?, path_str(&mel_path)?, path_str(&noise_path)?, &runs],
+            &[
+                "generate",
+                path_str(model_path)?,
+                path_str(&mel_path)?,
+                path_str(&noise_path)?,
+                &runs,
+            ],
         );
         results.push(Comparison {
             task: format!("generation of {BENCH_SECONDS} s (tract)"),
@@ -170,18 +206,28 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
 }
 
 fn path_str(path: &Path) -> anyhow::Result<&str> {
-    path.to_str().ok_or_else(|| anyhow::anyhow!("{} is not valid UTF-8", path.display()))
+    path.to_str()
+        .ok_or_else(|| anyhow::anyhow!("{} is not valid UTF-8", path.display()))
 }
 
 /// Formats the results as a table with the ratios.
 pub fn report(results: &[Comparison]) -> String {
-    let mut out = String::from("task                                   ours (best/median)      reference (best/median)             speed-up\n");
+    let mut out = String::from(
+        "task                                   ours (best/median)      reference (best/median)             speed-up\n",
+    );
     for r in results {
         let reference = match &r.reference {
-            Ok(t) => format!("{}: {:.1}/{:.1} ms", r.reference_name, t.best_s * 1e3, t.median_s * 1e3),
+            Ok(t) => format!(
+                "{}: {:.1}/{:.1} ms",
+                r.reference_name,
+                t.best_s * 1e3,
+                t.median_s * 1e3
+            ),
             Err(e) => format!("{}: not measured ({e})", r.reference_name),
         };
-        let ratio = r.speedup().map_or_else(|| "—".to_string(), |s| format!("{s:.2}×"));
+        let ratio = r
+            .speedup()
+            .map_or_else(|| "—".to_string(), |s| format!("{s:.2}×"));
         out.push_str(&format!(
             "{:<38} {:>8.1}/{:<8.1} ms     {:<35} {}\n",
             r.task,

@@ -16,7 +16,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use conductor_models::Motion;
-use conductor_models::contract::{MEL_FRAME_HZ, MEL_FRAMES_PER_MOTION_FRAME, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM};
+use conductor_models::contract::{
+    MEL_FRAME_HZ, MEL_FRAMES_PER_MOTION_FRAME, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS,
+    NOISE_DIM,
+};
 
 use crate::inference::{GeneratorModel, InferenceError};
 
@@ -31,7 +34,9 @@ pub const MIN_WINDOW_S: usize = 3;
 /// a ChaCha8 generator seeded with `seed`.
 pub fn draw_noise(seconds: usize, seed: u64) -> Vec<f32> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..seconds * NOISE_DIM).map(|_| StandardNormal.sample(&mut rng)).collect()
+    (0..seconds * NOISE_DIM)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect()
 }
 
 /// Seconds of noise needed for `mel_frames` mel frames: one vector per started second, and at
@@ -46,7 +51,11 @@ pub fn plan_windows(seconds: usize) -> Vec<(usize, usize)> {
         return vec![(0, seconds)];
     }
     let hop = WINDOW_S - OVERLAP_S;
-    let mut windows: Vec<(usize, usize)> = (0..).map(|k| k * hop).take_while(|&s| s + WINDOW_S < seconds).map(|s| (s, WINDOW_S)).collect();
+    let mut windows: Vec<(usize, usize)> = (0..)
+        .map(|k| k * hop)
+        .take_while(|&s| s + WINDOW_S < seconds)
+        .map(|s| (s, WINDOW_S))
+        .collect();
     windows.push((seconds - WINDOW_S, WINDOW_S));
     windows
 }
@@ -72,7 +81,8 @@ fn mirror_extend(mel: &[f32], frames: usize, target: usize) -> Vec<f32> {
 /// Raised-cosine weight of frame `i` of a window of `len` frames that fades in over `fade_in`
 /// frames and out over `fade_out` frames.
 fn window_weight(i: usize, len: usize, fade_in: usize, fade_out: usize) -> f64 {
-    let ramp = |k: usize, n: usize| 0.5 - 0.5 * (std::f64::consts::PI * (k as f64 + 0.5) / n as f64).cos();
+    let ramp =
+        |k: usize, n: usize| 0.5 - 0.5 * (std::f64::consts::PI * (k as f64 + 0.5) / n as f64).cos();
     let mut w = 1.0;
     if i < fade_in {
         w *= ramp(i, fade_in);
@@ -95,7 +105,10 @@ pub fn generate_motion(
 ) -> Result<Motion, InferenceError> {
     let frames = mel.len() / N_MELS;
     if frames == 0 || mel.len() != frames * N_MELS {
-        return Err(InferenceError::Input(format!("mel must be (T, {N_MELS}) with T ≥ 1; got {} values", mel.len())));
+        return Err(InferenceError::Input(format!(
+            "mel must be (T, {N_MELS}) with T ≥ 1; got {} values",
+            mel.len()
+        )));
     }
     let seconds = noise_seconds_for(frames);
     if noise.len() < seconds * NOISE_DIM || !noise.len().is_multiple_of(NOISE_DIM) {
@@ -125,7 +138,10 @@ pub fn generate_motion(
         for (i, frame) in out.chunks_exact(MOTION_VALUES_PER_FRAME).enumerate() {
             let w = window_weight(i, len, fade_in, fade_out);
             weight[offset + i] += w;
-            for (acc, &v) in sum[(offset + i) * MOTION_VALUES_PER_FRAME..].iter_mut().zip(frame) {
+            for (acc, &v) in sum[(offset + i) * MOTION_VALUES_PER_FRAME..]
+                .iter_mut()
+                .zip(frame)
+            {
                 *acc += w * v as f64;
             }
         }
@@ -176,7 +192,9 @@ mod tests {
 
     #[test]
     fn mirroring_reflects_without_repeating_the_edge() {
-        let mel: Vec<f32> = (0..3).flat_map(|t| std::iter::repeat_n(t as f32, N_MELS)).collect();
+        let mel: Vec<f32> = (0..3)
+            .flat_map(|t| std::iter::repeat_n(t as f32, N_MELS))
+            .collect();
         let out = mirror_extend(&mel, 3, 8);
         let rows: Vec<f32> = out.chunks_exact(N_MELS).map(|r| r[0]).collect();
         assert_eq!(rows, vec![0.0, 1.0, 2.0, 1.0, 0.0, 1.0, 2.0, 1.0]);
@@ -191,6 +209,9 @@ mod tests {
         assert_ne!(a, draw_noise(100, 8));
         let mean = a.iter().map(|&v| v as f64).sum::<f64>() / a.len() as f64;
         let var = a.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / a.len() as f64;
-        assert!(mean.abs() < 0.15 && (var - 1.0).abs() < 0.2, "mean {mean} var {var}");
+        assert!(
+            mean.abs() < 0.15 && (var - 1.0).abs() < 0.2,
+            "mean {mean} var {var}"
+        );
     }
 }

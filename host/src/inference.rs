@@ -10,7 +10,9 @@ use std::sync::Arc;
 
 use tract_onnx::prelude::*;
 
-use conductor_models::contract::{MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM};
+use conductor_models::contract::{
+    MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
+};
 
 /// Name of the symbolic length, in seconds, of the model's inputs.
 pub const SECONDS_SYMBOL: &str = "S";
@@ -51,7 +53,10 @@ pub enum InferenceError {
 }
 
 fn chain(e: &anyhow::Error) -> String {
-    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
 }
 
 /// A loaded generator with its plans per window length.
@@ -65,21 +70,35 @@ pub struct GeneratorModel {
 impl GeneratorModel {
     /// Loads an ONNX generator and checks its inputs and output.
     pub fn load(path: &Path) -> Result<Self, InferenceError> {
-        let bytes = std::fs::read(path).map_err(|source| InferenceError::Io { path: path.to_path_buf(), source })?;
-        let model_error = |e: anyhow::Error| InferenceError::Model { path: path.to_path_buf(), reason: chain(&e) };
+        let bytes = std::fs::read(path).map_err(|source| InferenceError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let model_error = |e: anyhow::Error| InferenceError::Model {
+            path: path.to_path_buf(),
+            reason: chain(&e),
+        };
         let typed = tract_onnx::onnx()
             .model_for_read(&mut bytes.as_slice())
             .and_then(|m| m.into_typed())
             .and_then(|m| m.into_decluttered())
             .map_err(model_error)?;
         let seconds = typed.symbols.sym(SECONDS_SYMBOL);
-        let this = Self { path: path.to_path_buf(), typed, seconds, plans: HashMap::new() };
+        let this = Self {
+            path: path.to_path_buf(),
+            typed,
+            seconds,
+            plans: HashMap::new(),
+        };
         this.check_signature()?;
         Ok(this)
     }
 
     fn check_signature(&self) -> Result<(), InferenceError> {
-        let bad = |reason: String| InferenceError::Model { path: self.path.clone(), reason };
+        let bad = |reason: String| InferenceError::Model {
+            path: self.path.clone(),
+            reason,
+        };
         if self.typed.inputs.len() != 2 || self.typed.outputs.len() != 1 {
             return Err(bad(format!(
                 "expected inputs (mel, noise) and one output, found {} inputs and {} outputs",
@@ -87,12 +106,33 @@ impl GeneratorModel {
                 self.typed.outputs.len()
             )));
         }
-        let fact = |outlet| self.typed.outlet_fact(outlet).map(|f| f.shape.to_tvec()).map_err(|e| bad(chain(&e)));
+        let fact = |outlet| {
+            self.typed
+                .outlet_fact(outlet)
+                .map(|f| f.shape.to_tvec())
+                .map_err(|e| bad(chain(&e)))
+        };
         let s = TDim::from(self.seconds.clone());
         let want = [
-            (self.typed.inputs[0], tvec![1.into(), s.clone() * MEL_FRAME_HZ as i64, (N_MELS as i64).into()], "mel"),
-            (self.typed.inputs[1], tvec![1.into(), s.clone(), (NOISE_DIM as i64).into()], "noise"),
-            (self.typed.outputs[0], tvec![1.into(), s * MOTION_FRAME_HZ as i64, 13.into(), 2.into()], "motion"),
+            (
+                self.typed.inputs[0],
+                tvec![
+                    1.into(),
+                    s.clone() * MEL_FRAME_HZ as i64,
+                    (N_MELS as i64).into()
+                ],
+                "mel",
+            ),
+            (
+                self.typed.inputs[1],
+                tvec![1.into(), s.clone(), (NOISE_DIM as i64).into()],
+                "noise",
+            ),
+            (
+                self.typed.outputs[0],
+                tvec![1.into(), s * MOTION_FRAME_HZ as i64, 13.into(), 2.into()],
+                "motion",
+            ),
         ];
         for (outlet, expected, name) in want {
             let got = fact(outlet)?;
@@ -115,7 +155,10 @@ impl GeneratorModel {
             .set_symbols(&values)
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
-            .map_err(|e| InferenceError::Model { path: self.path.clone(), reason: chain(&e) })?;
+            .map_err(|e| InferenceError::Model {
+                path: self.path.clone(),
+                reason: chain(&e),
+            })?;
         self.plans.insert(seconds, plan.clone());
         Ok(plan)
     }
@@ -124,7 +167,9 @@ impl GeneratorModel {
     /// `(30·S, 26)` keypoint values.
     pub fn run(&mut self, mel: &[f32], noise: &[f32]) -> Result<Vec<f32>, InferenceError> {
         let seconds = noise.len() / NOISE_DIM;
-        if noise.len() != seconds * NOISE_DIM || mel.len() != seconds * MEL_FRAME_HZ as usize * N_MELS {
+        if noise.len() != seconds * NOISE_DIM
+            || mel.len() != seconds * MEL_FRAME_HZ as usize * N_MELS
+        {
             return Err(InferenceError::Input(format!(
                 "a window needs 90·S mel frames of 128 bands and S noise vectors of 8; got {} mel values and {} noise values",
                 mel.len(),
@@ -133,12 +178,21 @@ impl GeneratorModel {
         }
         let plan = self.plan(seconds)?;
         let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
-        let mel = Tensor::from_shape(&[1, seconds * MEL_FRAME_HZ as usize, N_MELS], mel).map_err(run)?;
+        let mel =
+            Tensor::from_shape(&[1, seconds * MEL_FRAME_HZ as usize, N_MELS], mel).map_err(run)?;
         let noise = Tensor::from_shape(&[1, seconds, NOISE_DIM], noise).map_err(run)?;
-        let outputs = plan.run(tvec![mel.into_tvalue(), noise.into_tvalue()]).map_err(run)?;
-        let motion = outputs[0].try_as_plain_ram().and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec)).map_err(run)?;
+        let outputs = plan
+            .run(tvec![mel.into_tvalue(), noise.into_tvalue()])
+            .map_err(run)?;
+        let motion = outputs[0]
+            .try_as_plain_ram()
+            .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
+            .map_err(run)?;
         if let Some(i) = motion.iter().position(|v| !v.is_finite()) {
-            return Err(InferenceError::NonFinite { frame: i / MOTION_VALUES_PER_FRAME, seconds });
+            return Err(InferenceError::NonFinite {
+                frame: i / MOTION_VALUES_PER_FRAME,
+                seconds,
+            });
         }
         Ok(motion)
     }

@@ -35,22 +35,39 @@ fn main() -> std::process::ExitCode {
 
 fn features_of(path: &Path) -> Result<MelSpectrogram> {
     let samples = load_for_features(path)?;
-    MelExtractor::new()
-        .extract(&samples)
-        .map_err(|source| audio::AudioError::TooShort { path: path.to_path_buf(), source }.into())
+    MelExtractor::new().extract(&samples).map_err(|source| {
+        audio::AudioError::TooShort {
+            path: path.to_path_buf(),
+            source,
+        }
+        .into()
+    })
 }
 
 fn mel(args: MelArgs) -> Result<()> {
     let mel = features_of(&args.audio)?;
-    npy::write_f32(&args.output, &[mel.frames() as u64, N_MELS as u64], mel.as_flat())?;
-    eprintln!("{}: {} mel frames at 90 Hz → {}", args.audio.display(), mel.frames(), args.output.display());
+    npy::write_f32(
+        &args.output,
+        &[mel.frames() as u64, N_MELS as u64],
+        mel.as_flat(),
+    )?;
+    eprintln!(
+        "{}: {} mel frames at 90 Hz → {}",
+        args.audio.display(),
+        mel.frames(),
+        args.output.display()
+    );
     Ok(())
 }
 
 /// Reads a `(T, C)` or `(1, T, C)` array.
 fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>, NpyError> {
     let array = npy::read_f32(path)?;
-    let shape = if array.shape.len() == 3 { [Some(1), None, Some(columns)].to_vec() } else { vec![None, Some(columns)] };
+    let shape = if array.shape.len() == 3 {
+        [Some(1), None, Some(columns)].to_vec()
+    } else {
+        vec![None, Some(columns)]
+    };
     Ok(array.expect_shape(path, &shape)?.values)
 }
 
@@ -95,13 +112,20 @@ fn generate(args: GenerateArgs) -> Result<()> {
     bar.finish_and_clear();
     let shape = motion.shape().map(|d| d as u64);
     npy::write_f32(&args.output, &shape, motion.as_flat())?;
-    eprintln!("{} keypoint frames at 30 Hz ({:.2} s) → {}", motion.frames(), motion.duration_s(), args.output.display());
+    eprintln!(
+        "{} keypoint frames at 30 Hz ({:.2} s) → {}",
+        motion.frames(),
+        motion.duration_s(),
+        args.output.display()
+    );
     Ok(())
 }
 
 fn run_bench(args: BenchArgs) -> Result<()> {
     let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench").join("reference.py");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("reference.py");
     let options = bench::BenchOptions {
         model: args.model,
         python: args.python,

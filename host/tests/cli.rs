@@ -24,7 +24,9 @@ fn write_tone_wav(path: &std::path::Path, seconds: f64) {
     bytes.extend_from_slice(b"data");
     bytes.extend_from_slice(&data_len.to_le_bytes());
     for i in 0..n {
-        let v = (0.3 * (2.0 * std::f64::consts::PI * 440.0 * i as f64 / rate as f64).sin() * 32767.0) as i16;
+        let v = (0.3
+            * (2.0 * std::f64::consts::PI * 440.0 * i as f64 / rate as f64).sin()
+            * 32767.0) as i16;
         bytes.extend_from_slice(&v.to_le_bytes());
     }
     std::fs::write(path, bytes).expect("write wav");
@@ -36,15 +38,28 @@ fn mel_writes_t90_by_128() {
     let wav = dir.path().join("tone.wav");
     write_tone_wav(&wav, 2.0);
     let out = dir.path().join("mel.npy");
-    let run = conductor().arg("mel").arg(&wav).arg("-o").arg(&out).output().expect("run");
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let run = conductor()
+        .arg("mel")
+        .arg(&wav)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let mel = conductor_models::npy::read_f32(&out).expect("mel.npy");
     assert_eq!(mel.shape, vec![180, 128]);
 }
 
 #[test]
 fn a_missing_file_is_named_and_fails() {
-    let run = conductor().args(["mel", "/no/such/piece.flac", "-o", "/tmp/never.npy"]).output().expect("run");
+    let run = conductor()
+        .args(["mel", "/no/such/piece.flac", "-o", "/tmp/never.npy"])
+        .output()
+        .expect("run");
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("/no/such/piece.flac"), "{stderr}");
@@ -64,7 +79,10 @@ fn generate_without_a_model_says_how_to_get_one() {
         .expect("run");
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(stderr.contains("--model") && stderr.contains("import-official"), "{stderr}");
+    assert!(
+        stderr.contains("--model") && stderr.contains("import-official"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -85,12 +103,21 @@ fn a_model_that_is_not_onnx_is_a_clear_error() {
         .expect("run");
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(stderr.contains("model.onnx") && stderr.contains("not a usable generator model"), "{stderr}");
+    assert!(
+        stderr.contains("model.onnx") && stderr.contains("not a usable generator model"),
+        "{stderr}"
+    );
 }
 
 #[test]
 fn generate_help_explains_the_noise() {
-    let run = conductor().args(["generate", "--help"]).output().expect("run");
+    let run = conductor()
+        .args(["generate", "--help"])
+        .output()
+        .expect("run");
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(stdout.contains("ChaCha8") && stdout.contains("fades"), "{stdout}");
+    assert!(
+        stdout.contains("ChaCha8") && stdout.contains("fades"),
+        "{stdout}"
+    );
 }

@@ -50,7 +50,11 @@ impl NpyArray {
     /// Checks the trailing dimensions (`None` matches any size) and the rank.
     pub fn expect_shape(self, path: &Path, expected: &[Option<u64>]) -> Result<Self, NpyError> {
         let fits = self.shape.len() == expected.len()
-            && self.shape.iter().zip(expected).all(|(&got, want)| want.is_none_or(|w| w == got));
+            && self
+                .shape
+                .iter()
+                .zip(expected)
+                .all(|(&got, want)| want.is_none_or(|w| w == got));
         if fits {
             Ok(self)
         } else {
@@ -69,8 +73,14 @@ impl NpyArray {
 
 /// Reads a float32 (or float64, converted) `.npy` file in C order.
 pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
-    let io = |source| NpyError::Io { path: path.to_path_buf(), source };
-    let format = |reason: String| NpyError::Format { path: path.to_path_buf(), reason };
+    let io = |source| NpyError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let format = |reason: String| NpyError::Format {
+        path: path.to_path_buf(),
+        reason,
+    };
     let file = File::open(path).map_err(io)?;
     let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| format(e.to_string()))?;
     let fortran = npy.order() == npyz::Order::Fortran;
@@ -79,15 +89,20 @@ pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
         npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
             npy.into_vec::<f32>().map_err(|e| format(e.to_string()))?
         }
-        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 8 => npy
-            .into_vec::<f64>()
-            .map_err(|e| format(e.to_string()))?
-            .into_iter()
-            .map(|v| v as f32)
-            .collect(),
+        npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 8 => {
+            npy.into_vec::<f64>()
+                .map_err(|e| format(e.to_string()))?
+                .into_iter()
+                .map(|v| v as f32)
+                .collect()
+        }
         other => return Err(format(format!("dtype {}", other.descr()))),
     };
-    let values = if fortran { fortran_to_c(&shape, &values) } else { values };
+    let values = if fortran {
+        fortran_to_c(&shape, &values)
+    } else {
+        values
+    };
     Ok(NpyArray { shape, values })
 }
 
@@ -119,7 +134,10 @@ fn fortran_to_c(shape: &[u64], values: &[f32]) -> Vec<f32> {
 
 /// Writes `values` as a float32 `.npy` array of the given shape.
 pub fn write_f32(path: &Path, shape: &[u64], values: &[f32]) -> Result<(), NpyError> {
-    let io = |source| NpyError::Io { path: path.to_path_buf(), source };
+    let io = |source| NpyError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let expected: u64 = shape.iter().product();
     if expected != values.len() as u64 {
         return Err(NpyError::Shape {
@@ -153,8 +171,14 @@ mod tests {
         let back = read_f32(&path).expect("read");
         assert_eq!(back.shape, vec![2, 3, 4]);
         assert_eq!(back.values, values);
-        assert!(back.clone().expect_shape(&path, &[None, Some(3), Some(4)]).is_ok());
-        let err = back.expect_shape(&path, &[None, Some(128)]).expect_err("wrong rank");
+        assert!(
+            back.clone()
+                .expect_shape(&path, &[None, Some(3), Some(4)])
+                .is_ok()
+        );
+        let err = back
+            .expect_shape(&path, &[None, Some(128)])
+            .expect_err("wrong rank");
         assert!(err.to_string().contains("(N, 128)"), "{err}");
     }
 
@@ -162,7 +186,10 @@ mod tests {
     fn fortran_order_is_read_row_major() {
         // The 2 × 3 array [[0, 1, 2], [3, 4, 5]] stored column by column.
         let column_major = [0.0, 3.0, 1.0, 4.0, 2.0, 5.0];
-        assert_eq!(fortran_to_c(&[2, 3], &column_major), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(
+            fortran_to_c(&[2, 3], &column_major),
+            vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+        );
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("f.npy");
         let mut writer = npyz::WriteOptions::<f32>::new()

@@ -9,12 +9,19 @@ fn features_are_invariant_to_gain() {
     // ref=max makes the features relative to the file's peak: a quieter copy gives the same
     // features, until the quiet parts fall under the 1e-10 floor.
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-    let samples: Vec<f32> = (0..SAMPLE_RATE_HZ as usize * 2).map(|_| rng.random_range(-0.5..0.5)).collect();
+    let samples: Vec<f32> = (0..SAMPLE_RATE_HZ as usize * 2)
+        .map(|_| rng.random_range(-0.5..0.5))
+        .collect();
     let quiet: Vec<f32> = samples.iter().map(|v| v * 0.1).collect();
     let mut mel = MelExtractor::new();
     let a = mel.extract(&samples).expect("features");
     let b = mel.extract(&quiet).expect("features");
-    let worst = a.as_flat().iter().zip(b.as_flat()).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let worst = a
+        .as_flat()
+        .iter()
+        .zip(b.as_flat())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "gain changed the features by {worst}");
 }
 
@@ -29,8 +36,16 @@ fn stft_frames_are_centred_on_hops() {
     let frames = power.len() / N_MELS;
     assert_eq!(frames, 1 + samples.len() / HOP_SAMPLES);
     let energy: Vec<f32> = power.chunks_exact(N_MELS).map(|f| f.iter().sum()).collect();
-    let loudest = energy.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
-    assert_eq!(loudest, Some(k), "the frame centred on the impulse is the loudest");
+    let loudest = energy
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, _)| i);
+    assert_eq!(
+        loudest,
+        Some(k),
+        "the frame centred on the impulse is the loudest"
+    );
     // A 2048-sample window spans 8 hops: frames further than 4 hops away see nothing.
     assert_eq!(energy[k - 5], 0.0);
     assert_eq!(energy[k + 5], 0.0);

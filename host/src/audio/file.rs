@@ -97,15 +97,26 @@ impl DecodedAudio {
 
 /// Decodes a whole file and mixes it down to mono (the mean of the channels).
 pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
-    let file = File::open(path).map_err(|source| AudioError::Io { path: path.to_path_buf(), source })?;
-    let not_audio = |reason: String| AudioError::NotAudio { path: path.to_path_buf(), reason };
+    let file = File::open(path).map_err(|source| AudioError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let not_audio = |reason: String| AudioError::NotAudio {
+        path: path.to_path_buf(),
+        reason,
+    };
     let mut hint = Hint::new();
     if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
         hint.with_extension(ext);
     }
     let stream = MediaSourceStream::new(Box::new(file), Default::default());
     let mut format = symphonia::default::get_probe()
-        .probe(&hint, stream, FormatOptions::default(), MetadataOptions::default())
+        .probe(
+            &hint,
+            stream,
+            FormatOptions::default(),
+            MetadataOptions::default(),
+        )
         .map_err(|e| not_audio(e.to_string()))?;
     let track = format
         .default_track(TrackType::Audio)
@@ -126,17 +137,25 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
     let mut spec: Option<(u32, usize)> = None;
     loop {
         let position_s = spec.map_or(0.0, |(rate, _)| mono.len() as f64 / rate as f64);
-        let corrupt = |reason: String| AudioError::Corrupt { path: path.to_path_buf(), at_s: position_s, reason };
+        let corrupt = |reason: String| AudioError::Corrupt {
+            path: path.to_path_buf(),
+            at_s: position_s,
+            reason,
+        };
         let packet = match format.next_packet() {
             Ok(Some(packet)) => packet,
             Ok(None) => break,
-            Err(SymphoniaError::IoError(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+            Err(SymphoniaError::IoError(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                break;
+            }
             Err(e) => return Err(corrupt(e.to_string())),
         };
         if packet.track_id != track_id {
             continue;
         }
-        let buffer = decoder.decode(&packet).map_err(|e| corrupt(e.to_string()))?;
+        let buffer = decoder
+            .decode(&packet)
+            .map_err(|e| corrupt(e.to_string()))?;
         let rate = buffer.spec().rate();
         let channels = buffer.spec().channels().count();
         match spec {
@@ -144,7 +163,10 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
             Some(known) if known != (rate, channels) => {
                 return Err(AudioError::FormatChange {
                     path: path.to_path_buf(),
-                    detail: format!("{} Hz × {} ch to {rate} Hz × {channels} ch", known.0, known.1),
+                    detail: format!(
+                        "{} Hz × {} ch to {rate} Hz × {channels} ch",
+                        known.0, known.1
+                    ),
                 });
             }
             Some(_) => {}
@@ -154,11 +176,21 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
         }
         buffer.copy_to_vec_interleaved(&mut interleaved);
         let scale = 1.0 / channels as f32;
-        mono.extend(interleaved.chunks_exact(channels).map(|frame| frame.iter().sum::<f32>() * scale));
+        mono.extend(
+            interleaved
+                .chunks_exact(channels)
+                .map(|frame| frame.iter().sum::<f32>() * scale),
+        );
     }
     match spec {
-        Some((sample_rate_hz, channels)) if !mono.is_empty() => Ok(DecodedAudio { samples: mono, sample_rate_hz, channels }),
-        _ => Err(AudioError::Empty { path: path.to_path_buf() }),
+        Some((sample_rate_hz, channels)) if !mono.is_empty() => Ok(DecodedAudio {
+            samples: mono,
+            sample_rate_hz,
+            channels,
+        }),
+        _ => Err(AudioError::Empty {
+            path: path.to_path_buf(),
+        }),
     }
 }
 
@@ -168,9 +200,11 @@ pub fn load_for_features(path: &Path) -> Result<Vec<f32>, AudioError> {
     if audio.sample_rate_hz == SAMPLE_RATE_HZ {
         return Ok(audio.samples);
     }
-    resample_mono(&audio.samples, audio.sample_rate_hz, SAMPLE_RATE_HZ).map_err(|reason| AudioError::Resample {
-        path: path.to_path_buf(),
-        from_hz: audio.sample_rate_hz,
-        reason,
+    resample_mono(&audio.samples, audio.sample_rate_hz, SAMPLE_RATE_HZ).map_err(|reason| {
+        AudioError::Resample {
+            path: path.to_path_buf(),
+            from_hz: audio.sample_rate_hz,
+            reason,
+        }
     })
 }

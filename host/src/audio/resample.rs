@@ -26,7 +26,9 @@ pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f3
     )
     .map_err(|e| e.to_string())?;
     let input = InterleavedSlice::new(samples, 1, samples.len()).map_err(|e| e.to_string())?;
-    let output = resampler.process_all(&input, samples.len(), None).map_err(|e| e.to_string())?;
+    let output = resampler
+        .process_all(&input, samples.len(), None)
+        .map_err(|e| e.to_string())?;
     Ok(output.take_data())
 }
 
@@ -36,13 +38,21 @@ mod tests {
 
     fn sine(freq_hz: f64, rate_hz: u32, seconds: f64) -> Vec<f32> {
         let n = (seconds * rate_hz as f64) as usize;
-        (0..n).map(|i| (2.0 * std::f64::consts::PI * freq_hz * i as f64 / rate_hz as f64).sin() as f32).collect()
+        (0..n)
+            .map(|i| {
+                (2.0 * std::f64::consts::PI * freq_hz * i as f64 / rate_hz as f64).sin() as f32
+            })
+            .collect()
     }
 
     #[test]
     fn a_sine_keeps_its_frequency_amplitude_and_phase() {
         let out = resample_mono(&sine(440.0, 44_100, 1.0), 44_100, 22_050).expect("resample");
-        assert!((out.len() as i64 - 22_050).abs() <= 1, "{} samples", out.len());
+        assert!(
+            (out.len() as i64 - 22_050).abs() <= 1,
+            "{} samples",
+            out.len()
+        );
         let expected = sine(440.0, 22_050, 1.0);
         // Away from the ends, the band-limited resampler reproduces the tone closely.
         let worst = out[2000..20000]

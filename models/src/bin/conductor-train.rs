@@ -52,8 +52,16 @@ fn import_official(checkpoint: &std::path::Path, output: &std::path::Path) -> Re
     let device = Device::default();
     let generator = generator::load_official(checkpoint, &device)?;
     onnx::write_onnx(&generator, output)?;
-    let mel = Tensor::<3>::random([1, CHECK_SECONDS * 90, 128], Distribution::Uniform(0.0, 1.0), &device);
-    let noise = Tensor::<3>::random([1, CHECK_SECONDS, 8], Distribution::Normal(0.0, 1.0), &device);
+    let mel = Tensor::<3>::random(
+        [1, CHECK_SECONDS * 90, 128],
+        Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    let noise = Tensor::<3>::random(
+        [1, CHECK_SECONDS, 8],
+        Distribution::Normal(0.0, 1.0),
+        &device,
+    );
     let worst = onnx::max_difference_with_tract(&generator, output, mel, noise)
         .with_context(|| format!("checking {} with tract", output.display()))?;
     eprintln!(
@@ -61,6 +69,9 @@ fn import_official(checkpoint: &std::path::Path, output: &std::path::Path) -> Re
         checkpoint.display(),
         output.display()
     );
-    anyhow::ensure!(worst < 1e-4, "the exported model differs from burn by {worst:.2e}");
+    anyhow::ensure!(
+        worst < 1e-4,
+        "the exported model differs from burn by {worst:.2e}"
+    );
     Ok(())
 }

@@ -49,14 +49,20 @@ impl MelFilterBank {
     /// at 22 050 Hz.
     pub fn official() -> Self {
         let sr = SAMPLE_RATE_HZ as f64;
-        let fft_freqs: Vec<f64> = (0..FFT_BINS).map(|k| k as f64 * sr / N_FFT as f64).collect();
+        let fft_freqs: Vec<f64> = (0..FFT_BINS)
+            .map(|k| k as f64 * sr / N_FFT as f64)
+            .collect();
         let (min_mel, max_mel) = (hz_to_mel(0.0), hz_to_mel(sr / 2.0));
         // numpy.linspace: start + i * step, with the last point exactly the stop value.
         let points = N_MELS + 2;
         let step = (max_mel - min_mel) / (points - 1) as f64;
         let mel_hz: Vec<f64> = (0..points)
             .map(|i| {
-                let mel = if i == points - 1 { max_mel } else { min_mel + i as f64 * step };
+                let mel = if i == points - 1 {
+                    max_mel
+                } else {
+                    min_mel + i as f64 * step
+                };
                 mel_to_hz(mel)
             })
             .collect();
@@ -84,9 +90,15 @@ impl MelFilterBank {
                         for &(k, w) in &weights {
                             dense[k - first] = w;
                         }
-                        Band { first_bin: first, weights: dense }
+                        Band {
+                            first_bin: first,
+                            weights: dense,
+                        }
                     }
-                    _ => Band { first_bin: 0, weights: Vec::new() },
+                    _ => Band {
+                        first_bin: 0,
+                        weights: Vec::new(),
+                    },
                 }
             })
             .collect();

@@ -65,7 +65,10 @@ pub struct MelSpectrogram {
 impl MelSpectrogram {
     /// Wraps `(frames, 128)` row-major values. Returns `None` unless the length is a multiple of 128.
     pub fn from_flat(values: Vec<f32>) -> Option<Self> {
-        values.len().is_multiple_of(N_MELS).then(|| Self { frames: values.len() / N_MELS, values })
+        values.len().is_multiple_of(N_MELS).then_some(Self {
+            frames: values.len() / N_MELS,
+            values,
+        })
     }
 
     /// Number of 90 Hz frames.
@@ -143,7 +146,9 @@ impl MelExtractor {
             *dst = x * w;
         }
         // Lengths are fixed at construction, so the FFT cannot fail.
-        let _ = self.fft.process_with_scratch(&mut self.frame, &mut self.spectrum, &mut self.scratch);
+        let _ =
+            self.fft
+                .process_with_scratch(&mut self.frame, &mut self.spectrum, &mut self.scratch);
         for (p, c) in self.power.iter_mut().zip(&self.spectrum) {
             *p = c.re * c.re + c.im * c.im;
         }
@@ -170,7 +175,8 @@ impl MelExtractor {
         if frames_90 == 0 {
             return Err(MelError::TooShort {
                 samples: samples.len(),
-                required: (SAMPLE_RATE_HZ as usize).div_ceil(crate::contract::MEL_FRAME_HZ as usize),
+                required: (SAMPLE_RATE_HZ as usize)
+                    .div_ceil(crate::contract::MEL_FRAME_HZ as usize),
             });
         }
         if let Some((index, &value)) = samples.iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -182,7 +188,10 @@ impl MelExtractor {
         flip_bands(&mut power);
         let frames_stft = power.len() / N_MELS;
         let values = resize_rows_linear(&power, frames_stft, N_MELS, frames_90);
-        Ok(MelSpectrogram { frames: frames_90, values })
+        Ok(MelSpectrogram {
+            frames: frames_90,
+            values,
+        })
     }
 }
 
@@ -218,7 +227,11 @@ mod tests {
     fn tone(freq_hz: f64, seconds: f64) -> Vec<f32> {
         let n = (seconds * SAMPLE_RATE_HZ as f64) as usize;
         (0..n)
-            .map(|i| (2.0 * std::f64::consts::PI * freq_hz * i as f64 / SAMPLE_RATE_HZ as f64).sin() as f32 * 0.5)
+            .map(|i| {
+                (2.0 * std::f64::consts::PI * freq_hz * i as f64 / SAMPLE_RATE_HZ as f64).sin()
+                    as f32
+                    * 0.5
+            })
             .collect()
     }
 
@@ -245,16 +258,25 @@ mod tests {
         // 1 kHz is mel 15; the 130 band edges split 0..49.9 mel in steps of 0.387, so band 38
         // (low first, centre mel 15.07) holds it: column 127 - 38 = 89 after the flip.
         let band_low_first = 127 - loudest;
-        assert!((37..=39).contains(&band_low_first), "peak in band {band_low_first}");
+        assert!(
+            (37..=39).contains(&band_low_first),
+            "peak in band {band_low_first}"
+        );
     }
 
     #[test]
     fn too_short_and_non_finite_input_are_errors() {
         let mut mel = MelExtractor::new();
-        assert!(matches!(mel.extract(&[0.0; 100]), Err(MelError::TooShort { samples: 100, .. })));
+        assert!(matches!(
+            mel.extract(&[0.0; 100]),
+            Err(MelError::TooShort { samples: 100, .. })
+        ));
         let mut samples = tone(440.0, 0.5);
         samples[7] = f32::NAN;
-        assert!(matches!(mel.extract(&samples), Err(MelError::NonFinite { index: 7, .. })));
+        assert!(matches!(
+            mel.extract(&samples),
+            Err(MelError::NonFinite { index: 7, .. })
+        ));
     }
 
     #[test]

@@ -33,7 +33,9 @@ pub enum ImportError {
         reason: String,
     },
     /// The checkpoint holds another network (for example an M²S-Net).
-    #[error("{path}: not an M²S-GAN generator checkpoint: {missing} of its tensors are missing (first: {first_missing}){hint}")]
+    #[error(
+        "{path}: not an M²S-GAN generator checkpoint: {missing} of its tensors are missing (first: {first_missing}){hint}"
+    )]
     NotAGenerator {
         /// The checkpoint.
         path: PathBuf,
@@ -56,12 +58,30 @@ pub enum ImportError {
 
 /// Key remappings from the official names to this crate's, applied in order.
 const KEY_MAP: &[(&str, &str)] = &[
-    (r"^music_encoder\.(conv[123])\.(\d+)\.conv2d_layer\.0\.", "music_encoder.$1.$2.conv."),
-    (r"^music_encoder\.(conv[123])\.(\d+)\.conv2d_layer\.1\.", "music_encoder.$1.$2.bn."),
-    (r"^music_encoder\.(conv[123])\.(\d+)\.residual\.0\.", "music_encoder.$1.$2.residual.conv."),
-    (r"^music_encoder\.(conv[123])\.(\d+)\.residual\.1\.", "music_encoder.$1.$2.residual.bn."),
-    (r"^music_encoder\.conv4\.0\.", "music_encoder.projection.conv."),
-    (r"^music_encoder\.conv4\.1\.", "music_encoder.projection.bn."),
+    (
+        r"^music_encoder\.(conv[123])\.(\d+)\.conv2d_layer\.0\.",
+        "music_encoder.$1.$2.conv.",
+    ),
+    (
+        r"^music_encoder\.(conv[123])\.(\d+)\.conv2d_layer\.1\.",
+        "music_encoder.$1.$2.bn.",
+    ),
+    (
+        r"^music_encoder\.(conv[123])\.(\d+)\.residual\.0\.",
+        "music_encoder.$1.$2.residual.conv.",
+    ),
+    (
+        r"^music_encoder\.(conv[123])\.(\d+)\.residual\.1\.",
+        "music_encoder.$1.$2.residual.bn.",
+    ),
+    (
+        r"^music_encoder\.conv4\.0\.",
+        "music_encoder.projection.conv.",
+    ),
+    (
+        r"^music_encoder\.conv4\.1\.",
+        "music_encoder.projection.bn.",
+    ),
     (r"^tcn\.TCN\.tcn\.tcn\.network\.", "decoder.blocks."),
     (r"^tcn\.TCN\.tcn\.linear\.", "decoder.linear."),
     (r"^tcn\.fc\.0\.", "decoder.head.0."),
@@ -82,7 +102,10 @@ fn expected_unused(key: &str) -> bool {
 /// Loads the official generator checkpoint into a fresh [`Generator`] on `device`.
 pub fn load_official(path: &Path, device: &Device) -> Result<Generator, ImportError> {
     // Check readability first: the store's own error for a missing file is less direct.
-    std::fs::metadata(path).map_err(|source| ImportError::Io { path: path.to_path_buf(), source })?;
+    std::fs::metadata(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut store = PytorchStore::from_file(path)
         .map_indices_contiguous(false)
         .allow_partial(true)
@@ -91,13 +114,19 @@ pub fn load_official(path: &Path, device: &Device) -> Result<Generator, ImportEr
         store = store.with_key_remapping(*from, *to);
     }
     let mut generator = Generator::new(device);
-    let result = generator.load_from(&mut store).map_err(|e| ImportError::Unreadable {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
+    let result = generator
+        .load_from(&mut store)
+        .map_err(|e| ImportError::Unreadable {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
 
     if let Some((first, _)) = result.missing.first() {
-        let hint = if result.unused.iter().any(|k| k.starts_with("motion_encoder.") || k.starts_with("fuse_layer.")) {
+        let hint = if result
+            .unused
+            .iter()
+            .any(|k| k.starts_with("motion_encoder.") || k.starts_with("fuse_layer."))
+        {
             " (it looks like an M²S-Net checkpoint)".to_string()
         } else {
             String::new()
@@ -111,10 +140,17 @@ pub fn load_official(path: &Path, device: &Device) -> Result<Generator, ImportEr
     }
     let mut problems: Vec<String> = result.errors.iter().map(|e| e.to_string()).collect();
     problems.extend(
-        result.unused.iter().filter(|k| !expected_unused(k)).map(|k| format!("unexpected tensor {k}")),
+        result
+            .unused
+            .iter()
+            .filter(|k| !expected_unused(k))
+            .map(|k| format!("unexpected tensor {k}")),
     );
     if !problems.is_empty() {
-        return Err(ImportError::Mismatch { path: path.to_path_buf(), details: problems.join("; ") });
+        return Err(ImportError::Mismatch {
+            path: path.to_path_buf(),
+            details: problems.join("; "),
+        });
     }
     Ok(generator)
 }

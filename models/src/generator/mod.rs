@@ -66,7 +66,9 @@ impl Generator {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ShapeError {
     /// The mel frames are not 90 per noise vector.
-    #[error("mel has {mel_frames} frames but noise has {noise_seconds} vectors: need 90 mel frames per noise vector")]
+    #[error(
+        "mel has {mel_frames} frames but noise has {noise_seconds} vectors: need 90 mel frames per noise vector"
+    )]
     Mismatch {
         /// Mel frames.
         mel_frames: usize,
@@ -89,15 +91,24 @@ pub enum ShapeError {
 
 /// Checks that `mel_frames` mel frames and `noise_seconds` noise vectors of `noise_dim` values
 /// form a valid generator input.
-pub fn check_input_shapes(mel_frames: usize, noise_seconds: usize, noise_dim: usize) -> Result<(), ShapeError> {
+pub fn check_input_shapes(
+    mel_frames: usize,
+    noise_seconds: usize,
+    noise_dim: usize,
+) -> Result<(), ShapeError> {
     if noise_dim != NOISE_DIM {
         return Err(ShapeError::NoiseDim { got: noise_dim });
     }
     if mel_frames != noise_seconds * MEL_FRAME_HZ as usize {
-        return Err(ShapeError::Mismatch { mel_frames, noise_seconds });
+        return Err(ShapeError::Mismatch {
+            mel_frames,
+            noise_seconds,
+        });
     }
     if noise_seconds < MIN_SECONDS {
-        return Err(ShapeError::TooShort { seconds: noise_seconds });
+        return Err(ShapeError::TooShort {
+            seconds: noise_seconds,
+        });
     }
     Ok(())
 }

@@ -100,8 +100,14 @@ impl MusicEncoder {
                 ConvResLayer::new(16, 16, true, device),
                 ConvResLayer::new(16, 16, true, device),
             ],
-            conv2: vec![ConvResLayer::new(16, 32, true, device), ConvResLayer::new(32, 32, true, device)],
-            conv3: vec![ConvResLayer::new(32, 32, true, device), ConvResLayer::new(32, 32, true, device)],
+            conv2: vec![
+                ConvResLayer::new(16, 32, true, device),
+                ConvResLayer::new(32, 32, true, device),
+            ],
+            conv3: vec![
+                ConvResLayer::new(32, 32, true, device),
+                ConvResLayer::new(32, 32, true, device),
+            ],
             projection: Projection {
                 conv: Conv1dConfig::new(FLAT_FEATURES, 64, 1).init(device),
                 bn: BatchNormConfig::new(64).init(device),
@@ -113,7 +119,10 @@ impl MusicEncoder {
     /// `(N, T90, 128)` → `(N, T90 / 3, 64)`.
     pub fn forward(&self, mel: Tensor<3>) -> Tensor<3> {
         let mut h = mel.unsqueeze_dim(1);
-        for (group, pool) in [&self.conv1, &self.conv2, &self.conv3].into_iter().zip(&self.pools) {
+        for (group, pool) in [&self.conv1, &self.conv2, &self.conv3]
+            .into_iter()
+            .zip(&self.pools)
+        {
             for layer in group {
                 h = layer.forward(h);
             }
@@ -121,8 +130,14 @@ impl MusicEncoder {
         }
         // (N, 32, T, 16) → (N, T, 32 · 16) → (N, 512, T)
         let [n, _, frames, _] = h.dims();
-        let flat = h.swap_dims(1, 2).reshape([n, frames, FLAT_FEATURES]).swap_dims(1, 2);
-        let codes = self.projection.bn.forward(self.projection.conv.forward(flat));
+        let flat = h
+            .swap_dims(1, 2)
+            .reshape([n, frames, FLAT_FEATURES])
+            .swap_dims(1, 2);
+        let codes = self
+            .projection
+            .bn
+            .forward(self.projection.conv.forward(flat));
         codes.swap_dims(1, 2)
     }
 }

@@ -10,8 +10,12 @@ use burn::tensor::{Device, Tensor};
 use crate::contract::NOISE_DIM;
 
 /// `(channels_in, channels_out, kernel, stride, padding)` of each transposed convolution.
-pub const UPSAMPLING_LAYERS: [(usize, usize, usize, usize, usize); 4] =
-    [(NOISE_DIM, 16, 3, 1, 1), (16, 16, 11, 5, 3), (16, 32, 5, 3, 1), (32, 64, 6, 2, 2)];
+pub const UPSAMPLING_LAYERS: [(usize, usize, usize, usize, usize); 4] = [
+    (NOISE_DIM, 16, 3, 1, 1),
+    (16, 16, 11, 5, 3),
+    (16, 32, 5, 3, 1),
+    (32, 64, 6, 2, 2),
+];
 
 /// Noise `(N, S, 8)` → noise codes `(N, 30·S, 64)`.
 #[derive(Module, Debug)]
@@ -34,7 +38,10 @@ impl NoiseUpsampler {
                     .init(device)
             })
             .collect();
-        Self { upsample, bn: BatchNormConfig::new(64).init(device) }
+        Self {
+            upsample,
+            bn: BatchNormConfig::new(64).init(device),
+        }
     }
 
     /// `(N, S, 8)` → `(N, 30·S, 64)`.

@@ -62,9 +62,10 @@ struct Weight {
 fn read<const D: usize>(name: &str, tensor: Tensor<D>) -> Result<Weight, ExportError> {
     let data = tensor.into_data();
     let dims = data.shape().to_vec();
-    let values = data
-        .try_to_vec::<f32>()
-        .map_err(|e| ExportError::Weight { name: name.to_string(), reason: format!("{e:?}") })?;
+    let values = data.try_to_vec::<f32>().map_err(|e| ExportError::Weight {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })?;
     Ok(Weight { dims, values })
 }
 
@@ -91,7 +92,12 @@ struct FoldedConv {
 }
 
 impl FoldedConv {
-    fn new(name: &str, weight: Weight, bias: Option<Vec<f32>>, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
+    fn new(
+        name: &str,
+        weight: Weight,
+        bias: Option<Vec<f32>>,
+        bn: Option<&BatchNorm>,
+    ) -> Result<Self, ExportError> {
         let out_channels = weight.dims[0];
         let mut weight = weight;
         let mut bias = bias.unwrap_or_else(|| vec![0.0; out_channels]);
@@ -99,7 +105,9 @@ impl FoldedConv {
             let (scale, shift) = batch_norm_affine(name, bn)?;
             let per_channel = weight.values.len() / out_channels;
             for (c, kernel) in weight.values.chunks_exact_mut(per_channel).enumerate() {
-                kernel.iter_mut().for_each(|w| *w = (*w as f64 * scale[c] as f64) as f32);
+                kernel
+                    .iter_mut()
+                    .for_each(|w| *w = (*w as f64 * scale[c] as f64) as f32);
                 bias[c] = (bias[c] as f64 * scale[c] as f64 + shift[c] as f64) as f32;
             }
         }
@@ -107,16 +115,30 @@ impl FoldedConv {
     }
 
     fn conv2d(name: &str, conv: &Conv2d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
-        let bias = conv.bias.as_ref().map(|b| read(name, b.val())).transpose()?.map(|b| b.values);
+        let bias = conv
+            .bias
+            .as_ref()
+            .map(|b| read(name, b.val()))
+            .transpose()?
+            .map(|b| b.values);
         Self::new(name, read(name, conv.weight.val())?, bias, bn)
     }
 
     fn conv1d(name: &str, conv: &Conv1d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
-        let bias = conv.bias.as_ref().map(|b| read(name, b.val())).transpose()?.map(|b| b.values);
+        let bias = conv
+            .bias
+            .as_ref()
+            .map(|b| read(name, b.val()))
+            .transpose()?
+            .map(|b| b.values);
         Self::new(name, read(name, conv.weight.val())?, bias, bn)
     }
 
-    fn weight_norm(name: &str, conv: &WeightNormConv1d, bn: &BatchNorm) -> Result<Self, ExportError> {
+    fn weight_norm(
+        name: &str,
+        conv: &WeightNormConv1d,
+        bn: &BatchNorm,
+    ) -> Result<Self, ExportError> {
         let bias = read(name, conv.bias.val())?.values;
         Self::new(name, read(name, conv.weight())?, Some(bias), Some(bn))
     }
@@ -136,7 +158,13 @@ impl FoldedConv {
             Some(b) => read(name, b.val())?.values,
             None => vec![0.0; outputs],
         };
-        Ok(Self { weight: Weight { dims: vec![outputs, inputs, 1], values }, bias })
+        Ok(Self {
+            weight: Weight {
+                dims: vec![outputs, inputs, 1],
+                values,
+            },
+            bias,
+        })
     }
 
     /// `second ∘ first` for two 1×1 convolutions with nothing between them.
@@ -150,11 +178,18 @@ impl FoldedConv {
                 let w2 = second.weight.values[o * mid + m] as f64;
                 bias[o] = (bias[o] as f64 + w2 * first.bias[m] as f64) as f32;
                 for i in 0..inputs {
-                    values[o * inputs + i] += (w2 * first.weight.values[m * inputs + i] as f64) as f32;
+                    values[o * inputs + i] +=
+                        (w2 * first.weight.values[m * inputs + i] as f64) as f32;
                 }
             }
         }
-        Self { weight: Weight { dims: vec![outputs, inputs, 1], values }, bias }
+        Self {
+            weight: Weight {
+                dims: vec![outputs, inputs, 1],
+                values,
+            },
+            bias,
+        }
     }
 }
 
@@ -250,7 +285,10 @@ impl GraphBuilder {
         self.node(
             "Conv",
             &[x, &w, &b],
-            vec![ints("kernel_shape", &kernel), ints("dilations", &vec![dilation; spatial])],
+            vec![
+                ints("kernel_shape", &kernel),
+                ints("dilations", &vec![dilation; spatial]),
+            ],
         )
     }
 
@@ -268,15 +306,28 @@ impl GraphBuilder {
     }
 
     fn rename_output(&mut self, from: &str, to: &str) {
-        if let Some(node) = self.nodes.iter_mut().find(|n| n.output.first().is_some_and(|o| o == from)) {
+        if let Some(node) = self
+            .nodes
+            .iter_mut()
+            .find(|n| n.output.first().is_some_and(|o| o == from))
+        {
             node.output = vec![to.to_string()];
         }
     }
 }
 
-fn res_layer(g: &mut GraphBuilder, x: &str, layer: &ConvResLayer, name: &str) -> Result<String, ExportError> {
+fn res_layer(
+    g: &mut GraphBuilder,
+    x: &str,
+    layer: &ConvResLayer,
+    name: &str,
+) -> Result<String, ExportError> {
     let padded = g.reflect_pad(x, &[0, 0, 1, 1, 0, 0, 1, 1]);
-    let conv = g.conv(&padded, FoldedConv::conv2d(name, &layer.conv, Some(&layer.bn))?, 1);
+    let conv = g.conv(
+        &padded,
+        FoldedConv::conv2d(name, &layer.conv, Some(&layer.bn))?,
+        1,
+    );
     let out = g.relu(&conv);
     Ok(match (&layer.residual, layer.skip) {
         (Some(p), _) => {
@@ -288,18 +339,32 @@ fn res_layer(g: &mut GraphBuilder, x: &str, layer: &ConvResLayer, name: &str) ->
     })
 }
 
-fn temporal_block(g: &mut GraphBuilder, x: &str, block: &TemporalBlock, name: &str) -> Result<String, ExportError> {
+fn temporal_block(
+    g: &mut GraphBuilder,
+    x: &str,
+    block: &TemporalBlock,
+    name: &str,
+) -> Result<String, ExportError> {
     let mut h = x.to_string();
     for (conv, bn) in [(&block.conv1, &block.bn1), (&block.conv2, &block.bn2)] {
         let pad = conv.padding() as i64;
         let padded = g.reflect_pad(&h, &[0, 0, pad, 0, 0, pad]);
-        let out = g.conv(&padded, FoldedConv::weight_norm(name, conv, bn)?, conv.dilation as i64);
+        let out = g.conv(
+            &padded,
+            FoldedConv::weight_norm(name, conv, bn)?,
+            conv.dilation as i64,
+        );
         h = g.relu(&out);
     }
     let pooled = g.node(
         "AveragePool",
         &[&h],
-        vec![ints("kernel_shape", &[3]), ints("strides", &[1]), ints("pads", &[1, 1]), int("count_include_pad", 1)],
+        vec![
+            ints("kernel_shape", &[3]),
+            ints("strides", &[1]),
+            ints("pads", &[1, 1]),
+            int("count_include_pad", 1),
+        ],
     );
     let skip = match &block.downsample {
         Some(conv) => g.conv(x, FoldedConv::conv1d(name, conv, None)?, 1),
@@ -309,7 +374,12 @@ fn temporal_block(g: &mut GraphBuilder, x: &str, block: &TemporalBlock, name: &s
     Ok(g.relu(&sum))
 }
 
-fn conv_transpose(g: &mut GraphBuilder, x: &str, layer: &ConvTranspose1d, name: &str) -> Result<String, ExportError> {
+fn conv_transpose(
+    g: &mut GraphBuilder,
+    x: &str,
+    layer: &ConvTranspose1d,
+    name: &str,
+) -> Result<String, ExportError> {
     let weight = read(name, layer.weight.val())?;
     let out_channels = weight.dims[1];
     let bias = match &layer.bias {
@@ -363,9 +433,18 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
     let axes = g.int_constant("axes", &[1]);
     let mut h = g.node("Unsqueeze", &[MEL_INPUT, &axes], vec![]);
     let enc = &generator.music_encoder;
-    for (group, (layers, pool)) in [&enc.conv1, &enc.conv2, &enc.conv3].into_iter().zip(&enc.pools).enumerate() {
+    for (group, (layers, pool)) in [&enc.conv1, &enc.conv2, &enc.conv3]
+        .into_iter()
+        .zip(&enc.pools)
+        .enumerate()
+    {
         for (i, layer) in layers.iter().enumerate() {
-            h = res_layer(&mut g, &h, layer, &format!("music_encoder.conv{}.{i}", group + 1))?;
+            h = res_layer(
+                &mut g,
+                &h,
+                layer,
+                &format!("music_encoder.conv{}.{i}", group + 1),
+            )?;
         }
         // Pads are (time begin, frequency begin, time end, frequency end). The time-striding pool
         // never reaches its end padding (the last window ends on the last frame), so it is left
@@ -387,7 +466,11 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
     // official flatten of (N, T, C, F) gives.
     let h = g.transpose(&h, &[0, 1, 3, 2]);
     let h = g.reshape(&h, &[0, super::music_encoder::FLAT_FEATURES as i64, -1]);
-    let projection = FoldedConv::conv1d("music_encoder.projection", &enc.projection.conv, Some(&enc.projection.bn))?;
+    let projection = FoldedConv::conv1d(
+        "music_encoder.projection",
+        &enc.projection.conv,
+        Some(&enc.projection.bn),
+    )?;
     let music = g.conv(&h, projection, 1);
 
     // Noise: (1, S, 8) → (1, 8, S) → (1, 64, 30·S).
@@ -420,8 +503,16 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
     h = g.relu(&h);
     let last = dec.head.len() - 1;
     for (i, layer) in head {
-        h = g.conv(&h, FoldedConv::linear(&format!("decoder.head.{i}"), layer)?, 1);
-        h = if i == last { g.node("Sigmoid", &[&h], vec![]) } else { g.relu(&h) };
+        h = g.conv(
+            &h,
+            FoldedConv::linear(&format!("decoder.head.{i}"), layer)?,
+            1,
+        );
+        h = if i == last {
+            g.node("Sigmoid", &[&h], vec![])
+        } else {
+            g.relu(&h)
+        };
     }
     // (1, 26, L) → (1, L, 26) → (1, L, 13, 2)
     let h = g.transpose(&h, &[0, 2, 1]);
@@ -455,7 +546,10 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
 /// Writes the ONNX model of `generator` to `path`.
 pub fn write_onnx(generator: &Generator, path: &Path) -> Result<(), ExportError> {
     let bytes = to_onnx(generator)?.encode_to_vec();
-    std::fs::write(path, bytes).map_err(|source| ExportError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, bytes).map_err(|source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Runs `generator` with burn and the ONNX file at `path` with tract on the same input, and
@@ -472,13 +566,26 @@ pub fn max_difference_with_tract(
     let mel_values = read("mel", mel.clone())?.values;
     let noise_values = read("noise", noise.clone())?.values;
     let expected = read("motion", generator.forward(mel, noise))?.values;
-    let model = tract_onnx::onnx().model_for_path(path)?.into_optimized()?.into_runnable()?;
+    let model = tract_onnx::onnx()
+        .model_for_path(path)?
+        .into_optimized()?
+        .into_runnable()?;
     let outputs = model.run(tvec![
         tract_onnx::prelude::Tensor::from_shape(&[1, frames, N_MELS], &mel_values)?.into_tvalue(),
-        tract_onnx::prelude::Tensor::from_shape(&[1, seconds, NOISE_DIM], &noise_values)?.into_tvalue(),
+        tract_onnx::prelude::Tensor::from_shape(&[1, seconds, NOISE_DIM], &noise_values)?
+            .into_tvalue(),
     ])?;
     let view = outputs[0].try_as_plain_ram()?;
     let got = view.as_slice::<f32>()?;
-    anyhow::ensure!(got.len() == expected.len(), "tract gave {} values, burn {}", got.len(), expected.len());
-    Ok(got.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max))
+    anyhow::ensure!(
+        got.len() == expected.len(),
+        "tract gave {} values, burn {}",
+        got.len(),
+        expected.len()
+    );
+    Ok(got
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max))
 }

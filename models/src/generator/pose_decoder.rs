@@ -40,7 +40,11 @@ pub struct WeightNormConv1d {
 
 impl WeightNormConv1d {
     fn new(channels_in: usize, channels_out: usize, dilation: usize, device: &Device) -> Self {
-        let v = Tensor::random([channels_out, channels_in, TCN_KERNEL], Distribution::Normal(0.0, 0.01), device);
+        let v = Tensor::random(
+            [channels_out, channels_in, TCN_KERNEL],
+            Distribution::Normal(0.0, 0.01),
+            device,
+        );
         let g = v.clone().powi_scalar(2).sum_dim(2).sum_dim(1).sqrt();
         Self {
             weight_g: Param::from_tensor(g),
@@ -109,7 +113,10 @@ impl TemporalBlock {
         // AvgPool1d(3, stride 1, padding 1), zeros counted in the mean.
         let h = avg_pool1d(
             h,
-            AvgPoolOptions::new([3]).with_stride([1]).with_padding([1]).with_count_include_pad(true),
+            AvgPoolOptions::new([3])
+                .with_stride([1])
+                .with_padding([1])
+                .with_count_include_pad(true),
         );
         let skip = match &self.downsample {
             Some(conv) => conv.forward(x),
@@ -136,7 +143,9 @@ impl PoseDecoder {
         let blocks = TCN_DILATIONS
             .iter()
             .enumerate()
-            .map(|(i, &d)| TemporalBlock::new(if i == 0 { DECODER_INPUT } else { TCN_CHANNELS }, d, device))
+            .map(|(i, &d)| {
+                TemporalBlock::new(if i == 0 { DECODER_INPUT } else { TCN_CHANNELS }, d, device)
+            })
             .collect();
         Self {
             blocks,
