@@ -114,24 +114,33 @@ impl FoldedConv {
         Ok(Self { weight, bias })
     }
 
+    /// A convolution's kernel `(C_out, ...)` and optional bias, with `bn` folded in.
+    fn conv<const D: usize>(
+        name: &str,
+        weight: Tensor<D>,
+        bias: Option<Tensor<1>>,
+        bn: Option<&BatchNorm>,
+    ) -> Result<Self, ExportError> {
+        let bias = bias.map(|b| read(name, b)).transpose()?.map(|b| b.values);
+        Self::new(name, read(name, weight)?, bias, bn)
+    }
+
     fn conv2d(name: &str, conv: &Conv2d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
-        let bias = conv
-            .bias
-            .as_ref()
-            .map(|b| read(name, b.val()))
-            .transpose()?
-            .map(|b| b.values);
-        Self::new(name, read(name, conv.weight.val())?, bias, bn)
+        Self::conv(
+            name,
+            conv.weight.val(),
+            conv.bias.as_ref().map(|b| b.val()),
+            bn,
+        )
     }
 
     fn conv1d(name: &str, conv: &Conv1d, bn: Option<&BatchNorm>) -> Result<Self, ExportError> {
-        let bias = conv
-            .bias
-            .as_ref()
-            .map(|b| read(name, b.val()))
-            .transpose()?
-            .map(|b| b.values);
-        Self::new(name, read(name, conv.weight.val())?, bias, bn)
+        Self::conv(
+            name,
+            conv.weight.val(),
+            conv.bias.as_ref().map(|b| b.val()),
+            bn,
+        )
     }
 
     fn weight_norm(
