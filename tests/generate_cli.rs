@@ -58,6 +58,26 @@ fn tract_reproduces_the_official_motion_within_1e_4() {
     }
 }
 
+/// Runs `conductor generate AUDIO --model MODEL --seed SEED -o OUTPUT` and requires success.
+fn generate_with_seed(audio: &Path, model: &Path, seed: u64, output: &Path) {
+    let run = Command::new(conductor_binary())
+        .arg("generate")
+        .arg(audio)
+        .arg("--model")
+        .arg(model)
+        .arg("--seed")
+        .arg(seed.to_string())
+        .arg("-o")
+        .arg(output)
+        .output()
+        .expect("run conductor");
+    assert!(
+        run.status.success(),
+        "conductor failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 /// Largest frame-to-frame change of any coordinate between frames `t` and `t + 1`.
 fn step(values: &[f32], t: usize) -> f32 {
     let (a, b) = (
@@ -75,37 +95,29 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
     let model = official_onnx(&dir);
     let tmp = tempfile::tempdir().expect("temp dir");
     // Three minutes of music: the two reference pieces, looped, at 44.1 kHz stereo.
-    let mut mono = Vec::new();
-    while mono.len() < 180 * 22_050 {
-        for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
-            let piece = conductor_host::audio::load_for_features(
+    let pieces: Vec<Vec<f32>> = ["bach_bwv66_6", "beethoven_op18no1_m1"]
+        .iter()
+        .map(|name| {
+            conductor_host::audio::load_for_features(
                 &dir.join("outputs").join(format!("{name}.wav")),
             )
-            .expect("reference audio");
-            mono.extend(piece);
-        }
-    }
-    mono.truncate(180 * 22_050);
+            .expect("reference audio")
+        })
+        .collect();
+    let mono: Vec<f32> = pieces
+        .iter()
+        .cycle()
+        .flatten()
+        .copied()
+        .take(180 * 22_050)
+        .collect();
     let upsampled = conductor_host::audio::resample_mono(&mono, 22_050, 44_100).expect("resample");
     let interleaved: Vec<f32> = upsampled.iter().flat_map(|&v| [v, v * 0.8]).collect();
     let wav = tmp.path().join("three_minutes.wav");
     write_wav_i16(&wav, &interleaved, 2, 44_100).expect("write wav");
     let output = tmp.path().join("motion.npy");
 
-    let run = Command::new(conductor_binary())
-        .args(["generate"])
-        .arg(&wav)
-        .arg("--model")
-        .arg(&model)
-        .args(["--seed", "11", "-o"])
-        .arg(&output)
-        .output()
-        .expect("run conductor");
-    assert!(
-        run.status.success(),
-        "conductor failed: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    generate_with_seed(&wav, &model, 11, &output);
     let motion = npy::read_f32(&output).expect("motion.npy");
     assert_eq!(motion.shape, vec![5400, 13, 2]);
     let values = &motion.values;
@@ -132,15 +144,6 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
 
     // Same seed, same motion.
     let again = tmp.path().join("again.npy");
-    let status = Command::new(conductor_binary())
-        .arg("generate")
-        .arg(&wav)
-        .arg("--model")
-        .arg(&model)
-        .args(["--seed", "11", "-o"])
-        .arg(&again)
-        .status()
-        .expect("run conductor");
-    assert!(status.success());
+    generate_with_seed(&wav, &model, 11, &again);
     assert_eq!(npy::read_f32(&again).expect("again").values, motion.values);
 }
