@@ -1,8 +1,8 @@
-//! `conductor bench --ik`: our inverse kinematics against ikpy on the same chain and targets,
-//! and the retargeting throughput per arm.
+//! `conductor bench --ik`: our inverse kinematics against ikpy and the `k` crate on the same
+//! chain and targets, and the retargeting throughput per arm.
 //!
-//! The chain is the right arm of the bundled 3-joint robot, read from its URDF by both sides
-//! (the same file ikpy reads). Targets are the wrist positions of deterministic random poses
+//! The chain is the right arm of the bundled 3-joint robot, read from its URDF by all three
+//! sides. Targets are the wrist positions of deterministic random poses
 //! inside the joint ranges; each solve starts 0.15 rad from the pose that produced its target,
 //! as retargeting starts each frame from the previous one. Success: the wrist within 1 mm.
 
@@ -26,12 +26,12 @@ pub const FRAMES: usize = 3000;
 
 /// What `conductor bench --ik` measured.
 pub struct IkBench {
-    /// Per-solve timing: ours against ikpy.
-    pub solve: Comparison,
+    /// Per-solve timing against each reference (ikpy, then `k`).
+    pub solves: Vec<Comparison>,
     /// Our success rate.
     pub success: f64,
-    /// ikpy's success rate, when it ran.
-    pub reference_success: Option<f64>,
+    /// Each reference's success rate, when it ran (same order as `solves`).
+    pub reference_success: Vec<Option<f64>>,
     /// Retargeted frames per second and per arm (bone-direction, both arms and the head).
     pub frames_per_s_per_arm: f64,
 }
@@ -43,14 +43,26 @@ fn lcg(state: &mut u64) -> f64 {
     (*state >> 11) as f64 / (1u64 << 53) as f64
 }
 
-/// Runs the benchmark; `urdf` is the 3-joint robot's URDF, `script` `host/bench/ik_reference.py`.
+/// Where the two references are.
+pub struct IkReferences {
+    /// The 3-joint robot's URDF.
+    pub urdf: PathBuf,
+    /// `host/bench/ik_reference.py` (ikpy).
+    pub ikpy_script: PathBuf,
+    /// `host/bench/k_reference/Cargo.toml` (the `k` crate, built by cargo in release).
+    pub k_manifest: PathBuf,
+    /// Cargo's target folder for the `k` side.
+    pub k_target_dir: PathBuf,
+}
+
+/// Runs the benchmark with `python` for the ikpy side.
 pub fn run(
-    urdf: &Path,
+    paths: &IkReferences,
     python: &str,
-    script: &Path,
     work_dir: &Path,
     runs: usize,
 ) -> anyhow::Result<IkBench> {
+    let urdf = paths.urdf.as_path();
     use anyhow::Context;
     let model = conductor_kinematics::load(urdf)?;
     let wrist_body = model
@@ -112,23 +124,55 @@ pub fn run(
         &[SOLVES as u64, joints.len() as u64],
         &flat_starts,
     )?;
-    let reference = Command::new(python)
-        .arg(script)
-        .args([urdf, &targets_path, &starts_path])
+    let mut ikpy = Command::new(python);
+    ikpy.arg(&paths.ikpy_script)
+        .args([urdf, &targets_path, &starts_path]);
+    let mut k = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    k.args(["run", "--release", "--quiet", "--manifest-path"])
+        .arg(&paths.k_manifest)
+        .arg("--target-dir")
+        .arg(&paths.k_target_dir)
+        .arg("--")
+        .args([urdf, &targets_path, &starts_path]);
+    let (ikpy_timing, ikpy_success) = run_reference(ikpy, "ikpy");
+    let (k_timing, k_success) = run_reference(k, "k");
+
+    let frames_per_s_per_arm = retarget_throughput(crate::robots::find("conductor")?.model, runs)?;
+    Ok(IkBench {
+        solves: vec![
+            Comparison {
+                task: format!("IK solve, 3-joint arm ({SOLVES} targets)"),
+                ours: per_solve(ours),
+                reference_name: "ikpy 4.2.1".into(),
+                reference: ikpy_timing,
+            },
+            Comparison {
+                task: format!("IK solve, 3-joint arm ({SOLVES} targets)"),
+                ours: per_solve(ours),
+                reference_name: "k 0.32.0".into(),
+                reference: k_timing,
+            },
+        ],
+        success: successes as f64 / SOLVES as f64,
+        reference_success: vec![ikpy_success, k_success],
+        frames_per_s_per_arm,
+    })
+}
+
+/// Runs one reference side; it prints its timing and success rate as JSON on stdout.
+fn run_reference(mut command: Command, name: &str) -> (Result<Timing, String>, Option<f64>) {
+    let result = command
         .output()
-        .map_err(|e| format!("cannot run {python}: {e}"))
+        .map_err(|e| format!("cannot run {:?}: {e}", command.get_program()))
         .and_then(|out| {
             if out.status.success() {
                 serde_json::from_slice::<serde_json::Value>(&out.stdout).map_err(|e| e.to_string())
             } else {
                 let stderr = String::from_utf8_lossy(&out.stderr);
-                Err(format!(
-                    "ikpy: {}",
-                    stderr.lines().last().unwrap_or("failed")
-                ))
+                Err(format!("{name}: {}", stderr.lines().last().unwrap_or("failed")))
             }
         });
-    let (reference_timing, reference_success) = match reference {
+    match result {
         Ok(v) => (
             Ok(Timing {
                 best_s: v["best_s"].as_f64().unwrap_or(f64::NAN),
@@ -138,20 +182,7 @@ pub fn run(
             v["success"].as_f64(),
         ),
         Err(e) => (Err(e), None),
-    };
-
-    let frames_per_s_per_arm = retarget_throughput(crate::robots::find("conductor")?.model, runs)?;
-    Ok(IkBench {
-        solve: Comparison {
-            task: format!("IK solve, 3-joint arm ({SOLVES} targets)"),
-            ours: per_solve(ours),
-            reference_name: "ikpy 4.2.1".into(),
-            reference: reference_timing,
-        },
-        success: successes as f64 / SOLVES as f64,
-        reference_success,
-        frames_per_s_per_arm,
-    })
+    }
 }
 
 /// A conductor beating 2 Hz strokes with both arms, for the throughput run.
@@ -188,35 +219,43 @@ fn retarget_throughput(model: RobotModel, runs: usize) -> anyhow::Result<f64> {
     Ok(2.0 * FRAMES as f64 / timing.best_s)
 }
 
-/// The URDF and the script, from the source tree.
-pub fn default_paths() -> (PathBuf, PathBuf) {
+/// The URDF and the references, from the source tree.
+pub fn default_paths() -> IkReferences {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    (
-        root.join("../models/robots/conductor-3dof.urdf"),
-        root.join("bench").join("ik_reference.py"),
-    )
+    IkReferences {
+        urdf: root.join("../models/robots/conductor-3dof.urdf"),
+        ikpy_script: root.join("bench").join("ik_reference.py"),
+        k_manifest: root.join("bench").join("k_reference").join("Cargo.toml"),
+        k_target_dir: root.join("../target/k_reference"),
+    }
 }
 
 /// Formats the figures.
 pub fn report(bench: &IkBench) -> String {
     let us = |t: &Timing| format!("{:.1} µs", t.best_s * 1e6);
-    let reference = match &bench.solve.reference {
-        Ok(t) => format!("{}: {}", bench.solve.reference_name, us(t)),
-        Err(e) => format!("{}: not measured ({e})", bench.solve.reference_name),
-    };
-    let ratio = bench
-        .solve
-        .speedup()
-        .map_or_else(|| "—".to_string(), |s| format!("{s:.1}×"));
-    let mut out = format!(
-        "{} (mean per solve): ours {}, {reference}, speed-up {ratio}\n",
-        bench.solve.task,
-        us(&bench.solve.ours)
-    );
+    let mut out = String::new();
+    if let Some(first) = bench.solves.first() {
+        out.push_str(&format!(
+            "{} (mean per solve): ours {}, success within 1 mm {:.1} %\n",
+            first.task,
+            us(&first.ours),
+            bench.success * 100.0
+        ));
+    }
+    for (solve, success) in bench.solves.iter().zip(&bench.reference_success) {
+        let line = match &solve.reference {
+            Ok(t) => format!(
+                "{}, success {}, speed-up {:.1}×",
+                us(t),
+                success.map_or_else(|| "—".to_string(), |s| format!("{:.1} %", s * 100.0)),
+                solve.speedup().unwrap_or(f64::NAN)
+            ),
+            Err(e) => format!("not measured ({e})"),
+        };
+        out.push_str(&format!("  {}: {line}\n", solve.reference_name));
+    }
     out.push_str(&format!(
-        "success within 1 mm: ours {:.1} %, ikpy {}\nretargeting (bone-direction, both arms and the head): {:.0} frames/s per arm (goal ≥ 100 000)\n",
-        bench.success * 100.0,
-        bench.reference_success.map_or_else(|| "not measured".to_string(), |s| format!("{:.1} %", s * 100.0)),
+        "retargeting (bone-direction, both arms and the head): {:.0} frames/s per arm (goal ≥ 100 000)\n",
         bench.frames_per_s_per_arm
     ));
     out

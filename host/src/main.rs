@@ -153,11 +153,9 @@ fn generate(args: GenerateArgs) -> Result<()> {
 fn run_bench(args: BenchArgs) -> Result<()> {
     if args.ik {
         let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
-        let (urdf, script) = conductor_host::bench_ik::default_paths();
         let bench = conductor_host::bench_ik::run(
-            &urdf,
+            &conductor_host::bench_ik::default_paths(),
             &args.python,
-            &script,
             work_dir.path(),
             args.runs,
         )?;
