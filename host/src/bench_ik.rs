@@ -169,7 +169,10 @@ fn run_reference(mut command: Command, name: &str) -> (Result<Timing, String>, O
                 serde_json::from_slice::<serde_json::Value>(&out.stdout).map_err(|e| e.to_string())
             } else {
                 let stderr = String::from_utf8_lossy(&out.stderr);
-                Err(format!("{name}: {}", stderr.lines().last().unwrap_or("failed")))
+                Err(format!(
+                    "{name}: {}",
+                    stderr.lines().last().unwrap_or("failed")
+                ))
             }
         });
     match result {

@@ -28,6 +28,78 @@ pub enum Command {
     Retarget(RetargetArgs),
     /// Show the robots: bundled ones, or any MJCF or URDF file.
     Robot(RobotArgsCommand),
+    /// The simulator: virtual servos on a pseudo-terminal driving the robot's physics.
+    Sim(SimArgs),
+}
+
+/// `conductor sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: SimCommand,
+}
+
+/// The `conductor sim` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Serve the robot's virtual servos on a pseudo-terminal: prints its path on the first line
+    /// of stdout, then answers Protocol 2.0 until Ctrl-C (or --duration).
+    Serve(SimServeArgs),
+}
+
+/// `conductor sim serve`.
+#[derive(Debug, Args)]
+#[command(after_long_help = "\
+FAULTS
+  A scenario file gives random wire faults and timed events:
+    seed = 7
+    [wire]
+    crc_error_rate = 0.01     # fraction of answers with a wrong CRC
+    corrupt_byte_rate = 0.001 # chance that each answer byte has a bit flipped
+    drop_rate = 0.01          # fraction of answers never sent
+    late_reply_rate = 0.01    # fraction of answers sent late ...
+    late_reply_ms = 20.0      # ... by this much
+    [[event]]
+    at_s = 5.0                # simulated seconds from the start
+    servo = 3
+    fault = \"overheat\"       # overheat | overload | vanish | reappear | close-port
+  The --*-rate flags override the file's [wire] values.
+
+RECORD
+  --record DIR writes, at the physics rate: time_s.npy (T,), joints_rad.npy, velocities_rad_s.npy
+  and torques_nm.npy (T, joints), and joints.json with the joint names.")]
+pub struct SimServeArgs {
+    /// Robot: a bundled name (conductor, conductor-3dof) or an MJCF file with its servo map.
+    #[arg(long, default_value = "conductor")]
+    pub robot: String,
+    /// Baud rate whose wire timing the answers follow.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub baud: u32,
+    /// Fault scenario (TOML, see below).
+    #[arg(long)]
+    pub faults: Option<PathBuf>,
+    /// Fraction of answers with a wrong CRC.
+    #[arg(long)]
+    pub crc_error_rate: Option<f64>,
+    /// Chance that each answer byte has a bit flipped.
+    #[arg(long)]
+    pub corrupt_byte_rate: Option<f64>,
+    /// Fraction of answers never sent.
+    #[arg(long)]
+    pub drop_rate: Option<f64>,
+    /// Fraction of answers sent late.
+    #[arg(long)]
+    pub late_reply_rate: Option<f64>,
+    /// How late a late answer is, ms.
+    #[arg(long)]
+    pub late_reply_ms: Option<f64>,
+    /// Record the true joint state into this folder when the run ends.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
 }
 
 /// A retargeting method.

@@ -8,7 +8,8 @@
 //! - [`bench_ik`]: inverse kinematics against ikpy, and the retargeting throughput;
 //! - [`bench_servos`]: the servo control cycle against its wire time;
 //! - [`robots`]: the bundled robots, and finding a robot by name or path;
-//! - [`servo`]: the Dynamixel bus, the servo map and safe servo management.
+//! - [`servo`]: the Dynamixel bus, the servo map and safe servo management;
+//! - [`simulated`]: a robot's servos mounted on its simulated body.
 //!
 //! The binary (`src/main.rs`) is a thin command line over these modules.
 #![warn(missing_docs)]
@@ -21,3 +22,4 @@ pub mod generate;
 pub mod inference;
 pub mod robots;
 pub mod servo;
+pub mod simulated;

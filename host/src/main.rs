@@ -20,6 +20,7 @@ macro_rules! say_raw {
 mod cli;
 mod robot_commands;
 mod servo_commands;
+mod sim_commands;
 
 use std::path::{Path, PathBuf};
 
@@ -45,6 +46,7 @@ fn main() -> std::process::ExitCode {
         Command::Servos(args) => servo_commands::run(args.command),
         Command::Retarget(args) => robot_commands::retarget(args),
         Command::Robot(args) => robot_commands::robot(args.command),
+        Command::Sim(args) => sim_commands::run(args.command),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

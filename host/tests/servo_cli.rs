@@ -86,7 +86,14 @@ fn scan_info_and_move_through_the_limiter() {
     ]);
     assert!(ok, "{err}");
     assert!(err.contains("outside its range"), "{err}");
-    assert!(out.contains("right_elbow at 40."), "{out}");
+    // The servo's own position loop settles within a degree of the end.
+    let reached: f32 = out
+        .split("right_elbow at ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no final angle in {out}"));
+    assert!((reached - 40.0).abs() < 1.0, "{out}");
     pty.with_bus(|b| {
         let elbow = &b.servos()[0];
         let at = |a: u16| {

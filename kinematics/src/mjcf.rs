@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use roxmltree::{Document, Node};
 
 use crate::error::DescriptionError;
-use crate::model::{Body, Hinge, Inertial, RobotModel, Site};
+use crate::model::{Body, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel, Site};
 
 /// Prefix of the `<custom><numeric>` entries that give a joint's speed limit in rad/s:
 /// `<numeric name="max_velocity:right_elbow" data="6.4"/>`.
@@ -153,6 +153,13 @@ impl<'a> Parser<'a> {
                 Some((low, high))
             }
         };
+        let non_negative = |attribute: &str| -> Result<f64, DescriptionError> {
+            match self.numbers::<1>(node, attribute)? {
+                None => Ok(0.0),
+                Some([v]) if v >= 0.0 => Ok(v),
+                Some([v]) => Err(self.error(node, format!("{attribute}=\"{v}\" is negative"))),
+            }
+        };
         Ok(Hinge {
             name,
             body,
@@ -161,6 +168,11 @@ impl<'a> Parser<'a> {
             range_rad,
             max_torque_nm: None,
             max_velocity_rad_s: None,
+            dynamics: JointDynamics {
+                damping_nm_s_per_rad: non_negative("damping")?,
+                frictionloss_nm: non_negative("frictionloss")?,
+                armature_kg_m2: non_negative("armature")?,
+            },
         })
     }
 
@@ -377,9 +389,24 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
         }],
         hinges: Vec::new(),
         sites: Vec::new(),
+        physics: PhysicsOptions::default(),
     };
     for section in root.children().filter(Node::is_element) {
         match section.tag_name().name() {
+            "option" => {
+                if let Some(g) = parser.numbers::<3>(section, "gravity")? {
+                    model.physics.gravity_m_s2 = Vector3::from(g);
+                }
+                match parser.numbers::<1>(section, "timestep")? {
+                    Some([t]) if t <= 0.0 => {
+                        return Err(
+                            parser.error(section, format!("timestep=\"{t}\" is not positive"))
+                        );
+                    }
+                    Some([t]) => model.physics.timestep_s = t,
+                    None => {}
+                }
+            }
             "default" | "include" => {
                 return Err(parser.error(
                     section,

@@ -32,6 +32,38 @@ pub struct Hinge {
     pub max_torque_nm: Option<f64>,
     /// The joint's largest speed, rad/s, where the description gives one.
     pub max_velocity_rad_s: Option<f64>,
+    /// Passive dynamics of the joint (zero where the description gives none).
+    pub dynamics: JointDynamics,
+}
+
+/// The passive dynamics of a hinge, as MJCF's joint attributes give them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JointDynamics {
+    /// Viscous damping, N·m per rad/s (MJCF `damping`, URDF `<dynamics damping>`).
+    pub damping_nm_s_per_rad: f64,
+    /// Dry friction, N·m (MJCF `frictionloss`, URDF `<dynamics friction>`).
+    pub frictionloss_nm: f64,
+    /// Rotor inertia reflected through the gearbox, kg·m² (MJCF `armature`).
+    pub armature_kg_m2: f64,
+}
+
+/// Simulation options of a description (MJCF `<option>`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhysicsOptions {
+    /// Gravity in the world frame, m/s².
+    pub gravity_m_s2: Vector3<f64>,
+    /// The integration step the description asks for, s.
+    pub timestep_s: f64,
+}
+
+impl Default for PhysicsOptions {
+    /// MuJoCo's defaults: Earth gravity along −z, a 2 ms step.
+    fn default() -> Self {
+        Self {
+            gravity_m_s2: Vector3::new(0.0, 0.0, -9.81),
+            timestep_s: 0.002,
+        }
+    }
 }
 
 /// A rigid body of the tree.
@@ -71,6 +103,8 @@ pub struct RobotModel {
     pub hinges: Vec<Hinge>,
     /// Named points.
     pub sites: Vec<Site>,
+    /// Gravity and time step.
+    pub physics: PhysicsOptions,
 }
 
 impl RobotModel {
@@ -197,6 +231,7 @@ pub(crate) mod tests {
             range_rad: None,
             max_torque_nm: None,
             max_velocity_rad_s: None,
+            dynamics: JointDynamics::default(),
         };
         RobotModel {
             name: "planar".into(),
@@ -225,6 +260,7 @@ pub(crate) mod tests {
             ],
             hinges: vec![hinge("shoulder", 1), hinge("elbow", 2)],
             sites: Vec::new(),
+            physics: PhysicsOptions::default(),
         }
     }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::DescriptionError;
-use crate::model::{Body, Hinge, Inertial, RobotModel};
+use crate::model::{Body, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel};
 
 fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *p.xyz;
@@ -86,6 +86,7 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
         }],
         hinges: Vec::new(),
         sites: Vec::new(),
+        physics: PhysicsOptions::default(),
     };
     // Breadth first from the root, so that parents come first.
     let mut frontier = vec![(root.name.clone(), 0usize)];
@@ -118,6 +119,14 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
                         max_torque_nm: (joint.limit.effort > 0.0).then_some(joint.limit.effort),
                         max_velocity_rad_s: (joint.limit.velocity > 0.0)
                             .then_some(joint.limit.velocity),
+                        dynamics: joint.dynamics.as_ref().map_or_else(
+                            JointDynamics::default,
+                            |d| JointDynamics {
+                                damping_nm_s_per_rad: d.damping.max(0.0),
+                                frictionloss_nm: d.friction.max(0.0),
+                                armature_kg_m2: 0.0,
+                            },
+                        ),
                     });
                     Some(model.hinges.len() - 1)
                 }

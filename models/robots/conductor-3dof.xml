@@ -8,21 +8,21 @@
      80 % is the speed limit in <custom>). Masses and inertias: 82 g servos, aluminium links. -->
 <mujoco model="conductor-3dof">
   <compiler angle="radian"/>
-  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <option timestep="0.001" gravity="0 0 -9.81"/>
   <worldbody>
     <body name="torso" pos="0 0 0">
       <inertial pos="0 0 0.2" mass="1.5" diaginertia="0.0228 0.03125 0.0141"/>
       <geom type="box" pos="0 0 0.2" size="0.05 0.12 0.2" rgba="0.3 0.3 0.35 1"/>
     <body name="right_shoulder" pos="0 -0.15 0.40">
-      <joint name="right_shoulder_pitch" axis="0 -1 0" range="-1.0472 3.1416"/>
+      <joint name="right_shoulder_pitch" axis="0 -1 0" range="-1.0472 3.1416" damping="0.02" frictionloss="0.03" armature="0.002"/>
       <inertial pos="0 0 0" mass="0.082" diaginertia="2.3e-5 2.3e-5 2.3e-5"/>
       <geom type="box" size="0.017 0.023 0.014" rgba="0.2 0.2 0.2 1"/>
       <body name="right_upper_arm">
-        <joint name="right_shoulder_roll" axis="-1 0 0" range="-0.3491 2.0944"/>
+        <joint name="right_shoulder_roll" axis="-1 0 0" range="-0.3491 2.0944" damping="0.02" frictionloss="0.03" armature="0.002"/>
         <inertial pos="0 0 -0.085" mass="0.20" diaginertia="4.82e-4 4.82e-4 6.25e-5"/>
         <geom type="capsule" fromto="0 0 0 0 0 -0.17" size="0.025" rgba="0.8 0.8 0.85 1"/>
         <body name="right_forearm" pos="0 0 -0.17">
-          <joint name="right_elbow" axis="0 -1 0" range="0 2.3562"/>
+          <joint name="right_elbow" axis="0 -1 0" range="0 2.3562" damping="0.02" frictionloss="0.03" armature="0.002"/>
           <inertial pos="0 0 -0.08" mass="0.15" diaginertia="3.2e-4 3.2e-4 3.0e-5"/>
           <geom type="capsule" fromto="0 0 0 0 0 -0.16" size="0.02" rgba="0.8 0.8 0.85 1"/>
           <site name="right_wrist" pos="0 0 -0.16" size="0.01"/>
@@ -30,15 +30,15 @@
       </body>
     </body>
     <body name="left_shoulder" pos="0 0.15 0.40">
-      <joint name="left_shoulder_pitch" axis="0 -1 0" range="-1.0472 3.1416"/>
+      <joint name="left_shoulder_pitch" axis="0 -1 0" range="-1.0472 3.1416" damping="0.02" frictionloss="0.03" armature="0.002"/>
       <inertial pos="0 0 0" mass="0.082" diaginertia="2.3e-5 2.3e-5 2.3e-5"/>
       <geom type="box" size="0.017 0.023 0.014" rgba="0.2 0.2 0.2 1"/>
       <body name="left_upper_arm">
-        <joint name="left_shoulder_roll" axis="1 0 0" range="-0.3491 2.0944"/>
+        <joint name="left_shoulder_roll" axis="1 0 0" range="-0.3491 2.0944" damping="0.02" frictionloss="0.03" armature="0.002"/>
         <inertial pos="0 0 -0.085" mass="0.20" diaginertia="4.82e-4 4.82e-4 6.25e-5"/>
         <geom type="capsule" fromto="0 0 0 0 0 -0.17" size="0.025" rgba="0.8 0.8 0.85 1"/>
         <body name="left_forearm" pos="0 0 -0.17">
-          <joint name="left_elbow" axis="0 -1 0" range="0 2.3562"/>
+          <joint name="left_elbow" axis="0 -1 0" range="0 2.3562" damping="0.02" frictionloss="0.03" armature="0.002"/>
           <inertial pos="0 0 -0.08" mass="0.15" diaginertia="3.2e-4 3.2e-4 3.0e-5"/>
           <geom type="capsule" fromto="0 0 0 0 0 -0.16" size="0.02" rgba="0.8 0.8 0.85 1"/>
           <site name="left_wrist" pos="0 0 -0.16" size="0.01"/>
@@ -46,10 +46,10 @@
       </body>
     </body>
       <body name="neck" pos="0 0 0.48">
-        <joint name="head_pan" axis="0 0 1" range="-1.3963 1.3963"/>
+        <joint name="head_pan" axis="0 0 1" range="-1.3963 1.3963" damping="0.02" frictionloss="0.03" armature="0.002"/>
         <inertial pos="0 0 0" mass="0.082" diaginertia="2.3e-5 2.3e-5 2.3e-5"/>
         <body name="head" pos="0 0 0.04">
-          <joint name="head_tilt" axis="0 1 0" range="-0.5236 0.6981"/>
+          <joint name="head_tilt" axis="0 1 0" range="-0.5236 0.6981" damping="0.02" frictionloss="0.03" armature="0.002"/>
           <inertial pos="0.02 0 0.05" mass="0.30" diaginertia="4.32e-4 4.32e-4 4.32e-4"/>
           <geom type="sphere" pos="0.02 0 0.05" size="0.06" rgba="0.9 0.9 0.9 1"/>
           <site name="nose" pos="0.08 0 0.05" size="0.01"/>

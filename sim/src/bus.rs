@@ -1,41 +1,48 @@
 //! Several virtual servos on one bus: decodes instruction packets and writes the answers the
-//! servos would put on the wire, in protocol order.
+//! servos would put on the wire, in protocol order, with the faults to inject.
 
+use firmware_shared::dynamixel::control_table::address;
 use firmware_shared::dynamixel::{BROADCAST_ID, ErrorKind, Packet, Request, encode};
 
+use crate::faults::{Faults, Rng};
 use crate::servo::VirtualServo;
 
 /// Bytes of the largest packet the bus handles.
 pub const PACKET_CAPACITY: usize = 1024;
 
-/// Faults to put on the wire, for testing the host's error handling.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Faults {
-    /// Servos that stay silent (as if unplugged).
-    pub silent: Vec<u8>,
-    /// Answer with a wrong CRC.
-    pub corrupt_crc: bool,
-    /// Answer every instruction with this error instead of carrying it out.
-    pub error_reply: Option<ErrorKind>,
-    /// Bytes of garbage put on the wire before each answer.
-    pub garbage_before_reply: Vec<u8>,
-}
-
 /// The servos of one bus.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct VirtualBus {
     servos: Vec<VirtualServo>,
+    /// Registered (Reg Write) instructions waiting for Action, per servo.
+    registered: Vec<Option<(u16, Vec<u8>)>>,
     /// What to get wrong on purpose.
     pub faults: Faults,
+    rng: Rng,
+}
+
+/// What one instruction put on the wire.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reply {
+    /// Time the servos wait before answering (their Return Delay Times, plus any late-reply
+    /// fault), µs.
+    pub delay_us: f64,
 }
 
 impl VirtualBus {
     /// A bus with these servos.
     pub fn new(servos: Vec<VirtualServo>) -> Self {
         Self {
+            registered: vec![None; servos.len()],
             servos,
             faults: Faults::default(),
+            rng: Rng::new(0x5eed),
         }
+    }
+
+    /// Reseeds the random faults.
+    pub fn set_rng(&mut self, rng: Rng) {
+        self.rng = rng;
     }
 
     /// The servos.
@@ -43,25 +50,24 @@ impl VirtualBus {
         &self.servos
     }
 
+    /// The servos, to drive them.
+    pub fn servos_mut(&mut self) -> &mut [VirtualServo] {
+        &mut self.servos
+    }
+
     /// The servo with ID `id`.
     pub fn servo_mut(&mut self, id: u8) -> Option<&mut VirtualServo> {
         self.servos.iter_mut().find(|s| s.id() == id)
     }
 
-    /// Advances every servo's motion by `dt_s` seconds.
-    pub fn advance(&mut self, dt_s: f64) {
-        for servo in &mut self.servos {
-            servo.advance(dt_s);
-        }
-    }
-
     /// Carries out one instruction packet and appends the servos' answers to `wire`.
-    pub fn handle(&mut self, packet: &Packet<PACKET_CAPACITY>, wire: &mut Vec<u8>) {
+    pub fn handle(&mut self, packet: &Packet<PACKET_CAPACITY>, wire: &mut Vec<u8>) -> Reply {
+        let mut reply = Reply::default();
         let Ok(request) = Request::from_packet(packet) else {
             if let Some(index) = self.index(packet.id) {
-                self.answer(index, Some(ErrorKind::Instruction), &[], wire);
+                self.answer(index, Some(ErrorKind::Instruction), &[], wire, &mut reply);
             }
-            return;
+            return reply;
         };
         match request {
             Request::SyncRead {
@@ -73,7 +79,7 @@ impl VirtualBus {
                     if let Some(index) = self.index(id) {
                         let mut data = Vec::new();
                         let error = self.servos[index].read(address, length, &mut data).err();
-                        self.answer(index, error, &data, wire);
+                        self.answer(index, error, &data, wire, &mut reply);
                     }
                 }
             }
@@ -93,33 +99,44 @@ impl VirtualBus {
                         let error = self.servos[index]
                             .read(entry.address, entry.length, &mut data)
                             .err();
-                        self.answer(index, error, &data, wire);
+                        self.answer(index, error, &data, wire, &mut reply);
                     }
                 }
             }
             Request::BulkWrite { .. } => {
                 for entry in request.bulk_write_entries() {
-                    if let Some(index) = self.index(entry.id) {
+                    if let Some(index) = self.index(entry.id)
+                        && self.faults.error_reply.is_none()
+                    {
                         let _ = self.servos[index].write(entry.address, entry.data);
                     }
                 }
             }
             single => {
                 let targets: Vec<usize> = if packet.id == BROADCAST_ID {
-                    (0..self.servos.len()).collect()
+                    (0..self.servos.len())
+                        .filter(|&i| !self.faults.silent.contains(&self.servos[i].id()))
+                        .collect()
                 } else {
                     self.index(packet.id).into_iter().collect()
                 };
                 for index in targets {
                     let mut data = Vec::new();
                     let error = self.single(index, single, &mut data);
+                    let level = self.servos[index].status_return_level();
+                    let answers = match single {
+                        Request::Ping => true,
+                        Request::Read { .. } => level >= 1,
+                        _ => level >= 2,
+                    };
                     // Only Ping is answered to a broadcast.
-                    if packet.id != BROADCAST_ID || matches!(single, Request::Ping) {
-                        self.answer(index, error, &data, wire);
+                    if answers && (packet.id != BROADCAST_ID || matches!(single, Request::Ping)) {
+                        self.answer(index, error, &data, wire, &mut reply);
                     }
                 }
             }
         }
+        reply
     }
 
     fn single(
@@ -143,11 +160,30 @@ impl VirtualBus {
                 address,
                 data: bytes,
             } => servo.write(address, bytes).err(),
-            Request::Reboot => {
-                servo.reboot();
+            Request::RegWrite {
+                address,
+                data: bytes,
+            } => {
+                self.registered[index] = Some((address, bytes.to_vec()));
                 None
             }
-            // Held writes, factory reset and clear are not modelled: refuse them honestly.
+            Request::Action => {
+                let pending = self.registered[index].take();
+                pending.and_then(|(address, bytes)| servo.write(address, &bytes).err())
+            }
+            Request::Reboot => {
+                servo.reboot();
+                self.registered[index] = None;
+                None
+            }
+            Request::FactoryReset { mode } => servo.factory_reset(mode).err(),
+            // Clear Multi-Turn: only meaningful in extended position mode with the shaft at
+            // rest; the simulator keeps no turn count beyond the position itself.
+            Request::Clear { .. } => {
+                let mode = servo.table()[usize::from(address::OPERATING_MODE)];
+                let moving = servo.table()[usize::from(address::MOVING)] != 0;
+                (mode != 4 || moving).then_some(ErrorKind::ResultFail)
+            }
             _ => Some(ErrorKind::Instruction),
         }
     }
@@ -159,8 +195,22 @@ impl VirtualBus {
         self.servos.iter().position(|s| s.id() == id)
     }
 
-    fn answer(&self, index: usize, error: Option<ErrorKind>, data: &[u8], wire: &mut Vec<u8>) {
+    fn answer(
+        &mut self,
+        index: usize,
+        error: Option<ErrorKind>,
+        data: &[u8],
+        wire: &mut Vec<u8>,
+        reply: &mut Reply,
+    ) {
         let servo = &self.servos[index];
+        reply.delay_us += f64::from(servo.return_delay_us());
+        if self.rng.chance(self.faults.drop_rate) {
+            return;
+        }
+        if self.rng.chance(self.faults.late_reply_rate) {
+            reply.delay_us += self.faults.late_reply_ms * 1000.0;
+        }
         let error = self.faults.error_reply.or(error);
         let status = servo.status_error(error);
         let data = if error.is_some() { &[][..] } else { data };
@@ -168,8 +218,13 @@ impl VirtualBus {
         let Ok(n) = encode::status(&mut buf, servo.id(), status, data) else {
             return;
         };
-        if self.faults.corrupt_crc {
+        if self.faults.corrupt_crc || self.rng.chance(self.faults.crc_error_rate) {
             buf[n - 1] ^= 0x5A;
+        }
+        for byte in &mut buf[..n] {
+            if self.rng.chance(self.faults.corrupt_byte_rate) {
+                *byte ^= 1 << self.rng.below(8);
+            }
         }
         wire.extend_from_slice(&self.faults.garbage_before_reply);
         wire.extend_from_slice(&buf[..n]);

@@ -1,26 +1,37 @@
-//! The simulator: virtual Dynamixel servos that answer Protocol 2.0 like the real ones; servo
-//! and arm physics checked against MuJoCo come with the simulator issue.
+//! The simulator: virtual Dynamixel servos that answer Protocol 2.0 like the real ones, with
+//! the servos' and the arm's physics, checked against MuJoCo.
 //!
 //! - [`VirtualServo`]: one servo's control table with the real servo's write checks (access
-//!   rights, EEPROM with torque off, goal within the position limits), hardware errors and a
-//!   kinematic motion model (the present position moves toward the goal at the profile velocity).
+//!   rights, EEPROM with torque off, value ranges, goal within the position limits), hardware
+//!   errors and shutdown, driving its shaft through [`ServoPhysics`] (profile, PID, motor
+//!   torque–speed curve, current, temperature).
 //! - [`VirtualBus`]: several servos behind one wire: decodes instruction packets with
 //!   `firmware_shared`'s codec and writes the status packets the servos would send, with
-//!   [`Faults`] to inject (silence, CRC errors, error replies, garbage).
-//! - [`PtyServos`]: a bus served on a pseudo-terminal, so that the host's real serial driver
-//!   talks to it through a real tty.
-//!
-//! Still to come (see the simulator issue): servo dynamics (PD, torque–speed limits) and the
-//! arm's rigid-body dynamics.
+//!   [`Faults`] to inject.
+//! - [`ArmDynamics`]: the robot's rigid-body dynamics from its description, stepped as MuJoCo
+//!   steps it.
+//! - [`Simulation`]: the bus and the arm together at the physics rate, with a [`Scenario`]'s
+//!   timed faults and an [`Observation`] of the true joint state.
+//! - [`PtyServos`]: a simulation served on a pseudo-terminal in real time, with the wire's
+//!   timing at the configured baud rate, so that the host's real serial driver (or ROBOTIS'
+//!   SDK) talks to it through a real tty.
 #![warn(missing_docs)]
 
 mod bus;
+mod dynamics;
+mod faults;
+mod motor;
 mod pty;
 mod servo;
+mod world;
 
-pub use bus::{Faults, PACKET_CAPACITY, VirtualBus};
+pub use bus::{PACKET_CAPACITY, Reply, VirtualBus};
+pub use dynamics::{ArmDynamics, DynamicsError};
+pub use faults::{FaultEvent, FaultKind, Faults, Rng, Scenario};
+pub use motor::{ControlInputs, MotorOutput, ServoPhysics};
 pub use pty::PtyServos;
 pub use servo::{TABLE_BYTES, VirtualServo};
+pub use world::{Mount, Observation, SimError, Simulation};
 
 #[cfg(test)]
 mod tests {
@@ -54,20 +65,21 @@ mod tests {
         let n = f(&mut buf).expect("fits");
         let request = packets(&buf[..n]).pop().expect("one instruction");
         let mut wire = Vec::new();
-        bus.handle(&request, &mut wire);
+        let _ = bus.handle(&request, &mut wire);
         packets(&wire)
     }
 
     #[test]
     fn ping_sync_write_and_sync_read_like_real_servos() {
-        let mut bus = bus();
-        let answers = transact(&mut bus, |b| encode::ping(b, 0xFE));
+        let mut sim = Simulation::servos_only(bus());
+        let bus = sim.bus_mut();
+        let answers = transact(bus, |b| encode::ping(b, 0xFE));
         assert_eq!(answers.iter().map(|p| p.id).collect::<Vec<_>>(), [1, 2, 3]);
         assert_eq!(&answers[0].params[..2], &1030u16.to_le_bytes());
 
         let torque: [(u8, &[u8]); 3] = [(1, &[1]), (2, &[1]), (3, &[1])];
         assert!(
-            transact(&mut bus, |b| encode::sync_write(
+            transact(bus, |b| encode::sync_write(
                 b,
                 address::TORQUE_ENABLE,
                 1,
@@ -78,7 +90,7 @@ mod tests {
         let goals = [(1u8, 1000i32), (2, 2048), (3, 3000)].map(|(id, g)| (id, g.to_le_bytes()));
         let entries = goals.iter().map(|(id, g)| (*id, &g[..]));
         assert!(
-            transact(&mut bus, |b| encode::sync_write(
+            transact(bus, |b| encode::sync_write(
                 b,
                 address::GOAL_POSITION,
                 4,
@@ -86,8 +98,9 @@ mod tests {
             ))
             .is_empty()
         );
-        bus.advance(5.0);
-        let answers = transact(&mut bus, |b| {
+        sim.advance(5.0).expect("finite");
+        let bus = sim.bus_mut();
+        let answers = transact(bus, |b| {
             encode::sync_read(b, address::PRESENT_POSITION, 4, &[3, 1])
         });
         let positions: Vec<(u8, i32)> = answers
@@ -99,7 +112,11 @@ mod tests {
                 )
             })
             .collect();
-        assert_eq!(positions, [(3, 3000), (1, 1000)]);
+        // Driven there by the position controller: within a tick or two of the goal.
+        assert_eq!(positions.iter().map(|p| p.0).collect::<Vec<_>>(), [3, 1]);
+        for ((_, got), want) in positions.iter().zip([3000, 1000]) {
+            assert!((got - want).abs() <= 2, "{got} for {want}");
+        }
     }
 
     #[test]

@@ -1,5 +1,10 @@
-//! The virtual servos behind a pseudo-terminal: the host opens its path like a USB adapter's
-//! (`/dev/pts/N` instead of `/dev/ttyUSB0`) and talks to them over a real tty.
+//! The simulation behind a pseudo-terminal, in real time: the host opens its path like a USB
+//! adapter's (`/dev/pts/N` instead of `/dev/ttyUSB0`) and talks to the servos over a real tty.
+//!
+//! A pty moves bytes instantly, so the wire's timing is added here: an answer leaves after the
+//! request's bytes would have crossed the wire at the configured baud rate (10 bits a byte:
+//! start, 8 data, stop), plus the servos' Return Delay Times, plus the answer's own bytes. The
+//! physics runs on the wall clock between packets.
 
 use std::io;
 use std::os::fd::AsRawFd;
@@ -9,15 +14,18 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use firmware_shared::dynamixel::Parser;
+use firmware_shared::dynamixel::{Parser, wire_time_s};
 use serial2::SerialPort;
 
 use crate::bus::{PACKET_CAPACITY, VirtualBus};
+use crate::world::{SimError, Simulation};
 
-/// How long the device thread waits for bytes before it checks whether to stop.
-const POLL: Duration = Duration::from_millis(5);
+/// How long the device thread waits for bytes before it steps the physics on its own.
+const POLL: Duration = Duration::from_millis(2);
+/// The last stretch of a wait is spun rather than slept, for sub-millisecond timing.
+const SPIN: Duration = Duration::from_micros(300);
 
-/// A [`VirtualBus`] served on a pseudo-terminal by a background thread, until dropped.
+/// A [`Simulation`] served on a pseudo-terminal by a background thread, until dropped.
 pub struct PtyServos {
     path: PathBuf,
     shared: Arc<Shared>,
@@ -27,9 +35,10 @@ pub struct PtyServos {
 }
 
 struct Shared {
-    bus: Mutex<VirtualBus>,
+    sim: Mutex<Simulation>,
     received: Mutex<Vec<u8>>,
     stop: AtomicBool,
+    failure: Mutex<Option<SimError>>,
 }
 
 fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -38,20 +47,26 @@ fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl PtyServos {
-    /// Opens a pseudo-terminal pair and serves `bus` on it.
+    /// Serves servos without a robot (each on a free shaft) with no wire timing.
     pub fn spawn(bus: VirtualBus) -> io::Result<Self> {
+        Self::serve(Simulation::servos_only(bus), None)
+    }
+
+    /// Serves `sim` with the wire timing of `baud` (bit/s; `None`: answers at once).
+    pub fn serve(sim: Simulation, baud: Option<u32>) -> io::Result<Self> {
         let (controller, device_side) = SerialPort::pair()?;
         let path = std::fs::read_link(format!("/proc/self/fd/{}", device_side.as_raw_fd()))?;
         let shared = Arc::new(Shared {
-            bus: Mutex::new(bus),
+            sim: Mutex::new(sim),
             received: Mutex::new(Vec::new()),
             stop: AtomicBool::new(false),
+            failure: Mutex::new(None),
         });
         let thread = {
             let shared = shared.clone();
             std::thread::Builder::new()
                 .name("virtual-servos".into())
-                .spawn(move || serve(controller, &shared))?
+                .spawn(move || serve(controller, &shared, baud))?
         };
         Ok(Self {
             path,
@@ -68,7 +83,22 @@ impl PtyServos {
 
     /// Runs `f` on the servos (to inject faults or look at their tables).
     pub fn with_bus<R>(&self, f: impl FnOnce(&mut VirtualBus) -> R) -> R {
-        f(&mut lock(&self.shared.bus))
+        f(lock(&self.shared.sim).bus_mut())
+    }
+
+    /// Runs `f` on the whole simulation.
+    pub fn with_simulation<R>(&self, f: impl FnOnce(&mut Simulation) -> R) -> R {
+        f(&mut lock(&self.shared.sim))
+    }
+
+    /// Whether the device thread still serves (not after a closed port or a physics failure).
+    pub fn is_serving(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// Why the physics stopped, if it did.
+    pub fn failure(&self) -> Option<SimError> {
+        lock(&self.shared.failure).clone()
     }
 
     /// Every byte the host has sent so far, in order.
@@ -91,12 +121,34 @@ impl Drop for PtyServos {
     }
 }
 
-fn serve(mut port: SerialPort, shared: &Shared) {
+/// Sleeps, then spins, until `deadline`.
+fn wait_until(deadline: Instant) {
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > SPIN {
+            std::thread::sleep(left - SPIN);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
     let _ = port.set_read_timeout(POLL);
     let mut parser = Parser::<PACKET_CAPACITY>::new();
     let mut buf = [0u8; 512];
     let mut wire = Vec::new();
-    let mut last = Instant::now();
+    let start = Instant::now();
+    // Simulated time follows the wall clock from the start.
+    let catch_up = |sim: &mut Simulation| -> Result<(), SimError> {
+        let behind = start.elapsed().as_secs_f64() - sim.time_s();
+        sim.advance(behind)
+    };
+    let wire_s = |bytes: usize| baud.map_or(0.0, |b| f64::from(wire_time_s(bytes, b)));
     while !shared.stop.load(Ordering::Relaxed) {
         let n = match port.read(&mut buf) {
             Ok(n) => n,
@@ -111,19 +163,51 @@ fn serve(mut port: SerialPort, shared: &Shared) {
                 0
             }
         };
+        let arrived = Instant::now();
         lock(&shared.received).extend_from_slice(&buf[..n]);
+        let mut failed = None;
+        let mut closed = false;
         parser.feed(&buf[..n], |result| {
             let Ok(packet) = result else { return };
-            let mut bus = lock(&shared.bus);
-            let now = Instant::now();
-            bus.advance(now.duration_since(last).as_secs_f64());
-            last = now;
-            if !packet.is_status() {
-                wire.clear();
-                bus.handle(&packet, &mut wire);
-                drop(bus);
-                let _ = port.write_all(&wire);
+            if packet.is_status() || failed.is_some() || closed {
+                return;
             }
+            let mut sim = lock(&shared.sim);
+            if let Err(e) = catch_up(&mut sim) {
+                failed = Some(e);
+                return;
+            }
+            closed = sim.port_closed();
+            if closed {
+                return;
+            }
+            wire.clear();
+            let reply = sim.bus_mut().handle(&packet, &mut wire);
+            drop(sim);
+            if wire.is_empty() {
+                return;
+            }
+            if baud.is_some() {
+                // The request's bytes as sent: header, ID, length, instruction, parameters,
+                // CRC (byte stuffing ignored).
+                let request_bytes = 10 + packet.params.len();
+                let due = wire_s(request_bytes) + reply.delay_us * 1e-6 + wire_s(wire.len());
+                wait_until(arrived + Duration::from_secs_f64(due));
+            }
+            let _ = port.write_all(&wire);
         });
+        let mut sim = lock(&shared.sim);
+        let result = match failed {
+            Some(e) => Err(e),
+            None => catch_up(&mut sim),
+        };
+        if let Err(e) = result {
+            *lock(&shared.failure) = Some(e);
+            return;
+        }
+        if closed || sim.port_closed() {
+            // Dropping the controller side hangs the tty up for the host.
+            return;
+        }
     }
 }

@@ -44,40 +44,84 @@ pub mod address {
     pub const ID: u16 = 7;
     /// Baud Rate index (1 byte).
     pub const BAUD_RATE: u16 = 8;
+    /// Return Delay Time (1 byte, 2 µs).
+    pub const RETURN_DELAY_TIME: u16 = 9;
     /// Drive Mode (1 byte): bit 0 reverses the direction.
     pub const DRIVE_MODE: u16 = 10;
     /// Operating Mode (1 byte): 3 is position control.
     pub const OPERATING_MODE: u16 = 11;
     /// Homing Offset (4 bytes, ticks).
     pub const HOMING_OFFSET: u16 = 20;
+    /// Moving Threshold (4 bytes, 0.229 rpm).
+    pub const MOVING_THRESHOLD: u16 = 24;
     /// Temperature Limit (1 byte, °C).
     pub const TEMPERATURE_LIMIT: u16 = 31;
+    /// Max Voltage Limit (2 bytes, 0.1 V).
+    pub const MAX_VOLTAGE_LIMIT: u16 = 32;
+    /// Min Voltage Limit (2 bytes, 0.1 V).
+    pub const MIN_VOLTAGE_LIMIT: u16 = 34;
+    /// PWM Limit (2 bytes, 885 = 100 %).
+    pub const PWM_LIMIT: u16 = 36;
+    /// Current Limit (2 bytes, model's current unit).
+    pub const CURRENT_LIMIT: u16 = 38;
     /// Velocity Limit (4 bytes, 0.229 rpm).
     pub const VELOCITY_LIMIT: u16 = 44;
     /// Max Position Limit (4 bytes, ticks).
     pub const MAX_POSITION_LIMIT: u16 = 48;
     /// Min Position Limit (4 bytes, ticks).
     pub const MIN_POSITION_LIMIT: u16 = 52;
+    /// Shutdown (1 byte): which Hardware Error Status bits turn the torque off.
+    pub const SHUTDOWN: u16 = 63;
     /// Torque Enable (1 byte).
     pub const TORQUE_ENABLE: u16 = 64;
     /// LED (1 byte).
     pub const LED: u16 = 65;
+    /// Status Return Level (1 byte): 0 Ping only, 1 also Read, 2 everything.
+    pub const STATUS_RETURN_LEVEL: u16 = 68;
     /// Hardware Error Status (1 byte), see [`HardwareError`](super::HardwareError).
     pub const HARDWARE_ERROR_STATUS: u16 = 70;
+    /// Velocity I Gain (2 bytes).
+    pub const VELOCITY_I_GAIN: u16 = 76;
+    /// Velocity P Gain (2 bytes).
+    pub const VELOCITY_P_GAIN: u16 = 78;
+    /// Position D Gain (2 bytes; K_D = value / 16).
+    pub const POSITION_D_GAIN: u16 = 80;
+    /// Position I Gain (2 bytes; K_I = value / 65 536).
+    pub const POSITION_I_GAIN: u16 = 82;
+    /// Position P Gain (2 bytes; K_P = value / 128).
+    pub const POSITION_P_GAIN: u16 = 84;
+    /// Feedforward 2nd Gain (2 bytes; acceleration, value / 4).
+    pub const FEEDFORWARD_2ND_GAIN: u16 = 88;
+    /// Feedforward 1st Gain (2 bytes; velocity, value / 4).
+    pub const FEEDFORWARD_1ST_GAIN: u16 = 90;
+    /// Goal PWM (2 bytes, signed).
+    pub const GOAL_PWM: u16 = 100;
+    /// Goal Velocity (4 bytes, signed, 0.229 rpm).
+    pub const GOAL_VELOCITY: u16 = 104;
     /// Profile Acceleration (4 bytes, 214.577 rev/min²).
     pub const PROFILE_ACCELERATION: u16 = 108;
     /// Profile Velocity (4 bytes, 0.229 rpm).
     pub const PROFILE_VELOCITY: u16 = 112;
     /// Goal Position (4 bytes, ticks).
     pub const GOAL_POSITION: u16 = 116;
+    /// Realtime Tick (2 bytes, ms, wraps at 32 767).
+    pub const REALTIME_TICK: u16 = 120;
     /// Moving (1 byte).
     pub const MOVING: u16 = 122;
+    /// Moving Status (1 byte): bit 0 in position, bit 1 profile ongoing.
+    pub const MOVING_STATUS: u16 = 123;
+    /// Present PWM (2 bytes, signed).
+    pub const PRESENT_PWM: u16 = 124;
     /// Present Current (2 bytes, signed, model's current unit; Present Load on the XL430).
     pub const PRESENT_CURRENT: u16 = 126;
     /// Present Velocity (4 bytes, signed, 0.229 rpm).
     pub const PRESENT_VELOCITY: u16 = 128;
     /// Present Position (4 bytes, signed, ticks).
     pub const PRESENT_POSITION: u16 = 132;
+    /// Velocity Trajectory (4 bytes, signed, 0.229 rpm): the profile's present velocity.
+    pub const VELOCITY_TRAJECTORY: u16 = 136;
+    /// Position Trajectory (4 bytes, signed, ticks): the profile's present position.
+    pub const POSITION_TRAJECTORY: u16 = 140;
     /// Present Input Voltage (2 bytes, 0.1 V).
     pub const PRESENT_INPUT_VOLTAGE: u16 = 144;
     /// Present Temperature (1 byte, °C).
@@ -194,6 +238,8 @@ pub struct Model {
     pub no_load_speed_rpm: f32,
     /// Nominal supply, V.
     pub nominal_voltage_v: f32,
+    /// Stall current at the nominal voltage, A.
+    pub stall_current_a: f32,
     /// Largest value of the Velocity Limit register, 0.229 rpm units.
     pub max_velocity_limit: u32,
 }
@@ -208,6 +254,7 @@ pub const MODELS: &[Model] = &[
         stall_torque_nm: 3.0,
         no_load_speed_rpm: 77.0,
         nominal_voltage_v: 12.0,
+        stall_current_a: 2.3,
         max_velocity_limit: 1023,
     },
     Model {
@@ -218,6 +265,7 @@ pub const MODELS: &[Model] = &[
         stall_torque_nm: 4.1,
         no_load_speed_rpm: 46.0,
         nominal_voltage_v: 12.0,
+        stall_current_a: 2.3,
         max_velocity_limit: 1023,
     },
     Model {
@@ -228,6 +276,7 @@ pub const MODELS: &[Model] = &[
         stall_torque_nm: 10.6,
         no_load_speed_rpm: 30.0,
         nominal_voltage_v: 12.0,
+        stall_current_a: 4.4,
         max_velocity_limit: 1023,
     },
     Model {
@@ -238,6 +287,7 @@ pub const MODELS: &[Model] = &[
         stall_torque_nm: 1.5,
         no_load_speed_rpm: 61.0,
         nominal_voltage_v: 12.0,
+        stall_current_a: 1.4,
         max_velocity_limit: 1023,
     },
 ];

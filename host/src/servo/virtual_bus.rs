@@ -3,28 +3,33 @@
 
 use std::time::Instant;
 
-use conductor_sim::{PACKET_CAPACITY, VirtualBus};
+use conductor_sim::{PACKET_CAPACITY, Simulation, VirtualBus};
 use firmware_shared::dynamixel::{BROADCAST_ID, EncodeError, Packet, Parser, encode};
 
 use super::bus::{BusError, PingReply, ServoBus, check_sync_read};
 
-/// A [`VirtualBus`] behind the [`ServoBus`] trait. Every call is encoded to bytes, decoded by
-/// the virtual servos, and their answers decoded again, exactly as over a serial line; the
-/// servos move in wall-clock time.
+/// A [`Simulation`]'s bus behind the [`ServoBus`] trait. Every call is encoded to bytes,
+/// decoded by the virtual servos, and their answers decoded again, exactly as over a serial
+/// line; the physics runs in wall-clock time.
 pub struct VirtualServoBus {
-    bus: VirtualBus,
-    last: Instant,
+    sim: Simulation,
+    start: Instant,
     request: Vec<u8>,
     wire: Vec<u8>,
     answers: Vec<Packet<PACKET_CAPACITY>>,
 }
 
 impl VirtualServoBus {
-    /// Wraps the servos.
+    /// Wraps servos on free shafts.
     pub fn new(bus: VirtualBus) -> Self {
+        Self::with_simulation(Simulation::servos_only(bus))
+    }
+
+    /// Wraps a whole simulation (servos driving a robot).
+    pub fn with_simulation(sim: Simulation) -> Self {
         Self {
-            bus,
-            last: Instant::now(),
+            sim,
+            start: Instant::now(),
             request: vec![0; 2 * PACKET_CAPACITY],
             wire: Vec::new(),
             answers: Vec::new(),
@@ -33,7 +38,12 @@ impl VirtualServoBus {
 
     /// The servos, to inspect them or inject faults.
     pub fn servos(&mut self) -> &mut VirtualBus {
-        &mut self.bus
+        self.sim.bus_mut()
+    }
+
+    /// The simulation.
+    pub fn simulation(&mut self) -> &mut Simulation {
+        &mut self.sim
     }
 
     fn transact(
@@ -47,12 +57,12 @@ impl VirtualServoBus {
             .find_map(|&b| parser.push(b))
             .and_then(Result::ok)
             .ok_or_else(|| BusError::Usage("the codec wrote an unreadable packet".into()))?;
-        let now = Instant::now();
-        self.bus
-            .advance(now.duration_since(self.last).as_secs_f64());
-        self.last = now;
+        let behind = self.start.elapsed().as_secs_f64() - self.sim.time_s();
+        self.sim
+            .advance(behind)
+            .map_err(|e| BusError::Usage(format!("simulator: {e}")))?;
         self.wire.clear();
-        self.bus.handle(&request, &mut self.wire);
+        let _ = self.sim.bus_mut().handle(&request, &mut self.wire);
         self.answers.clear();
         // A garbled answer is as good as none: the caller times out on it.
         let answers = &mut self.answers;
