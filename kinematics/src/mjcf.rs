@@ -193,6 +193,15 @@ impl<'a> Parser<'a> {
         if mass <= 0.0 || ix < 0.0 || iy < 0.0 || iz < 0.0 {
             return Err(self.error(node, "mass must be positive and inertias not negative"));
         }
+        // A rigid body's principal moments satisfy the triangle inequality (MuJoCo checks it
+        // too); a description that breaks it has a typo, and its dynamics would be unphysical.
+        let tolerance = 1e-12 * (ix + iy + iz);
+        if ix + iy + tolerance < iz || iy + iz + tolerance < ix || iz + ix + tolerance < iy {
+            return Err(self.error(
+                node,
+                format!("diaginertia {ix} {iy} {iz} breaks A + B ≥ C: no rigid body has it"),
+            ));
+        }
         Ok(Inertial {
             mass_kg: mass,
             com_m: Point3::new(x, y, z),
@@ -530,6 +539,16 @@ mod tests {
         assert!(m.contains("is empty"), "{m}");
         let m = message(&ARM.replace("name=\"wrist\"", "name=\"elbow\""));
         assert!(m.contains("used twice"), "{m}");
+        let m = message(&ARM.replace(
+            r#"diaginertia="0.001 0.002 0.002""#,
+            r#"diaginertia="0.001 0.002 0.004""#,
+        ));
+        assert!(
+            m.contains("<inertial>: diaginertia") && m.contains("A + B"),
+            "{m}"
+        );
+        let m = message(&ARM.replace("name=\"wrist\"", "name=\"wrist\" damping=\"-1\""));
+        assert!(m.contains("damping=\"-1\" is negative"), "{m}");
         let m = message("<mujoco><worldbody><body></mujoco>");
         assert!(m.contains("not well-formed XML"), "{m}");
         let m = message("<robot name=\"r\"/>");

@@ -692,3 +692,139 @@ fn cholesky_solve(factor: &[f64], n: usize, b: &mut [f64]) {
         b[i] = v / factor[i * n + i];
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// A pendulum: a hinge about y at the origin, a body of `mass` kg with its centre `l` m
+    /// below, and the joint attributes given.
+    fn pendulum(mass: f64, l: f64, joint: &str) -> ArmDynamics {
+        let xml = format!(
+            r#"<mujoco><compiler angle="radian"/><option timestep="0.001"/><worldbody>
+              <body name="bob"><joint name="swing" axis="0 1 0" {joint}/>
+                <inertial pos="0 0 -{l}" mass="{mass}" diaginertia="1e-4 1e-4 1e-4"/>
+              </body></worldbody></mujoco>"#
+        );
+        let model =
+            conductor_kinematics::mjcf::parse(&xml, Path::new("pendulum.xml")).expect("valid MJCF");
+        ArmDynamics::new(model).expect("simulable")
+    }
+
+    fn robot() -> ArmDynamics {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/robots/conductor.xml");
+        ArmDynamics::new(conductor_kinematics::load(&path).expect("bundled robot"))
+            .expect("simulable")
+    }
+
+    #[test]
+    fn a_pendulum_swings_with_its_textbook_period() {
+        let (m, l) = (0.5, 0.2);
+        let mut arm = pendulum(m, l, "");
+        arm.set_state(&[0.05], &[0.0]).expect("state");
+        let mut crossings = Vec::new();
+        let mut previous = 0.05;
+        for _ in 0..20_000 {
+            arm.step(&[0.0]).expect("steps");
+            let q = arm.positions_rad()[0];
+            if previous > 0.0 && q <= 0.0 {
+                crossings.push(arm.time_s());
+            }
+            previous = q;
+        }
+        let measured =
+            (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64;
+        let expected = std::f64::consts::TAU * ((1e-4 + m * l * l) / (m * 9.81 * l)).sqrt();
+        assert!(
+            (measured / expected - 1.0).abs() < 2e-3,
+            "{measured} s for {expected} s"
+        );
+    }
+
+    #[test]
+    fn the_mass_matrix_is_newton_euler_and_positive_definite() {
+        let mut arm = robot();
+        let n = arm.model().dof();
+        let q: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
+        let m = arm.mass_matrix(&q).expect("q");
+        let zeros = vec![0.0; n];
+        let bias = arm.inverse_dynamics(&q, &zeros, &zeros).expect("q");
+        for i in 0..n {
+            let mut unit = zeros.clone();
+            unit[i] = 1.0;
+            let column = arm.inverse_dynamics(&q, &zeros, &unit).expect("q");
+            let armature = arm.model().hinges[i].dynamics.armature_kg_m2;
+            for r in 0..n {
+                let newton_euler = column[r] - bias[r] + if r == i { armature } else { 0.0 };
+                assert!((m[r * n + i] - newton_euler).abs() < 1e-12, "M[{r},{i}]");
+                assert!((m[r * n + i] - m[i * n + r]).abs() < 1e-15);
+            }
+        }
+        let mut factor = vec![0.0; n * n];
+        assert!(cholesky(&m, &mut factor, n));
+    }
+
+    #[test]
+    fn gravity_torque_is_mass_times_lever_arm() {
+        let (m, l) = (0.5, 0.2);
+        let mut arm = pendulum(m, l, "");
+        for q in [0.0, 0.4, 1.2, -2.0] {
+            let tau = arm.inverse_dynamics(&[q], &[0.0], &[0.0]).expect("q")[0];
+            // A rotation q about +y swings the bob toward −x; gravity pulls it back.
+            assert!(
+                (tau - m * 9.81 * l * f64::sin(q)).abs() < 1e-12,
+                "{tau} at {q}"
+            );
+        }
+    }
+
+    #[test]
+    fn dry_friction_holds_what_it_can_and_limits_stop_the_rest() {
+        // 0.5·9.81·0.2·sin(0.2) = 0.19 N·m of gravity against 0.5 N·m of friction: it stays,
+        // but for the slow creep of MuJoCo's soft friction (without friction it would pass
+        // through 0 within half a second).
+        let mut arm = pendulum(0.5, 0.2, r#"frictionloss="0.5""#);
+        arm.set_state(&[0.2], &[0.0]).expect("state");
+        for _ in 0..1000 {
+            arm.step(&[0.0]).expect("steps");
+        }
+        assert!(
+            (arm.positions_rad()[0] - 0.2).abs() < 0.02,
+            "{}",
+            arm.positions_rad()[0]
+        );
+        assert!(arm.velocities_rad_s()[0].abs() < 0.02);
+        // Thrown at its 0.5 rad limit at 5 rad/s, it stops there (MuJoCo's soft limit gives a
+        // little: about 0.02 rad at this speed).
+        let mut arm = pendulum(0.5, 0.2, r#"range="-0.5 0.5" damping="0.01""#);
+        arm.set_state(&[0.0], &[5.0]).expect("state");
+        let mut highest: f64 = 0.0;
+        for _ in 0..3000 {
+            arm.step(&[0.0]).expect("steps");
+            highest = highest.max(arm.positions_rad()[0]);
+        }
+        assert!(highest < 0.53, "passed the limit: {highest}");
+        assert!(highest > 0.49, "never reached the limit: {highest}");
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let xml =
+            r#"<mujoco><worldbody><body name="b"><joint name="j"/></body></worldbody></mujoco>"#;
+        let model = conductor_kinematics::mjcf::parse(xml, Path::new("empty.xml")).expect("MJCF");
+        assert_eq!(
+            ArmDynamics::new(model).unwrap_err(),
+            DynamicsError::MasslessJoint("j".into())
+        );
+        let mut arm = pendulum(0.5, 0.2, "");
+        assert_eq!(
+            arm.step(&[f64::NAN]),
+            Err(DynamicsError::NotFinite("torques"))
+        );
+        assert!(matches!(
+            arm.step(&[0.0, 1.0]),
+            Err(DynamicsError::Length { .. })
+        ));
+    }
+}
