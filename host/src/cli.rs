@@ -221,12 +221,16 @@ pub struct BenchArgs {
     pub runs: usize,
     /// Measure the servo control cycle (10 servos, sync write + sync read) against its wire
     /// time instead, through the driver and the simulator's servos on a pseudo-terminal.
-    #[arg(long, conflicts_with = "ik")]
+    #[arg(long, conflicts_with_all = ["ik", "sim"])]
     pub servos: bool,
     /// Measure inverse kinematics against ikpy (see host/bench/requirements.txt) on the same
     /// chain and targets, and the retargeting throughput, instead.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "sim")]
     pub ik: bool,
+    /// Measure the simulator (simulated seconds per wall second of the default robot at 1 kHz)
+    /// against MuJoCo stepping the same MJCF, instead (`pip install mujoco==3.17.0`).
+    #[arg(long)]
+    pub sim: bool,
 }
 
 /// `conductor servos`.

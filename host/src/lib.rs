@@ -7,6 +7,7 @@
 //! - [`bench`]: the measured comparisons against the Python reference implementations;
 //! - [`bench_ik`]: inverse kinematics against ikpy, and the retargeting throughput;
 //! - [`bench_servos`]: the servo control cycle against its wire time;
+//! - [`bench_sim`]: the simulator's speed against MuJoCo's;
 //! - [`robots`]: the bundled robots, and finding a robot by name or path;
 //! - [`servo`]: the Dynamixel bus, the servo map and safe servo management;
 //! - [`simulated`]: a robot's servos mounted on its simulated body.
@@ -18,6 +19,7 @@ pub mod audio;
 pub mod bench;
 pub mod bench_ik;
 pub mod bench_servos;
+pub mod bench_sim;
 pub mod generate;
 pub mod inference;
 pub mod robots;

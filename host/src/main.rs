@@ -164,6 +164,11 @@ fn run_bench(args: BenchArgs) -> Result<()> {
         say_raw!("{}", conductor_host::bench_ik::report(&bench));
         return Ok(());
     }
+    if args.sim {
+        let result = conductor_host::bench_sim::run(&args.python, args.runs.clamp(1, 5))?;
+        say_raw!("{}", conductor_host::bench_sim::report(&result));
+        return Ok(());
+    }
     if args.servos {
         let results =
             conductor_host::bench_servos::run(&[1_000_000, 4_000_000], args.runs.max(100))?;

@@ -43,7 +43,7 @@ const SOLREF_DAMPRATIO: f64 = 1.0;
 const SOLIMP: [f64; 5] = [0.9, 0.95, 0.001, 0.5, 2.0];
 /// Gauss–Seidel sweeps at most, and the force change that ends them, N·m.
 const PGS_SWEEPS: usize = 200;
-const PGS_TOLERANCE_NM: f64 = 1e-13;
+const PGS_TOLERANCE_NM: f64 = 1e-11;
 
 /// Mass properties of one body, in its own frame.
 #[derive(Clone, Copy, Debug)]
@@ -89,6 +89,8 @@ pub struct ArmDynamics {
     invweight0: Vec<f64>,
     /// Last step's constraint torques (friction and limits), N·m.
     constraint_nm: Vec<f64>,
+    /// For each joint, the joints of the same subtree of the world (where M⁻¹ can be nonzero).
+    coupled: Vec<Vec<usize>>,
     scratch: Scratch,
 }
 
@@ -132,7 +134,10 @@ struct Scratch {
     tau: Vec<f64>,
     column: Vec<f64>,
     zeros: Vec<f64>,
+    velocity: Vec<f64>,
+    accel_rad_s2: Vec<f64>,
     constraints: Vec<Constraint>,
+    spare_constraints: Vec<Constraint>,
 }
 
 impl ArmDynamics {
@@ -163,6 +168,7 @@ impl ArmDynamics {
             time_s: 0.0,
             invweight0: vec![0.0; n],
             constraint_nm: vec![0.0; n],
+            coupled: coupled_joints(&model),
             scratch: Scratch::default(),
             model,
         };
@@ -288,13 +294,16 @@ impl ArmDynamics {
         // Smooth forces: applied − bias − damping·q̇.
         let mut tau = std::mem::take(&mut self.scratch.tau);
         let zeros = std::mem::take(&mut self.scratch.zeros);
-        let qd = self.qd_rad_s.clone();
+        let mut qd = std::mem::take(&mut self.scratch.velocity);
+        qd.clear();
+        qd.extend_from_slice(&self.qd_rad_s);
         self.newton_euler(&qd, &zeros, true, &mut tau);
         for (i, t) in tau.iter_mut().enumerate() {
             let d = self.model.hinges[i].dynamics.damping_nm_s_per_rad;
             *t = applied_nm[i] - *t - d * qd[i];
         }
         self.scratch.zeros = zeros;
+        self.scratch.velocity = qd;
         // Unconstrained acceleration and the constraint forces.
         if !cholesky(&self.scratch.mass, &mut self.scratch.factor, n) {
             self.scratch.tau = tau;
@@ -501,19 +510,24 @@ impl ArmDynamics {
         }
     }
 
-    /// M⁻¹ into `scratch.minv` from the factor in `scratch.factor`.
+    /// M⁻¹ into `scratch.minv` from the factor in `scratch.factor`, block by block: the
+    /// factor of a block-diagonal M is block-diagonal too, so each column is solved within its
+    /// joint's subtree and is zero elsewhere.
     fn inverse_mass(&mut self) {
         let n = self.model.dof();
-        let mut column = std::mem::take(&mut self.scratch.column);
+        let s = &mut self.scratch;
+        s.minv.iter_mut().for_each(|m| *m = 0.0);
         for i in 0..n {
-            column.iter_mut().for_each(|c| *c = 0.0);
-            column[i] = 1.0;
-            cholesky_solve(&self.scratch.factor, n, &mut column);
-            for (r, value) in column.iter().enumerate() {
-                self.scratch.minv[r * n + i] = *value;
+            let block = &self.coupled[i];
+            for &r in block {
+                s.column[r] = 0.0;
+            }
+            s.column[i] = 1.0;
+            solve_within(&s.factor, n, block, &mut s.column);
+            for &r in block {
+                s.minv[r * n + i] = s.column[r];
             }
         }
-        self.scratch.column = column;
     }
 
     /// Dry friction and joint limits: MuJoCo's soft constraints in their dual,
@@ -524,7 +538,8 @@ impl ArmDynamics {
         let h = self.timestep_s;
         // Keep last step's forces as warm starts, keyed by (dof, kind).
         let previous = std::mem::take(&mut self.scratch.constraints);
-        let mut rows = Vec::with_capacity(previous.capacity().max(2 * n));
+        let mut rows = std::mem::take(&mut self.scratch.spare_constraints);
+        rows.clear();
         let timeconst = SOLREF_TIMECONST_S.max(2.0 * h);
         let dmax = SOLIMP[1];
         let b = 2.0 / (dmax * timeconst);
@@ -563,6 +578,7 @@ impl ArmDynamics {
                 }
             }
         }
+        self.scratch.spare_constraints = previous;
         self.constraint_nm.iter_mut().for_each(|c| *c = 0.0);
         if rows.is_empty() {
             self.scratch.constraints = rows;
@@ -570,14 +586,15 @@ impl ArmDynamics {
         }
         self.inverse_mass();
         let minv = &self.scratch.minv;
+        let coupled = &self.coupled;
         // a₀ = M⁻¹ τ_s; the residual of each row is J a − a_ref, with a = a₀ + M⁻¹ Jᵀ f.
-        let mut accel: Vec<f64> = (0..n)
-            .map(|r| (0..n).map(|c| minv[r * n + c] * smooth_nm[c]).sum())
-            .collect();
+        let mut accel = std::mem::take(&mut self.scratch.accel_rad_s2);
+        accel.clear();
+        accel.extend((0..n).map(|r| (0..n).map(|c| minv[r * n + c] * smooth_nm[c]).sum::<f64>()));
         for c in &rows {
             let s = c.kind.sign();
-            for (r, a) in accel.iter_mut().enumerate() {
-                *a += minv[r * n + c.dof] * s * c.force_nm;
+            for &r in &coupled[c.dof] {
+                accel[r] += minv[r * n + c.dof] * s * c.force_nm;
             }
         }
         for _ in 0..PGS_SWEEPS {
@@ -593,8 +610,8 @@ impl ArmDynamics {
                 };
                 let delta = next - c.force_nm;
                 if delta != 0.0 {
-                    for (r, a) in accel.iter_mut().enumerate() {
-                        *a += minv[r * n + c.dof] * s * delta;
+                    for &r in &coupled[c.dof] {
+                        accel[r] += minv[r * n + c.dof] * s * delta;
                     }
                     c.force_nm = next;
                 }
@@ -608,7 +625,29 @@ impl ArmDynamics {
             self.constraint_nm[c.dof] += c.kind.sign() * c.force_nm;
         }
         self.scratch.constraints = rows;
+        self.scratch.accel_rad_s2 = accel;
     }
+}
+
+/// For each joint, the joints moving in the same subtree of the world (the arms and the head
+/// are dynamically independent: their blocks of M and M⁻¹ do not touch).
+fn coupled_joints(model: &RobotModel) -> Vec<Vec<usize>> {
+    let root_of = |mut body: usize| {
+        while let Some(p) = model.bodies[body].parent {
+            // The subtree is named by the first body whose chain to the world has a joint:
+            // stop below the last welded ancestor.
+            if model.chain_to(p).is_empty() {
+                break;
+            }
+            body = p;
+        }
+        body
+    };
+    let roots: Vec<usize> = model.hinges.iter().map(|h| root_of(h.body)).collect();
+    roots
+        .iter()
+        .map(|r| (0..roots.len()).filter(|&j| roots[j] == *r).collect())
+        .collect()
 }
 
 impl ConstraintKind {
@@ -673,6 +712,25 @@ fn cholesky(matrix: &[f64], factor: &mut [f64], n: usize) -> bool {
         }
     }
     true
+}
+
+/// Solves L Lᵀ x = b in place on the (ascending) indices `within` only, where L has no
+/// entries between those indices and the others.
+fn solve_within(factor: &[f64], n: usize, within: &[usize], b: &mut [f64]) {
+    for (a, &i) in within.iter().enumerate() {
+        let mut v = b[i];
+        for &k in &within[..a] {
+            v -= factor[i * n + k] * b[k];
+        }
+        b[i] = v / factor[i * n + i];
+    }
+    for (a, &i) in within.iter().enumerate().rev() {
+        let mut v = b[i];
+        for &k in &within[a + 1..] {
+            v -= factor[k * n + i] * b[k];
+        }
+        b[i] = v / factor[i * n + i];
+    }
 }
 
 /// Solves L Lᵀ x = b in place.

@@ -148,7 +148,11 @@ fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
         let behind = start.elapsed().as_secs_f64() - sim.time_s();
         sim.advance(behind)
     };
-    let wire_s = |bytes: usize| baud.map_or(0.0, |b| f64::from(wire_time_s(bytes, b)));
+    let wire_s = |bytes: usize| {
+        Duration::from_secs_f64(baud.map_or(0.0, |b| f64::from(wire_time_s(bytes, b))))
+    };
+    // Half duplex: a packet that arrives while the wire is busy goes out after it.
+    let mut wire_free = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
         let n = match port.read(&mut buf) {
             Ok(n) => n,
@@ -184,15 +188,21 @@ fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
             wire.clear();
             let reply = sim.bus_mut().handle(&packet, &mut wire);
             drop(sim);
+            if baud.is_some() {
+                // The request as sent: header, ID, length, instruction, parameters, CRC (byte
+                // stuffing ignored), from when the wire was free.
+                let sent = arrived.max(wire_free) + wire_s(10 + packet.params.len());
+                wire_free = if wire.is_empty() {
+                    sent
+                } else {
+                    sent + Duration::from_secs_f64(reply.delay_us * 1e-6) + wire_s(wire.len())
+                };
+                if !wire.is_empty() {
+                    wait_until(wire_free);
+                }
+            }
             if wire.is_empty() {
                 return;
-            }
-            if baud.is_some() {
-                // The request's bytes as sent: header, ID, length, instruction, parameters,
-                // CRC (byte stuffing ignored).
-                let request_bytes = 10 + packet.params.len();
-                let due = wire_s(request_bytes) + reply.delay_us * 1e-6 + wire_s(wire.len());
-                wait_until(arrived + Duration::from_secs_f64(due));
             }
             let _ = port.write_all(&wire);
         });
