@@ -234,18 +234,17 @@ fn every_fault_of_a_scenario_reaches_the_driver() {
     assert!(bus.ping(1).is_err());
 
     // Wire faults at rate 1: every answer dropped, or with a bad CRC, or late.
-    let wire_faults: [(&str, fn(&mut Scenario)); 3] = [
-        ("drop", |s| s.wire.drop_rate = 1.0),
-        ("crc", |s| s.wire.crc_error_rate = 1.0),
-        ("late", |s| {
-            s.wire.late_reply_rate = 1.0;
-            s.wire.late_reply_ms = 40.0;
-        }),
-    ];
-    for (name, set) in wire_faults {
+    for name in ["drop", "crc", "late"] {
         let mut sim = simulate(&robot).expect("simulates");
         let mut scenario = Scenario::default();
-        set(&mut scenario);
+        match name {
+            "drop" => scenario.wire.drop_rate = 1.0,
+            "crc" => scenario.wire.crc_error_rate = 1.0,
+            _ => {
+                scenario.wire.late_reply_rate = 1.0;
+                scenario.wire.late_reply_ms = 40.0;
+            }
+        }
         sim.set_scenario(&scenario);
         let pty = PtyServos::serve(sim, Some(1_000_000)).expect("pty");
         let mut bus = DynamixelBus::open(pty.path(), 1_000_000).expect("opens");

@@ -311,18 +311,18 @@ impl ArmDynamics {
         }
         self.solve_constraints(&tau);
         // (M + hD) q̈ = τ_s + τ_c.
-        for i in 0..n {
-            tau[i] += self.constraint_nm[i];
-            self.scratch.mass[i * n + i] += h * self.model.hinges[i].dynamics.damping_nm_s_per_rad;
+        for (i, (t, hinge)) in tau.iter_mut().zip(&self.model.hinges).enumerate() {
+            *t += self.constraint_nm[i];
+            self.scratch.mass[i * n + i] += h * hinge.dynamics.damping_nm_s_per_rad;
         }
         if !cholesky(&self.scratch.mass, &mut self.scratch.factor, n) {
             self.scratch.tau = tau;
             return Err(DynamicsError::NotFinite("mass matrix"));
         }
         cholesky_solve(&self.scratch.factor, n, &mut tau);
-        for i in 0..n {
-            self.qd_rad_s[i] += h * tau[i];
-            self.q_rad[i] += h * self.qd_rad_s[i];
+        for ((q, qd), a) in self.q_rad.iter_mut().zip(&mut self.qd_rad_s).zip(&tau) {
+            *qd += h * a;
+            *q += h * *qd;
         }
         self.scratch.tau = tau;
         self.time_s += h;
@@ -698,7 +698,8 @@ fn cholesky(matrix: &[f64], factor: &mut [f64], n: usize) -> bool {
         for k in 0..j {
             d -= factor[j * n + k] * factor[j * n + k];
         }
-        if !(d > 0.0) {
+        // Not positive (or NaN): not positive definite.
+        if d.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return false;
         }
         let d = d.sqrt();

@@ -64,7 +64,7 @@ const FREE_SHAFT_TIMESTEP_S: f64 = 0.001;
 #[derive(Clone, Debug)]
 enum Plant {
     Arm {
-        dynamics: ArmDynamics,
+        dynamics: Box<ArmDynamics>,
         /// (servo index on the bus, mount).
         mounts: Vec<(usize, Mount)>,
         torques_nm: Vec<f64>,
@@ -174,7 +174,7 @@ impl Simulation {
         Ok(Self::with_plant(
             bus,
             Plant::Arm {
-                dynamics,
+                dynamics: Box::new(dynamics),
                 mounts: placed,
                 torques_nm,
             },

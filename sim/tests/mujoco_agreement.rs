@@ -104,7 +104,12 @@ fn a_pendulum_swings_as_in_mujoco() {
 #[test]
 fn a_double_pendulum_falls_as_in_mujoco() {
     // Released from horizontal with a skewed elbow axis: free fall of a chain, 3 s.
-    let (a, b) = torque_driven(DOUBLE_PENDULUM, &[1.5708, 0.4], 3000, |_, _| 0.0);
+    let (a, b) = torque_driven(
+        DOUBLE_PENDULUM,
+        &[std::f64::consts::FRAC_PI_2, 0.4],
+        3000,
+        |_, _| 0.0,
+    );
     let (rms, worst) = difference_deg("double pendulum", &a, &b);
     assert!(worst < 1e-3, "rms {rms}°, worst {worst}°");
 }
