@@ -20,5 +20,5 @@ pub mod npy;
 #[cfg(feature = "train")]
 pub mod generator;
 
-pub use features::{MelError, MelExtractor, MelSpectrogram};
+pub use features::{MelError, MelExtractor, MelFrame, MelSpectrogram, Reference, StreamingMel};
 pub use motion::Motion;

@@ -16,6 +16,7 @@
 mod filterbank;
 mod log10;
 mod resize;
+mod streaming;
 
 use std::sync::Arc;
 
@@ -25,6 +26,7 @@ use rustfft::{Fft, FftPlanner};
 pub use filterbank::{FFT_BINS, MelFilterBank};
 pub use log10::log10_positive;
 pub use resize::resize_rows_linear;
+pub use streaming::{MelFrame, Reference, StreamingMel};
 
 use crate::contract::{HOP_SAMPLES, N_FFT, N_MELS, SAMPLE_RATE_HZ, mel_frames_for_samples};
 
