@@ -9,6 +9,7 @@ use burn::tensor::Device;
 
 use conductor_host::generate::generate_motion;
 use conductor_host::inference::GeneratorModel;
+use conductor_host::live::PulsedGenerator;
 use conductor_models::generator::{self, onnx};
 use conductor_models::npy;
 use conductor_tests::{conductor_binary, max_abs_diff, reference_dir, write_wav_i16};
@@ -146,4 +147,92 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
     let again = tmp.path().join("again.npy");
     generate_with_seed(&wav, &model, 11, &again);
     assert_eq!(npy::read_f32(&again).expect("again").values, motion.values);
+}
+
+/// Interior frames of a piece: beyond `margin` frames of either end.
+fn interior(frames: usize, margin: usize) -> std::ops::Range<usize> {
+    margin..frames.saturating_sub(margin)
+}
+
+/// Runs the pulsed generator over a whole piece, then silence until its lookahead is out;
+/// returns the keypoint values aligned with the piece's frames.
+fn stream(pulsed: &mut PulsedGenerator, mel: &[f32], noise: &[f32], seconds: usize) -> Vec<f32> {
+    let delay = pulsed.delay_frames();
+    let mut streamed = Vec::new();
+    for s in 0..seconds + delay.div_ceil(30) + 1 {
+        let (m, n) = if s < seconds {
+            (
+                mel[s * 90 * 128..(s + 1) * 90 * 128].to_vec(),
+                noise[s * 8..(s + 1) * 8].to_vec(),
+            )
+        } else {
+            (vec![0.0; 90 * 128], vec![0.0; 8])
+        };
+        streamed.extend(pulsed.push(&m, &n).expect("a pulse"));
+    }
+    streamed[delay * 26..(delay + seconds * 30) * 26].to_vec()
+}
+
+#[test]
+fn the_pulsable_rewrite_changes_only_the_ends_and_the_generator_pulses() {
+    let Some(dir) =
+        reference_dir("the_pulsable_rewrite_changes_only_the_ends_and_the_generator_pulses")
+    else {
+        return;
+    };
+    let pulsed = PulsedGenerator::load(&official_onnx(&dir)).expect("tract-pulse streams it");
+    let delay = pulsed.delay_frames();
+    eprintln!(
+        "pulsed generator: lookahead {delay} frames ({:.2} s), {:?}",
+        pulsed.delay_s(),
+        pulsed.rewrites()
+    );
+    // Every reflect pad along time and every padded average pool of the network.
+    assert_eq!(pulsed.rewrites().reflect_pads, 19);
+    assert_eq!(pulsed.rewrites().average_pools, 6);
+    // The official network looks several seconds ahead.
+    assert!((150..=400).contains(&delay), "lookahead {delay} frames");
+    let mut twin = GeneratorModel::load_pulsable(&official_onnx(&dir)).expect("loads");
+    for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
+        let out = dir.join("outputs");
+        let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
+        let seconds = noise.shape[1] as usize;
+        let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
+        let expected = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
+        let mel = &mel.values[..seconds * 90 * 128];
+        let whole = twin.run(mel, &noise.values).expect("runs");
+        // Zero padding in place of reflect padding reaches as far as the lookahead.
+        let frames = interior(seconds * 30, delay + 30);
+        assert!(frames.len() >= 150, "{name}: too short for an interior");
+        let worst = max_abs_diff(
+            &whole[frames.start * 26..frames.end * 26],
+            &expected.values[frames.start * 26..frames.end * 26],
+        );
+        eprintln!("{name}: rewritten vs official on frames {frames:?}: max |Δ| = {worst:.2e}");
+        assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
+    }
+}
+
+#[test]
+#[ignore = "tract-pulse 0.23.10 streams the rewritten graph ~1e-2 away from its whole-sequence run (see the live module's docs)"]
+fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
+    let Some(dir) =
+        reference_dir("the_pulsed_generator_streams_the_offline_motion_on_interior_frames")
+    else {
+        return;
+    };
+    let mut twin = GeneratorModel::load_pulsable(&official_onnx(&dir)).expect("loads");
+    for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
+        let out = dir.join("outputs");
+        let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
+        let seconds = noise.shape[1] as usize;
+        let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
+        let mel = &mel.values[..seconds * 90 * 128];
+        let mut pulsed = PulsedGenerator::load(&official_onnx(&dir)).expect("loads");
+        let streamed = stream(&mut pulsed, mel, &noise.values, seconds);
+        let whole = twin.run(mel, &noise.values).expect("runs");
+        let worst = max_abs_diff(&streamed, &whole);
+        eprintln!("{name}: pulsed vs its whole-sequence twin: max |Δ| = {worst:.2e}");
+        assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
+    }
 }

@@ -70,6 +70,17 @@ pub struct GeneratorModel {
 impl GeneratorModel {
     /// Loads an ONNX generator and checks its inputs and output.
     pub fn load(path: &Path) -> Result<Self, InferenceError> {
+        Self::load_as(path, false)
+    }
+
+    /// Loads an ONNX generator rewritten as the streamed one is (zero padding along time, see
+    /// [`make_pulsable`](crate::live::make_pulsable)): the whole-sequence twin of
+    /// [`PulsedGenerator`](crate::live::PulsedGenerator).
+    pub fn load_pulsable(path: &Path) -> Result<Self, InferenceError> {
+        Self::load_as(path, true)
+    }
+
+    fn load_as(path: &Path, pulsable: bool) -> Result<Self, InferenceError> {
         let bytes = std::fs::read(path).map_err(|source| InferenceError::Io {
             path: path.to_path_buf(),
             source,
@@ -78,8 +89,18 @@ impl GeneratorModel {
             path: path.to_path_buf(),
             reason: chain(&e),
         };
-        let typed = tract_onnx::onnx()
-            .model_for_read(&mut bytes.as_slice())
+        let onnx = tract_onnx::onnx();
+        let mut proto = onnx
+            .proto_model_for_read(&mut bytes.as_slice())
+            .map_err(model_error)?;
+        if pulsable {
+            crate::live::make_pulsable(&mut proto).map_err(|reason| InferenceError::Model {
+                path: path.to_path_buf(),
+                reason,
+            })?;
+        }
+        let typed = onnx
+            .model_for_proto_model(&proto)
             .and_then(|m| m.into_typed())
             .and_then(|m| m.into_decluttered())
             .map_err(model_error)?;
