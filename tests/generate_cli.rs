@@ -158,17 +158,18 @@ fn interior(frames: usize, margin: usize) -> std::ops::Range<usize> {
 /// returns the keypoint values aligned with the piece's frames.
 fn stream(pulsed: &mut PulsedGenerator, mel: &[f32], noise: &[f32], seconds: usize) -> Vec<f32> {
     let delay = pulsed.delay_frames();
+    let extra = delay.div_ceil(30) + 1;
+    // Silence after the piece, with noise drawn on (zeros here).
+    let mut noise = noise.to_vec();
+    noise.resize((seconds + extra) * 8, 0.0);
     let mut streamed = Vec::new();
-    for s in 0..seconds + delay.div_ceil(30) + 1 {
-        let (m, n) = if s < seconds {
-            (
-                mel[s * 90 * 128..(s + 1) * 90 * 128].to_vec(),
-                noise[s * 8..(s + 1) * 8].to_vec(),
-            )
+    for s in 0..seconds + extra {
+        let m = if s < seconds {
+            mel[s * 90 * 128..(s + 1) * 90 * 128].to_vec()
         } else {
-            (vec![0.0; 90 * 128], vec![0.0; 8])
+            vec![0.0; 90 * 128]
         };
-        streamed.extend(pulsed.push(&m, &n).expect("a pulse"));
+        streamed.extend(pulsed.push(&m, &noise).expect("a pulse"));
     }
     streamed[delay * 26..(delay + seconds * 30) * 26].to_vec()
 }
@@ -214,7 +215,6 @@ fn the_pulsable_rewrite_changes_only_the_ends_and_the_generator_pulses() {
 }
 
 #[test]
-#[ignore = "tract-pulse 0.23.10 streams the rewritten graph ~1e-2 away from its whole-sequence run (see the live module's docs)"]
 fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
     let Some(dir) =
         reference_dir("the_pulsed_generator_streams_the_offline_motion_on_interior_frames")
@@ -228,11 +228,29 @@ fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
         let seconds = noise.shape[1] as usize;
         let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
         let mel = &mel.values[..seconds * 90 * 128];
+        let expected = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
         let mut pulsed = PulsedGenerator::load(&official_onnx(&dir)).expect("loads");
         let streamed = stream(&mut pulsed, mel, &noise.values, seconds);
         let whole = twin.run(mel, &noise.values).expect("runs");
-        let worst = max_abs_diff(&streamed, &whole);
-        eprintln!("{name}: pulsed vs its whole-sequence twin: max |Δ| = {worst:.2e}");
+        // From the start (both pad with zeros there) to a lookahead before the end (the stream
+        // goes on into silence where the whole sequence ends in padding).
+        let delay = pulsed.delay_frames();
+        let head = 0..seconds * 30 - delay - 30;
+        let worst = max_abs_diff(
+            &streamed[head.start * 26..head.end * 26],
+            &whole[head.start * 26..head.end * 26],
+        );
+        eprintln!(
+            "{name}: pulsed vs the same network on the whole piece, frames {head:?}: max |Δ| = {worst:.2e}"
+        );
+        assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
+        // And against the official model, where its reflect padding does not reach.
+        let frames = interior(seconds * 30, delay + 30);
+        let worst = max_abs_diff(
+            &streamed[frames.start * 26..frames.end * 26],
+            &expected.values[frames.start * 26..frames.end * 26],
+        );
+        eprintln!("{name}: pulsed vs official on frames {frames:?}: max |Δ| = {worst:.2e}");
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
     }
 }

@@ -185,3 +185,98 @@ fn ints_attribute(node: &pb::NodeProto, name: &str) -> Option<Vec<i64>> {
 fn int_attribute(node: &pb::NodeProto, name: &str) -> Option<i64> {
     node.attribute.iter().find(|a| a.name == name).map(|a| a.i)
 }
+
+/// The generator split at the noise branch: tract-pulse 0.23.10 misstates the delay of strided
+/// transposed convolutions (the first of the noise branch's four reports 13 frames where its
+/// output is 1 late), so the pulsed graph would join the noise codes to the music codes out of
+/// step. The branch is instead run on whole windows of noise, and the rest is pulsed.
+#[derive(Clone, Debug)]
+pub struct SplitGenerator {
+    /// Everything but the noise branch: inputs `mel` and the noise codes.
+    pub main: pb::ModelProto,
+    /// The noise branch alone: input `noise`, output the noise codes.
+    pub noise_branch: pb::ModelProto,
+    /// The name of the noise codes' tensor (the main graph's second input).
+    pub codes: String,
+}
+
+/// Splits `model` (inputs `mel`, `noise`) where the tensors computed from `noise` alone meet
+/// the rest.
+pub fn split_noise_branch(model: &pb::ModelProto) -> Result<SplitGenerator, String> {
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| "the model has no graph".to_string())?;
+    let constants: std::collections::HashSet<&str> =
+        graph.initializer.iter().map(|t| t.name.as_str()).collect();
+    let mut from_noise: std::collections::HashSet<String> = ["noise".to_string()].into();
+    let mut codes = Vec::new();
+    let mut branch_nodes = Vec::new();
+    for (index, node) in graph.node.iter().enumerate() {
+        let inputs: Vec<&str> = node
+            .input
+            .iter()
+            .map(String::as_str)
+            .filter(|i| !i.is_empty())
+            .collect();
+        let noisy = inputs.iter().filter(|i| from_noise.contains(**i)).count();
+        let constant = inputs.iter().filter(|i| constants.contains(**i)).count();
+        if noisy == 0 {
+            continue;
+        }
+        if noisy + constant == inputs.len() {
+            from_noise.extend(node.output.iter().cloned());
+            branch_nodes.push(index);
+        } else {
+            codes.extend(
+                inputs
+                    .iter()
+                    .filter(|i| from_noise.contains(**i))
+                    .map(|i| i.to_string()),
+            );
+        }
+    }
+    codes.dedup();
+    let [codes] = codes.as_slice() else {
+        return Err(format!(
+            "expected the noise branch to join the rest once, found {} joins",
+            codes.len()
+        ));
+    };
+    let mut main = model.clone();
+    let mut noise_branch = model.clone();
+    if let (Some(m), Some(n)) = (main.graph.as_mut(), noise_branch.graph.as_mut()) {
+        m.node = graph
+            .node
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !branch_nodes.contains(i))
+            .map(|(_, node)| node.clone())
+            .collect();
+        for input in &mut m.input {
+            if input.name == "noise" {
+                // Element type only: the shape is set on the loaded model.
+                input.name = codes.clone();
+                if let Some(pb::type_proto::Value::TensorType(t)) =
+                    input.r#type.as_mut().and_then(|t| t.value.as_mut())
+                {
+                    t.shape = None;
+                }
+            }
+        }
+        n.node = branch_nodes
+            .iter()
+            .map(|&i| graph.node[i].clone())
+            .collect();
+        n.input.retain(|i| i.name == "noise");
+        n.output = vec![pb::ValueInfoProto {
+            name: codes.clone(),
+            ..Default::default()
+        }];
+    }
+    Ok(SplitGenerator {
+        main,
+        noise_branch,
+        codes: codes.clone(),
+    })
+}

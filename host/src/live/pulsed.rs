@@ -1,6 +1,7 @@
 //! The generator streamed with tract-pulse: one second of mel frames and one noise vector in,
 //! one second of keypoint frames out, delayed by the network's lookahead.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use tract_onnx::prelude::*;
@@ -11,7 +12,7 @@ use conductor_models::contract::{
     MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
 };
 
-use super::pulsable::{Rewrites, make_pulsable};
+use super::pulsable::{Rewrites, make_pulsable, split_noise_branch};
 use crate::inference::{InferenceError, SECONDS_SYMBOL};
 
 /// Mel frames per pulse: one second.
@@ -26,10 +27,47 @@ fn chain(e: &anyhow::Error) -> String {
         .join(": ")
 }
 
+/// Seconds of noise on either side of a second that its noise codes depend on (the branch's
+/// four transposed convolutions reach about 1.5 s; one more for safety).
+pub const NOISE_REACH_S: usize = 3;
+
+/// The noise branch, run on windows of noise, with a plan per window length.
+struct NoiseBranch {
+    typed: TypedModel,
+    seconds: Symbol,
+    plans: HashMap<usize, Arc<TypedRunnableModel>>,
+}
+
+impl NoiseBranch {
+    /// Noise codes `(C, 30·n)` of `n` seconds of noise `(n, 8)`.
+    fn run(&mut self, noise: &[f32]) -> TractResult<Tensor> {
+        let n = noise.len() / NOISE_DIM;
+        let plan = match self.plans.get(&n) {
+            Some(plan) => plan.clone(),
+            None => {
+                let values = HashMap::from([(self.seconds.clone(), TDim::from(n as i64))]);
+                let plan = self
+                    .typed
+                    .set_symbols(&values)?
+                    .into_optimized()?
+                    .into_runnable()?;
+                self.plans.insert(n, plan.clone());
+                plan
+            }
+        };
+        let input = Tensor::from_shape(&[1, n, NOISE_DIM], noise)?;
+        Ok(plan
+            .run(tvec![input.into_tvalue()])?
+            .remove(0)
+            .into_tensor())
+    }
+}
+
 /// The pulsed generator and its streaming state.
 pub struct PulsedGenerator {
     path: PathBuf,
     state: TypedSimpleState,
+    noise_branch: NoiseBranch,
     delay_frames: usize,
     rewrites: Rewrites,
     pulses: usize,
@@ -37,7 +75,9 @@ pub struct PulsedGenerator {
 
 impl PulsedGenerator {
     /// Loads an ONNX generator, rewrites it to pulse along time (see
-    /// [`make_pulsable`](super::pulsable::make_pulsable)) and prepares its streaming state.
+    /// [`make_pulsable`](super::pulsable::make_pulsable)), splits off its noise branch (see
+    /// [`split_noise_branch`](super::pulsable::split_noise_branch)) and prepares the streaming
+    /// state.
     pub fn load(path: &Path) -> Result<Self, InferenceError> {
         let bytes = std::fs::read(path).map_err(|source| InferenceError::Io {
             path: path.to_path_buf(),
@@ -47,23 +87,50 @@ impl PulsedGenerator {
             path: path.to_path_buf(),
             reason,
         };
+        let tract_error = |e: anyhow::Error| model_error(chain(&e));
         let onnx = tract_onnx::onnx();
         let mut proto = onnx
             .proto_model_for_read(&mut bytes.as_slice())
-            .map_err(|e| model_error(chain(&e)))?;
+            .map_err(tract_error)?;
         let rewrites = make_pulsable(&mut proto).map_err(model_error)?;
-        let typed = onnx
-            .model_for_proto_model(&proto)
+        let split = split_noise_branch(&proto).map_err(model_error)?;
+        let branch = onnx
+            .model_for_proto_model(&split.noise_branch)
             .and_then(|m| m.into_typed())
             .and_then(|m| m.into_decluttered())
-            .map_err(|e| model_error(chain(&e)))?;
-        let seconds = typed.symbols.sym(SECONDS_SYMBOL);
-        let pulsed = PulsedModel::new(&typed, seconds, &1.to_dim())
+            .map_err(tract_error)?;
+        let seconds = branch.symbols.sym(SECONDS_SYMBOL);
+        let codes_fact = branch
+            .output_outlets()
+            .and_then(|o| branch.outlet_fact(o[0]).cloned())
+            .map_err(tract_error)?;
+        let channels = codes_fact
+            .shape
+            .get(1)
+            .and_then(|d| d.as_i64())
+            .map(|c| c as usize)
+            .ok_or_else(|| model_error(format!("noise codes of shape {:?}", codes_fact.shape)))?;
+        let mut main = onnx
+            .model_for_proto_model(&split.main)
+            .map_err(tract_error)?;
+        let s = main.symbols.sym(SECONDS_SYMBOL);
+        let codes_shape = [
+            1.to_dim(),
+            channels.to_dim(),
+            TDim::from(s.clone()) * MOTION_FRAME_HZ as i64,
+        ];
+        main.set_input_fact(1, f32::fact(codes_shape).into())
+            .map_err(tract_error)?;
+        let typed = main
+            .into_typed()
+            .and_then(|m| m.into_decluttered())
+            .map_err(tract_error)?;
+        let pulsed = PulsedModel::new(&typed, s, &1.to_dim())
             .map_err(|e| model_error(format!("cannot stream it: {}", chain(&e))))?;
         let output = pulsed
             .output_outlets()
             .and_then(|o| pulsed.outlet_fact(o[0]).cloned())
-            .map_err(|e| model_error(chain(&e)))?;
+            .map_err(tract_error)?;
         let delay_frames = output
             .stream
             .as_ref()
@@ -73,11 +140,16 @@ impl PulsedGenerator {
             .into_typed()
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
-            .map_err(|e| model_error(chain(&e)))?;
-        let state = SimpleState::new(&plan).map_err(|e| model_error(chain(&e)))?;
+            .map_err(tract_error)?;
+        let state = SimpleState::new(&plan).map_err(tract_error)?;
         Ok(Self {
             path: path.to_path_buf(),
             state,
+            noise_branch: NoiseBranch {
+                typed: branch,
+                seconds,
+                plans: HashMap::new(),
+            },
             delay_frames,
             rewrites,
             pulses: 0,
@@ -110,24 +182,40 @@ impl PulsedGenerator {
         self.pulses
     }
 
-    /// Runs one pulse: `mel` is one second, (90, 128) row-major; `noise` one 8-d vector.
+    /// Runs one pulse: `mel` is the next second, (90, 128) row-major; `noise` is the stream's
+    /// noise from its start, (n, 8): it must reach [`NOISE_REACH_S`] seconds past this one, or
+    /// to the stream's end (noise is drawn ahead from a seed, so a live stream has it).
     /// Returns (30, 26) keypoint values: output frame `k` of the stream (counting every pulse's
     /// frames) is keypoint frame `k − delay_frames()`; the first `delay_frames()` are not
     /// keypoints yet.
     pub fn push(&mut self, mel: &[f32], noise: &[f32]) -> Result<Vec<f32>, InferenceError> {
-        if mel.len() != MEL_FRAMES_PER_PULSE * N_MELS || noise.len() != NOISE_DIM {
+        let second = self.pulses;
+        let known = noise.len() / NOISE_DIM;
+        if mel.len() != MEL_FRAMES_PER_PULSE * N_MELS
+            || !noise.len().is_multiple_of(NOISE_DIM)
+            || known <= second
+        {
             return Err(InferenceError::Input(format!(
-                "a pulse is {MEL_FRAMES_PER_PULSE} mel frames of {N_MELS} bands and one noise vector of {NOISE_DIM}; got {} and {} values",
-                mel.len(),
-                noise.len()
+                "pulse {second}: {MEL_FRAMES_PER_PULSE} mel frames of {N_MELS} bands and the noise up to this second are needed; got {} mel values and {known} noise vectors",
+                mel.len()
             )));
         }
         let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
+        // This second's noise codes, from a window that reaches as far as they depend.
+        let from = second.saturating_sub(NOISE_REACH_S);
+        let to = (second + NOISE_REACH_S + 1).min(known);
+        let codes = self
+            .noise_branch
+            .run(&noise[from * NOISE_DIM..to * NOISE_DIM])
+            .and_then(|c| {
+                let start = (second - from) * MOTION_FRAMES_PER_PULSE;
+                c.slice(2, start, start + MOTION_FRAMES_PER_PULSE)
+            })
+            .map_err(run)?;
         let mel = Tensor::from_shape(&[1, MEL_FRAMES_PER_PULSE, N_MELS], mel).map_err(run)?;
-        let noise = Tensor::from_shape(&[1, 1, NOISE_DIM], noise).map_err(run)?;
         let outputs = self
             .state
-            .run(tvec![mel.into_tvalue(), noise.into_tvalue()])
+            .run(tvec![mel.into_tvalue(), codes.into_tvalue()])
             .map_err(run)?;
         let motion = outputs[0]
             .try_as_plain_ram()
