@@ -163,14 +163,17 @@ fn stream(pulsed: &mut PulsedGenerator, mel: &[f32], noise: &[f32], seconds: usi
     let mut noise = noise.to_vec();
     noise.resize((seconds + extra) * 8, 0.0);
     let mut streamed = Vec::new();
-    for s in 0..seconds + extra {
-        let m = if s < seconds {
-            mel[s * 90 * 128..(s + 1) * 90 * 128].to_vec()
-        } else {
-            vec![0.0; 90 * 128]
-        };
-        streamed.extend(pulsed.push(&m, &noise).expect("a pulse"));
+    let mut mel = mel.to_vec();
+    mel.resize((seconds + extra) * 90 * 128, 0.0);
+    let started = std::time::Instant::now();
+    for three in mel.chunks_exact(3 * 128) {
+        streamed.extend(pulsed.push(three, &noise).expect("a pulse"));
     }
+    eprintln!(
+        "{} pulses, {:.3} ms each",
+        pulsed.pulses(),
+        started.elapsed().as_secs_f64() * 1e3 / pulsed.pulses() as f64
+    );
     streamed[delay * 26..(delay + seconds * 30) * 26].to_vec()
 }
 

@@ -42,6 +42,9 @@ pub enum InferenceError {
     /// tract failed while running.
     #[error("inference failed: {0}")]
     Run(String),
+    /// The streamed network produced NaN or infinite keypoints.
+    #[error("the network produced a non-finite keypoint at frame {0} of the stream")]
+    NonFiniteStream(usize),
     /// The network produced NaN or infinite keypoints.
     #[error("the network produced a non-finite keypoint at frame {frame} of a {seconds} s window")]
     NonFinite {

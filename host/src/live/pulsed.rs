@@ -1,5 +1,5 @@
-//! The generator streamed with tract-pulse: one second of mel frames and one noise vector in,
-//! one second of keypoint frames out, delayed by the network's lookahead.
+//! The generator streamed with tract-pulse: three mel frames (one 30 Hz frame's worth, the music
+//! encoder's stride) in, one keypoint frame out, delayed by the network's lookahead.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -9,16 +9,16 @@ use tract_onnx::tract_core::plan::SimpleState;
 use tract_pulse::internal::{PulsedModel, PulsedModelExt};
 
 use conductor_models::contract::{
-    MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
+    MEL_FRAMES_PER_MOTION_FRAME, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
 };
 
 use super::pulsable::{Rewrites, make_pulsable, split_noise_branch};
 use crate::inference::{InferenceError, SECONDS_SYMBOL};
 
-/// Mel frames per pulse: one second.
-pub const MEL_FRAMES_PER_PULSE: usize = MEL_FRAME_HZ as usize;
-/// Keypoint frames per pulse: one second.
-pub const MOTION_FRAMES_PER_PULSE: usize = MOTION_FRAME_HZ as usize;
+/// Mel frames per pulse: the music encoder's time stride.
+pub const MEL_FRAMES_PER_PULSE: usize = MEL_FRAMES_PER_MOTION_FRAME;
+/// Name of the pulsed model's streaming symbol: keypoint frames.
+const FRAMES_SYMBOL: &str = "T";
 
 fn chain(e: &anyhow::Error) -> String {
     e.chain()
@@ -68,6 +68,8 @@ pub struct PulsedGenerator {
     path: PathBuf,
     state: TypedSimpleState,
     noise_branch: NoiseBranch,
+    /// The noise codes of the present second, (1, C, 30), and which second they are.
+    codes: Option<(usize, Tensor)>,
     delay_frames: usize,
     rewrites: Rewrites,
     pulses: usize,
@@ -113,19 +115,23 @@ impl PulsedGenerator {
         let mut main = onnx
             .model_for_proto_model(&split.main)
             .map_err(tract_error)?;
-        let s = main.symbols.sym(SECONDS_SYMBOL);
-        let codes_shape = [
+        // Stream in keypoint frames, not seconds: a pulse is one frame.
+        let t = main.symbols.sym(FRAMES_SYMBOL);
+        let frames = TDim::from(t.clone());
+        let mel_shape = [
             1.to_dim(),
-            channels.to_dim(),
-            TDim::from(s.clone()) * MOTION_FRAME_HZ as i64,
+            frames.clone() * MEL_FRAMES_PER_PULSE as i64,
+            N_MELS.to_dim(),
         ];
-        main.set_input_fact(1, f32::fact(codes_shape).into())
+        let codes_shape = [1.to_dim(), channels.to_dim(), frames];
+        main.set_input_fact(0, f32::fact(mel_shape).into())
+            .and_then(|()| main.set_input_fact(1, f32::fact(codes_shape).into()))
             .map_err(tract_error)?;
         let typed = main
             .into_typed()
             .and_then(|m| m.into_decluttered())
             .map_err(tract_error)?;
-        let pulsed = PulsedModel::new(&typed, s, &1.to_dim())
+        let pulsed = PulsedModel::new(&typed, t, &1.to_dim())
             .map_err(|e| model_error(format!("cannot stream it: {}", chain(&e))))?;
         let output = pulsed
             .output_outlets()
@@ -150,6 +156,7 @@ impl PulsedGenerator {
                 seconds,
                 plans: HashMap::new(),
             },
+            codes: None,
             delay_frames,
             rewrites,
             pulses: 0,
@@ -182,36 +189,46 @@ impl PulsedGenerator {
         self.pulses
     }
 
-    /// Runs one pulse: `mel` is the next second, (90, 128) row-major; `noise` is the stream's
-    /// noise from its start, (n, 8): it must reach [`NOISE_REACH_S`] seconds past this one, or
-    /// to the stream's end (noise is drawn ahead from a seed, so a live stream has it).
-    /// Returns (30, 26) keypoint values: output frame `k` of the stream (counting every pulse's
-    /// frames) is keypoint frame `k − delay_frames()`; the first `delay_frames()` are not
+    /// Runs one pulse: `mel` is the next 3 mel frames, (3, 128) row-major; `noise` is the
+    /// stream's noise from its start, (n, 8): it must reach [`NOISE_REACH_S`] seconds past the
+    /// present one, or to the stream's end (noise is drawn ahead from a seed, so a live stream
+    /// has it). Returns one keypoint frame (26 values): output frame `k` of the stream (counting
+    /// pulses) is keypoint frame `k − delay_frames()`; the first `delay_frames()` are not
     /// keypoints yet.
     pub fn push(&mut self, mel: &[f32], noise: &[f32]) -> Result<Vec<f32>, InferenceError> {
-        let second = self.pulses;
+        let frame = self.pulses;
+        let second = frame / MOTION_FRAME_HZ as usize;
         let known = noise.len() / NOISE_DIM;
         if mel.len() != MEL_FRAMES_PER_PULSE * N_MELS
             || !noise.len().is_multiple_of(NOISE_DIM)
             || known <= second
         {
             return Err(InferenceError::Input(format!(
-                "pulse {second}: {MEL_FRAMES_PER_PULSE} mel frames of {N_MELS} bands and the noise up to this second are needed; got {} mel values and {known} noise vectors",
+                "frame {frame}: {MEL_FRAMES_PER_PULSE} mel frames of {N_MELS} bands and the noise up to second {second} are needed; got {} mel values and {known} noise vectors",
                 mel.len()
             )));
         }
         let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
-        // This second's noise codes, from a window that reaches as far as they depend.
-        let from = second.saturating_sub(NOISE_REACH_S);
-        let to = (second + NOISE_REACH_S + 1).min(known);
-        let codes = self
-            .noise_branch
-            .run(&noise[from * NOISE_DIM..to * NOISE_DIM])
-            .and_then(|c| {
-                let start = (second - from) * MOTION_FRAMES_PER_PULSE;
-                c.slice(2, start, start + MOTION_FRAMES_PER_PULSE)
-            })
-            .map_err(run)?;
+        if self.codes.as_ref().is_none_or(|(s, _)| *s != second) {
+            // This second's noise codes, from a window that reaches as far as they depend.
+            let from = second.saturating_sub(NOISE_REACH_S);
+            let to = (second + NOISE_REACH_S + 1).min(known);
+            let per_second = MOTION_FRAME_HZ as usize;
+            let codes = self
+                .noise_branch
+                .run(&noise[from * NOISE_DIM..to * NOISE_DIM])
+                .and_then(|c| {
+                    let start = (second - from) * per_second;
+                    c.slice(2, start, start + per_second)
+                })
+                .map_err(run)?;
+            self.codes = Some((second, codes));
+        }
+        let in_second = frame % MOTION_FRAME_HZ as usize;
+        let codes = match &self.codes {
+            Some((_, c)) => c.slice(2, in_second, in_second + 1).map_err(run)?,
+            None => return Err(InferenceError::Run("no noise codes".into())),
+        };
         let mel = Tensor::from_shape(&[1, MEL_FRAMES_PER_PULSE, N_MELS], mel).map_err(run)?;
         let outputs = self
             .state
@@ -221,27 +238,16 @@ impl PulsedGenerator {
             .try_as_plain_ram()
             .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
             .map_err(run)?;
-        if motion.len() != MOTION_FRAMES_PER_PULSE * MOTION_VALUES_PER_FRAME {
+        if motion.len() != MOTION_VALUES_PER_FRAME {
             return Err(InferenceError::Run(format!(
-                "a pulse gave {} values, not {} frames",
-                motion.len(),
-                MOTION_FRAMES_PER_PULSE
+                "a pulse gave {} values, not one keypoint frame",
+                motion.len()
             )));
         }
         self.pulses += 1;
         // Frames before the stream's start carry no keypoints; after it, NaN is an error.
-        let first_real = self
-            .delay_frames
-            .saturating_sub((self.pulses - 1) * MOTION_FRAMES_PER_PULSE);
-        if let Some(i) = motion
-            .iter()
-            .skip(first_real.min(MOTION_FRAMES_PER_PULSE) * MOTION_VALUES_PER_FRAME)
-            .position(|v| !v.is_finite())
-        {
-            return Err(InferenceError::NonFinite {
-                frame: i / MOTION_VALUES_PER_FRAME,
-                seconds: 1,
-            });
+        if frame >= self.delay_frames && motion.iter().any(|v| !v.is_finite()) {
+            return Err(InferenceError::NonFiniteStream(frame - self.delay_frames));
         }
         Ok(motion)
     }
