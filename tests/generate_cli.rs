@@ -257,3 +257,44 @@ fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
     }
 }
+
+#[test]
+fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
+    let Some(dir) =
+        reference_dir("listen_in_real_time_records_the_offline_keypoints_on_interior_frames")
+    else {
+        return;
+    };
+    let model = official_onnx(&dir);
+    let audio = dir.join("outputs/bach_bwv66_6.wav");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let offline = tmp.path().join("offline.npy");
+    generate_with_seed(&audio, &model, 3, &offline);
+    let recorded = tmp.path().join("listened.npy");
+    let started = std::time::Instant::now();
+    let out = Command::new(conductor_binary())
+        .arg("listen")
+        .arg(&audio)
+        .arg("--model")
+        .arg(&model)
+        .args(["--seed", "3", "--record"])
+        .arg(&recorded)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("lookahead 264 frames (8.80 s)"), "{stderr}");
+    let offline = npy::read_f32(&offline).expect("offline keypoints");
+    let listened = npy::read_f32(&recorded).expect("recorded keypoints");
+    assert_eq!(listened.shape, offline.shape);
+    let frames = offline.shape[0] as usize;
+    // Real time: no faster than the audio itself.
+    assert!(started.elapsed().as_secs_f64() >= frames as f64 / 30.0 * 0.95);
+    let interior = interior(frames, 264 + 30);
+    let worst = max_abs_diff(
+        &listened.values[interior.start * 26..interior.end * 26],
+        &offline.values[interior.start * 26..interior.end * 26],
+    );
+    eprintln!("listen vs generate on frames {interior:?}: max |Δ| = {worst:.2e}\n{stderr}");
+    assert!(worst <= 1e-4, "max |Δ| = {worst}");
+}

@@ -30,6 +30,45 @@ pub enum Command {
     Robot(RobotArgsCommand),
     /// The simulator: virtual servos on a pseudo-terminal driving the robot's physics.
     Sim(SimArgs),
+    /// Listen to a file played in real time: streaming features and the pulsed generator,
+    /// with live status and the keypoints recorded.
+    Listen(ListenArgs),
+}
+
+/// How the streaming features reference their decibels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReferenceArg {
+    /// The file's loudest band power, read before playing: the features equal the offline ones.
+    File,
+    /// A peak follower (30 s time constant), as for a live microphone.
+    Follow,
+}
+
+/// `conductor listen`.
+#[derive(Debug, Args)]
+#[command(after_long_help = "\
+LATENCY
+  The official network looks 8.8 s ahead: a keypoint frame comes out once the audio 8.8 s past
+  it has been heard. The status line and the summary give what comes on top of that: the
+  features (STFT window), the inference of each 30 Hz frame, and the scheduling.")]
+pub struct ListenArgs {
+    /// Audio file (wav, flac, mp3, ogg/vorbis).
+    pub audio: PathBuf,
+    /// ONNX generator (see `conductor-train import-official`).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Noise seed: the same noise as `conductor generate --seed`.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The features' dB reference.
+    #[arg(long, value_enum, default_value_t = ReferenceArg::File)]
+    pub reference: ReferenceArg,
+    /// Play faster than real time (for tests): 1 is real time.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Write the keypoints, (T, 13, 2) float32 at 30 Hz.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
 }
 
 /// `conductor sim`.

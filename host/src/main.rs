@@ -18,6 +18,7 @@ macro_rules! say_raw {
 }
 
 mod cli;
+mod listen_command;
 mod robot_commands;
 mod servo_commands;
 mod sim_commands;
@@ -47,6 +48,7 @@ fn main() -> std::process::ExitCode {
         Command::Retarget(args) => robot_commands::retarget(args),
         Command::Robot(args) => robot_commands::robot(args.command),
         Command::Sim(args) => sim_commands::run(args.command),
+        Command::Listen(args) => listen_command::listen(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
