@@ -268,8 +268,12 @@ pub struct BenchArgs {
     pub ik: bool,
     /// Measure the simulator (simulated seconds per wall second of the default robot at 1 kHz)
     /// against MuJoCo stepping the same MJCF, instead (`pip install mujoco==3.17.0`).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "listen")]
     pub sim: bool,
+    /// Measure the live pipeline (per-frame inference, latency) on 20 s of music played in
+    /// real time, instead; needs --model.
+    #[arg(long, requires = "model")]
+    pub listen: bool,
 }
 
 /// `conductor servos`.

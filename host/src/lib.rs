@@ -7,6 +7,7 @@
 //! - [`generate`]: whole pieces of any length, in overlapping windows cross-faded without seams;
 //! - [`bench`]: the measured comparisons against the Python reference implementations;
 //! - [`bench_ik`]: inverse kinematics against ikpy, and the retargeting throughput;
+//! - [`bench_listen`]: the live pipeline's inference time and latency;
 //! - [`bench_servos`]: the servo control cycle against its wire time;
 //! - [`bench_sim`]: the simulator's speed against MuJoCo's;
 //! - [`robots`]: the bundled robots, and finding a robot by name or path;
@@ -19,6 +20,7 @@
 pub mod audio;
 pub mod bench;
 pub mod bench_ik;
+pub mod bench_listen;
 pub mod bench_servos;
 pub mod bench_sim;
 pub mod generate;

@@ -3,13 +3,13 @@
 use std::io::Write as _;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use ringbuf::traits::{Consumer, Observer};
 
 use conductor_host::audio::load_for_features;
-use conductor_host::live::{FileSource, Listener, PulsedGenerator, StampedKeypoints, median_p99};
+use conductor_host::live::{
+    FileSource, Listener, PulsedGenerator, StampedKeypoints, latencies_s, listen_to, median_p99,
+};
 use conductor_models::contract::{MOTION_VALUES_PER_FRAME, mel_frames_for_samples};
 use conductor_models::{MelExtractor, Reference, npy};
 
@@ -43,27 +43,11 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
     }
     let mut listener = Listener::new(pulsed, reference, Some(total), args.seed);
     let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
-    let mut block = vec![0.0f32; 2048];
-    let mut frames: Vec<StampedKeypoints> = Vec::new();
-    let mut last_status = Instant::now();
-    loop {
-        if stop.load(Ordering::Relaxed) {
-            eprintln!("\nstopped");
-            break;
-        }
-        let n = samples.pop_slice(&mut block);
-        if n > 0 {
-            listener.feed(&block[..n], &mut frames)?;
-        } else if source.stats().ended.load(Ordering::Acquire) && samples.is_empty() {
-            listener.finish(&mut frames)?;
-            break;
-        } else {
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        if last_status.elapsed() >= Duration::from_secs(1) {
-            last_status = Instant::now();
-            status(&source, &listener, &frames, args.speed);
-        }
+    let mut frames = listen_to(&mut listener, &source, &mut samples, &stop, |l, f| {
+        status(&source, l, f, args.speed)
+    })?;
+    if stop.load(Ordering::Relaxed) {
+        eprintln!("\nstopped");
     }
     status(&source, &listener, &frames, args.speed);
     eprintln!();
@@ -82,23 +66,11 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
     Ok(())
 }
 
-/// Audio-to-keypoint latency of each frame, s: from when the audio it needed (its lookahead
-/// included) was played to when the frame was ready.
-fn latencies(source: &FileSource, frames: &[StampedKeypoints], speed: f64) -> Vec<f64> {
-    frames
-        .iter()
-        .map(|f| {
-            let heard = source.started() + Duration::from_secs_f64(f.needed_audio_s / speed);
-            f.ready.saturating_duration_since(heard).as_secs_f64()
-        })
-        .collect()
-}
-
 fn status(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints], speed: f64) {
     let played = source.stats().pushed_samples.load(Ordering::Relaxed) as f64 / 22_050.0;
     let (inference, inference_p99) = median_p99(&listener.inference_s);
     let recent = &frames[frames.len().saturating_sub(30)..];
-    let (latency, _) = median_p99(&latencies(source, recent, speed));
+    let (latency, _) = median_p99(&latencies_s(source, recent, speed));
     eprint!(
         "\r{played:7.1} s heard  {:6} frames  lookahead {:.2} s  inference {:.2} ms (p99 {:.2})  latency {:.1} ms  overruns {}   ",
         frames.len(),
@@ -114,7 +86,7 @@ fn status(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints],
 fn summary(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints], speed: f64) {
     let (inference, inference_p99) = median_p99(&listener.inference_s);
     let (features, features_p99) = median_p99(&listener.features_s);
-    let (latency, latency_p99) = median_p99(&latencies(source, frames, speed));
+    let (latency, latency_p99) = median_p99(&latencies_s(source, frames, speed));
     eprintln!(
         "{} frames; per 30 Hz frame: inference {:.2} ms median, {:.2} ms p99; features per block {:.3} ms median, {:.3} ms p99; audio-to-keypoint latency beyond the {:.2} s lookahead {:.1} ms median, {:.1} ms p99; overruns {}",
         frames.len(),

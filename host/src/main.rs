@@ -166,6 +166,12 @@ fn run_bench(args: BenchArgs) -> Result<()> {
         say_raw!("{}", conductor_host::bench_ik::report(&bench));
         return Ok(());
     }
+    if args.listen {
+        let model = args.model.as_deref().context("--listen needs --model")?;
+        let result = conductor_host::bench_listen::run(model)?;
+        say_raw!("{}", conductor_host::bench_listen::report(&result));
+        return Ok(());
+    }
     if args.sim {
         let result = conductor_host::bench_sim::run(&args.python, args.runs.clamp(1, 5))?;
         say_raw!("{}", conductor_host::bench_sim::report(&result));

@@ -3,10 +3,7 @@
 
 use std::time::Instant;
 
-use conductor_models::contract::{
-    HOP_SAMPLES, MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_FFT, N_MELS,
-    SAMPLE_RATE_HZ,
-};
+use conductor_models::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS};
 use conductor_models::{MelFrame, Reference, StreamingMel};
 
 use super::pulsed::{MEL_FRAMES_PER_PULSE, NOISE_REACH_S, PulsedGenerator};
@@ -134,10 +131,8 @@ impl Listener {
         let index = k - delay;
         let mut frame = [0.0; MOTION_VALUES_PER_FRAME];
         frame.copy_from_slice(&values);
-        // Frame k's last mel frame, then half an STFT window of audio after its centre.
-        let last_mel = (k + 1) * MEL_FRAMES_PER_PULSE;
-        let needed_audio_s = last_mel as f64 / f64::from(MEL_FRAME_HZ)
-            + (N_FFT / 2 + HOP_SAMPLES) as f64 / f64::from(SAMPLE_RATE_HZ);
+        // The audio that pulse k's last mel frame needed.
+        let needed_audio_s = self.mel.audio_needed_s((k + 1) * MEL_FRAMES_PER_PULSE - 1);
         out.push(StampedKeypoints {
             index,
             time_s: index as f64 / f64::from(MOTION_FRAME_HZ),

@@ -6,6 +6,7 @@
 //!   ([`GeneratorModel::load_pulsable`]), equals the official one within 1.3e-6 beyond its
 //!   8.8 s lookahead of either end;
 //! - [`source`]: audio sources behind a lock-free ring (a file played in real time);
+//! - [`session`]: the reader's loop from the ring to the listener, and the latency measure;
 //! - [`listener`]: streaming features, noise drawn ahead, the pulsed generator, stamped frames;
 //! - [`pulsed`]: the rewritten network pulsed by tract-pulse 0.23.10, one second a pulse, with its
 //!   lookahead read from tract (264 frames, 8.80 s); its frames equal the same network's on the
@@ -21,9 +22,11 @@
 pub mod listener;
 pub mod pulsable;
 pub mod pulsed;
+pub mod session;
 pub mod source;
 
 pub use listener::{Listener, StampedKeypoints, median_p99};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
 pub use pulsed::{NOISE_REACH_S, PulsedGenerator};
+pub use session::{latencies_s, listen_to};
 pub use source::{FileSource, SampleReceiver, SourceStats};

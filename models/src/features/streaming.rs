@@ -126,6 +126,14 @@ impl StreamingMel {
         self.peak
     }
 
+    /// The audio time (s) up to which 90 Hz frame `index` needs samples: the end of the STFT
+    /// window of the later of the two rows it interpolates.
+    pub fn audio_needed_s(&self, index: usize) -> f64 {
+        let position = ((index as f64 + 0.5) * self.scale - 0.5).max(0.0);
+        let upper = position.floor() as usize + 1;
+        (upper * HOP_SAMPLES + N_FFT / 2) as f64 / SAMPLE_RATE_HZ as f64
+    }
+
     /// Frames emitted so far.
     pub fn frames_emitted(&self) -> usize {
         self.next_frame
