@@ -149,6 +149,40 @@ fn a_three_minute_file_gives_5400_frames_without_a_seam() {
     assert_eq!(npy::read_f32(&again).expect("again").values, motion.values);
 }
 
+/// A reference piece: the official mel frames the network saw, the noise, and its motion.
+struct Piece {
+    seconds: usize,
+    mel: Vec<f32>,
+    noise: Vec<f32>,
+    motion: Vec<f32>,
+}
+
+fn piece(dir: &Path, name: &str) -> Piece {
+    let out = dir.join("outputs");
+    let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
+    let seconds = noise.shape[1] as usize;
+    let mut mel = npy::read_f32(&out.join(format!("{name}.mel.npy")))
+        .expect("mel")
+        .values;
+    // The official code runs the network on the first 90·S mel frames.
+    mel.truncate(seconds * 90 * 128);
+    let motion = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
+    Piece {
+        seconds,
+        mel,
+        noise: noise.values,
+        motion: motion.values,
+    }
+}
+
+/// The largest difference of two keypoint sequences on `frames`.
+fn max_diff_on(a: &[f32], b: &[f32], frames: &std::ops::Range<usize>) -> f32 {
+    max_abs_diff(
+        &a[frames.start * 26..frames.end * 26],
+        &b[frames.start * 26..frames.end * 26],
+    )
+}
+
 /// Interior frames of a piece: beyond `margin` frames of either end.
 fn interior(frames: usize, margin: usize) -> std::ops::Range<usize> {
     margin..frames.saturating_sub(margin)
@@ -198,20 +232,12 @@ fn the_pulsable_rewrite_changes_only_the_ends_and_the_generator_pulses() {
     assert!((150..=400).contains(&delay), "lookahead {delay} frames");
     let mut twin = GeneratorModel::load_pulsable(&official_onnx(&dir)).expect("loads");
     for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
-        let out = dir.join("outputs");
-        let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
-        let seconds = noise.shape[1] as usize;
-        let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
-        let expected = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
-        let mel = &mel.values[..seconds * 90 * 128];
-        let whole = twin.run(mel, &noise.values).expect("runs");
+        let p = piece(&dir, name);
+        let whole = twin.run(&p.mel, &p.noise).expect("runs");
         // Zero padding in place of reflect padding reaches as far as the lookahead.
-        let frames = interior(seconds * 30, delay + 30);
+        let frames = interior(p.seconds * 30, delay + 30);
         assert!(frames.len() >= 150, "{name}: too short for an interior");
-        let worst = max_abs_diff(
-            &whole[frames.start * 26..frames.end * 26],
-            &expected.values[frames.start * 26..frames.end * 26],
-        );
+        let worst = max_diff_on(&whole, &p.motion, &frames);
         eprintln!("{name}: rewritten vs official on frames {frames:?}: max |Δ| = {worst:.2e}");
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
     }
@@ -226,33 +252,22 @@ fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
     };
     let mut twin = GeneratorModel::load_pulsable(&official_onnx(&dir)).expect("loads");
     for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
-        let out = dir.join("outputs");
-        let noise = npy::read_f32(&out.join(format!("{name}.noise.npy"))).expect("noise");
-        let seconds = noise.shape[1] as usize;
-        let mel = npy::read_f32(&out.join(format!("{name}.mel.npy"))).expect("mel");
-        let mel = &mel.values[..seconds * 90 * 128];
-        let expected = npy::read_f32(&out.join(format!("{name}.motion.npy"))).expect("motion");
+        let p = piece(&dir, name);
         let mut pulsed = PulsedGenerator::load(&official_onnx(&dir)).expect("loads");
-        let streamed = stream(&mut pulsed, mel, &noise.values, seconds);
-        let whole = twin.run(mel, &noise.values).expect("runs");
+        let streamed = stream(&mut pulsed, &p.mel, &p.noise, p.seconds);
+        let whole = twin.run(&p.mel, &p.noise).expect("runs");
         // From the start (both pad with zeros there) to a lookahead before the end (the stream
         // goes on into silence where the whole sequence ends in padding).
         let delay = pulsed.delay_frames();
-        let head = 0..seconds * 30 - delay - 30;
-        let worst = max_abs_diff(
-            &streamed[head.start * 26..head.end * 26],
-            &whole[head.start * 26..head.end * 26],
-        );
+        let head = 0..p.seconds * 30 - delay - 30;
+        let worst = max_diff_on(&streamed, &whole, &head);
         eprintln!(
             "{name}: pulsed vs the same network on the whole piece, frames {head:?}: max |Δ| = {worst:.2e}"
         );
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
         // And against the official model, where its reflect padding does not reach.
-        let frames = interior(seconds * 30, delay + 30);
-        let worst = max_abs_diff(
-            &streamed[frames.start * 26..frames.end * 26],
-            &expected.values[frames.start * 26..frames.end * 26],
-        );
+        let frames = interior(p.seconds * 30, delay + 30);
+        let worst = max_diff_on(&streamed, &p.motion, &frames);
         eprintln!("{name}: pulsed vs official on frames {frames:?}: max |Δ| = {worst:.2e}");
         assert!(worst <= 1e-4, "{name}: max |Δ| = {worst}");
     }
@@ -291,10 +306,7 @@ fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
     // Real time: no faster than the audio itself.
     assert!(started.elapsed().as_secs_f64() >= frames as f64 / 30.0 * 0.95);
     let interior = interior(frames, 264 + 30);
-    let worst = max_abs_diff(
-        &listened.values[interior.start * 26..interior.end * 26],
-        &offline.values[interior.start * 26..interior.end * 26],
-    );
+    let worst = max_diff_on(&listened.values, &offline.values, &interior);
     eprintln!("listen vs generate on frames {interior:?}: max |Δ| = {worst:.2e}\n{stderr}");
     assert!(worst <= 1e-4, "max |Δ| = {worst}");
 }

@@ -53,16 +53,7 @@ pub fn simulate(robot: &Robot) -> Result<Simulation, SimulatedRobotError> {
             origin: origin.clone(),
             source,
         })?;
-    // At rest at zero, or the nearest angle inside each range.
-    let q: Vec<f64> = robot
-        .model
-        .hinges
-        .iter()
-        .map(|h| {
-            h.range_rad
-                .map_or(0.0, |(low, high)| 0.0f64.clamp(low, high))
-        })
-        .collect();
+    let q = robot.model.rest_pose_rad();
     let zeros = vec![0.0; q.len()];
     dynamics
         .set_state(&q, &zeros)

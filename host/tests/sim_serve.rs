@@ -269,23 +269,18 @@ fn every_fault_of_a_scenario_reaches_the_driver() {
 fn a_bad_scenario_file_is_named() {
     let dir = tempfile::tempdir().expect("temp dir");
     let file = dir.path().join("faults.toml");
-    std::fs::write(&file, "[wire]\ndrop_rate = 2.0\n").expect("writes");
-    let out = Command::new(env!("CARGO_BIN_EXE_conductor"))
-        .args(["sim", "serve", "--faults", file.to_str().expect("utf-8")])
-        .output()
-        .expect("runs");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("faults.toml") && err.contains("drop_rate"),
-        "{err}"
-    );
-    std::fs::write(&file, "[wire]\ndrop_rat = 0.1\n").expect("writes");
-    let out = Command::new(env!("CARGO_BIN_EXE_conductor"))
-        .args(["sim", "serve", "--faults", file.to_str().expect("utf-8")])
-        .output()
-        .expect("runs");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(err.contains("drop_rat"), "{err}");
+    // A rate out of range, and a misspelt field.
+    for (text, named) in [
+        ("[wire]\ndrop_rate = 2.0\n", "drop_rate"),
+        ("[wire]\ndrop_rat = 0.1\n", "drop_rat"),
+    ] {
+        std::fs::write(&file, text).expect("writes");
+        let out = Command::new(env!("CARGO_BIN_EXE_conductor"))
+            .args(["sim", "serve", "--faults", file.to_str().expect("utf-8")])
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(err.contains("faults.toml") && err.contains(named), "{err}");
+    }
 }

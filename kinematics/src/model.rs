@@ -199,6 +199,17 @@ impl RobotModel {
         j
     }
 
+    /// The rest pose: every joint at 0 rad, or the nearest angle inside its range.
+    pub fn rest_pose_rad(&self) -> Vec<f64> {
+        self.hinges
+            .iter()
+            .map(|h| {
+                h.range_rad
+                    .map_or(0.0, |(low, high)| 0.0f64.clamp(low, high))
+            })
+            .collect()
+    }
+
     /// Total mass of the bodies that give one, kg.
     pub fn mass_kg(&self) -> f64 {
         self.bodies

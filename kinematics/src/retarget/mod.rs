@@ -126,14 +126,7 @@ fn find(
 impl Retargeter {
     /// A retargeter for `model`; the rest pose is every joint at 0 clamped into its range.
     pub fn new(model: RobotModel, method: Method) -> Result<Self, RetargetError> {
-        let rest: Vec<f64> = model
-            .hinges
-            .iter()
-            .map(|h| {
-                h.range_rad
-                    .map_or(0.0, |(low, high)| 0.0f64.clamp(low, high))
-            })
-            .collect();
+        let rest = model.rest_pose_rad();
         let mut poses = Vec::new();
         model.forward(&rest, &mut poses);
         let world = |(body, point): (usize, Point3<f64>)| poses[body] * point;

@@ -1,11 +1,29 @@
 //! Linear resizing of a frame sequence along time, as OpenCV's `cv2.resize(..., INTER_LINEAR)`
 //! does it for float images: half-pixel centres, source coordinates clamped at the edges.
 
-/// Resizes `src`, `src_rows` rows of `cols` values each (row-major), to `dst_rows` rows.
 ///
 /// Row `d` of the output samples the source at `(d + 0.5) * src_rows / dst_rows - 0.5`,
 /// interpolating linearly between the two nearest rows and repeating the first and last rows
 /// beyond the ends. Returns an empty vector when either row count is zero.
+/// The two source rows and the weight of the second for output row `d` at `scale` source rows
+/// per output row, as OpenCV computes them (the position in double precision, the fraction in
+/// single): `(lower, lower + 1, fraction)`, `lower` clamped at 0 (with no fraction) and, where
+/// the source has a known `last` row, both rows clamped to it.
+pub fn source_rows(d: usize, scale: f64, last: Option<usize>) -> (usize, usize, f32) {
+    let position = ((d as f64 + 0.5) * scale - 0.5) as f32;
+    let floor = position.floor();
+    let (lower, fraction) = if floor < 0.0 {
+        (0, 0.0)
+    } else {
+        (floor as usize, position - floor)
+    };
+    match last {
+        Some(last) => (lower.min(last), (lower.min(last) + 1).min(last), fraction),
+        None => (lower, lower + 1, fraction),
+    }
+}
+
+/// Resizes `src`, `src_rows` rows of `cols` values each (row-major), to `dst_rows` rows.
 pub fn resize_rows_linear(src: &[f32], src_rows: usize, cols: usize, dst_rows: usize) -> Vec<f32> {
     debug_assert_eq!(src.len(), src_rows * cols);
     let mut dst = vec![0.0; dst_rows * cols];
@@ -14,18 +32,8 @@ pub fn resize_rows_linear(src: &[f32], src_rows: usize, cols: usize, dst_rows: u
     }
     // OpenCV computes the scale in double precision and the fraction in single precision.
     let scale = 1.0 / (dst_rows as f64 / src_rows as f64);
-    let last = src_rows - 1;
     for (d, out) in dst.chunks_exact_mut(cols).enumerate() {
-        let position = ((d as f64 + 0.5) * scale - 0.5) as f32;
-        let floor = position.floor();
-        let mut fraction = position - floor;
-        let mut lower = floor as i64;
-        if lower < 0 {
-            lower = 0;
-            fraction = 0.0;
-        }
-        let lower = (lower as usize).min(last);
-        let upper = (lower + 1).min(last);
+        let (lower, upper, fraction) = source_rows(d, scale, Some(src_rows - 1));
         let (a, b) = (&src[lower * cols..][..cols], &src[upper * cols..][..cols]);
         let (wa, wb) = (1.0 - fraction, fraction);
         for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {

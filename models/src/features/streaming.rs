@@ -13,7 +13,7 @@ use crate::contract::{
     HOP_SAMPLES, MEL_FRAME_HZ, N_FFT, N_MELS, SAMPLE_RATE_HZ, mel_frames_for_samples,
 };
 
-use super::{AMIN, MelExtractor, TOP_DB, log10_positive};
+use super::{AMIN, MelExtractor, TOP_DB, log10_positive, resize::source_rows};
 
 /// How the decibels are referenced.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -129,8 +129,7 @@ impl StreamingMel {
     /// The audio time (s) up to which 90 Hz frame `index` needs samples: the end of the STFT
     /// window of the later of the two rows it interpolates.
     pub fn audio_needed_s(&self, index: usize) -> f64 {
-        let position = ((index as f64 + 0.5) * self.scale - 0.5).max(0.0);
-        let upper = position.floor() as usize + 1;
+        let (_, upper, _) = source_rows(index, self.scale, None);
         (upper * HOP_SAMPLES + N_FFT / 2) as f64 / SAMPLE_RATE_HZ as f64
     }
 
@@ -220,23 +219,8 @@ impl StreamingMel {
                 .is_none_or(|total| self.next_frame < total)
         {
             let d = self.next_frame;
-            // As OpenCV: the position in double precision, the fraction in single.
-            let position = ((d as f64 + 0.5) * self.scale - 0.5) as f32;
-            let floor = position.floor();
-            let mut fraction = position - floor;
-            let mut lower = floor as i64;
-            if lower < 0 {
-                lower = 0;
-                fraction = 0.0;
-            }
-            let mut lower = lower as usize;
-            let upper = match self.total_stft {
-                Some(total) => {
-                    lower = lower.min(total - 1);
-                    (lower + 1).min(total - 1)
-                }
-                None => lower + 1,
-            };
+            let (lower, upper, fraction) =
+                source_rows(d, self.scale, self.total_stft.map(|t| t - 1));
             if upper >= self.stft_done {
                 return;
             }
@@ -248,7 +232,8 @@ impl StreamingMel {
             }
             out.push(MelFrame {
                 index: d,
-                time_s: f64::from(position.max(0.0)) * HOP_SAMPLES as f64 / SAMPLE_RATE_HZ as f64,
+                time_s: (lower as f64 + f64::from(fraction)) * HOP_SAMPLES as f64
+                    / SAMPLE_RATE_HZ as f64,
                 bands,
             });
             self.next_frame += 1;
