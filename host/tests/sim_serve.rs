@@ -200,21 +200,23 @@ fn every_fault_of_a_scenario_reaches_the_driver() {
     let event = |at_s, servo, fault| FaultEvent { at_s, servo, fault };
     sim.set_scenario(&Scenario {
         events: vec![
-            event(0.2, Some(3), FaultKind::Overheat),
-            event(0.2, Some(4), FaultKind::Overload),
-            event(0.2, Some(5), FaultKind::Vanish),
-            event(1.0, None, FaultKind::ClosePort),
+            event(0.6, Some(3), FaultKind::Overheat),
+            event(0.6, Some(4), FaultKind::Overload),
+            event(0.6, Some(5), FaultKind::Vanish),
+            event(1.6, None, FaultKind::ClosePort),
         ],
         ..Scenario::default()
     });
     let pty = PtyServos::serve(sim, Some(1_000_000)).expect("pty");
+    // Simulated time starts with the server.
+    let started = Instant::now();
     let mut bus = DynamixelBus::open(pty.path(), 1_000_000).expect("opens");
     for id in [3, 4, 5] {
         assert!(!bus.ping(id).expect("answers").alert);
     }
     bus.write(3, address::TORQUE_ENABLE, &[1])
         .expect("torque on");
-    std::thread::sleep(Duration::from_millis(400));
+    std::thread::sleep(Duration::from_millis(900).saturating_sub(started.elapsed()));
     let mut error = [0u8];
     // Overheating and overload: the alert bit, the error status, and the torque off.
     for (id, bit) in [(3, 2), (4, 5)] {
@@ -229,7 +231,7 @@ fn every_fault_of_a_scenario_reaches_the_driver() {
     }
     assert!(matches!(bus.ping(5), Err(BusError::Timeout { id: 5 })));
     assert!(bus.ping(6).is_ok());
-    std::thread::sleep(Duration::from_millis(900));
+    std::thread::sleep(Duration::from_millis(1800).saturating_sub(started.elapsed()));
     assert!(!pty.is_serving());
     assert!(bus.ping(1).is_err());
 
