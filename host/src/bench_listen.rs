@@ -56,7 +56,7 @@ pub fn run(model: &Path) -> Result<ListenBench, InferenceError> {
         lookahead_s,
         inference_s: median_p99(&listener.inference_s),
         features_s: median_p99(&listener.features_s),
-        latency_s: median_p99(&latencies_s(&source, &heard, 1.0)),
+        latency_s: median_p99(&latencies_s(source.started(), &heard, 1.0)),
         frames: frames.len(),
         overruns: source
             .stats()

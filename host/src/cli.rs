@@ -30,9 +30,11 @@ pub enum Command {
     Robot(RobotArgsCommand),
     /// The simulator: virtual servos on a pseudo-terminal driving the robot's physics.
     Sim(SimArgs),
-    /// Listen to a file played in real time: streaming features and the pulsed generator,
-    /// with live status and the keypoints recorded.
+    /// Listen to a file played in real time, or to a microphone: streaming features and the
+    /// pulsed generator, with live status and the keypoints recorded.
     Listen(ListenArgs),
+    /// List the audio input devices.
+    Devices,
 }
 
 /// How the streaming features reference their decibels.
@@ -52,8 +54,13 @@ LATENCY
   it has been heard. The status line and the summary give what comes on top of that: the
   features (STFT window), the inference of each 30 Hz frame, and the scheduling.")]
 pub struct ListenArgs {
-    /// Audio file (wav, flac, mp3, ogg/vorbis).
-    pub audio: PathBuf,
+    /// Audio file (wav, flac, mp3, ogg/vorbis), played in real time.
+    #[arg(required_unless_present = "mic", conflicts_with = "mic")]
+    pub audio: Option<PathBuf>,
+    /// Listen to a microphone instead: the default input, or the one named (see
+    /// `conductor devices`); runs until Ctrl-C.
+    #[arg(long, num_args = 0..=1)]
+    pub mic: Option<Option<String>>,
     /// ONNX generator (see `conductor-train import-official`).
     #[arg(long)]
     pub model: PathBuf,

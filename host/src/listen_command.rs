@@ -1,4 +1,4 @@
-//! `conductor listen`: a file played in real time through the live pipeline.
+//! `conductor listen` (a file played in real time, or a microphone) and `conductor devices`.
 
 use std::io::Write as _;
 use std::sync::Arc;
@@ -6,11 +6,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
 
-use conductor_host::audio::load_for_features;
+use std::time::Instant;
+
+use ringbuf::traits::Consumer;
+
+use conductor_host::audio::{StreamingResampler, load_for_features};
 use conductor_host::live::{
-    FileSource, Listener, PulsedGenerator, StampedKeypoints, latencies_s, listen_to, median_p99,
+    FileSource, Listener, MicSource, PulsedGenerator, SourceStats, StampedKeypoints, latencies_s,
+    listen_to, median_p99,
 };
-use conductor_models::contract::{MOTION_VALUES_PER_FRAME, mel_frames_for_samples};
+use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
 use conductor_models::{MelExtractor, Reference, npy};
 
 use crate::cli::{ListenArgs, ReferenceArg};
@@ -20,6 +25,19 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
         bail!("--speed must be positive");
     }
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone())
+            .context("installing the Ctrl-C handler")?;
+    }
+    match (&args.audio, &args.mic) {
+        (Some(audio), None) => listen_file(args, audio, &stop),
+        (None, Some(device)) => listen_mic(args, device.as_deref(), &stop),
+        _ => bail!("give an audio file or --mic [DEVICE]"),
+    }
+}
+
+fn load_generator(args: &ListenArgs) -> Result<PulsedGenerator> {
     let pulsed = PulsedGenerator::load(&args.model)?;
     eprintln!(
         "{}: pulsed, lookahead {} frames ({:.2} s)",
@@ -27,33 +45,51 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
         pulsed.delay_frames(),
         pulsed.delay_s()
     );
-    let audio = load_for_features(&args.audio)?;
-    let total = audio.len();
-    let reference = match args.reference {
-        ReferenceArg::File => {
-            let power = MelExtractor::new().power_spectrogram(&audio);
-            Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max))
+    Ok(pulsed)
+}
+
+/// A microphone, until Ctrl-C: resampled to the feature rate, peak-follower reference.
+fn listen_mic(args: &ListenArgs, device: Option<&str>, stop: &AtomicBool) -> Result<()> {
+    // The device first: a missing or busy microphone is said before the model loads.
+    let (mic, mut samples) = MicSource::open(device, 2.0)?;
+    eprintln!(
+        "listening to \"{}\" ({} Hz, {} ch); Ctrl-C to stop",
+        mic.device, mic.rate_hz, mic.channels
+    );
+    let pulsed = load_generator(args)?;
+    let mut resampler = StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ)
+        .map_err(|e| anyhow::anyhow!("resampling {} Hz: {e}", mic.rate_hz))?;
+    let mut listener = Listener::new(pulsed, Reference::default(), None, args.seed);
+    let mut block = vec![0.0f32; 4096];
+    let mut resampled = Vec::new();
+    let mut frames = Vec::new();
+    let mut last_status = std::time::Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        if mic.stats().ended.load(Ordering::Acquire) {
+            eprintln!("\nthe input device stopped (unplugged?)");
+            break;
         }
-        ReferenceArg::Follow => Reference::default(),
-    };
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, stop.clone())
-            .context("installing the Ctrl-C handler")?;
+        let n = samples.pop_slice(&mut block);
+        if n == 0 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        } else {
+            resampled.clear();
+            resampler
+                .push(&block[..n], &mut resampled)
+                .map_err(|e| anyhow::anyhow!("resampling: {e}"))?;
+            listener.feed(&resampled, &mut frames)?;
+        }
+        if last_status.elapsed() >= std::time::Duration::from_secs(1) {
+            last_status = std::time::Instant::now();
+            status(mic.stats(), mic.started(), &listener, &frames, 1.0);
+        }
     }
-    let mut listener = Listener::new(pulsed, reference, Some(total), args.seed);
-    let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
-    let mut frames = listen_to(&mut listener, &source, &mut samples, &stop, |l, f| {
-        status(&source, l, f, args.speed)
-    })?;
-    if stop.load(Ordering::Relaxed) {
-        eprintln!("\nstopped");
-    }
-    status(&source, &listener, &frames, args.speed);
     eprintln!();
-    let keep = mel_frames_for_samples(total) / 3;
-    frames.retain(|f| f.index < keep);
-    summary(&source, &listener, &frames, args.speed);
+    summary(mic.stats(), mic.started(), &listener, &frames, 1.0);
+    record(args, &frames)
+}
+
+fn record(args: &ListenArgs, frames: &[StampedKeypoints]) -> Result<()> {
     if let Some(path) = &args.record {
         let values: Vec<f32> = frames.iter().flat_map(|f| f.values).collect();
         npy::write_f32(path, &[frames.len() as u64, 13, 2], &values)?;
@@ -66,11 +102,63 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
     Ok(())
 }
 
-fn status(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints], speed: f64) {
-    let played = source.stats().pushed_samples.load(Ordering::Relaxed) as f64 / 22_050.0;
+/// A file played in real time.
+fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBool) -> Result<()> {
+    let pulsed = load_generator(args)?;
+    eprintln!(
+        "{}: pulsed, lookahead {} frames ({:.2} s)",
+        args.model.display(),
+        pulsed.delay_frames(),
+        pulsed.delay_s()
+    );
+    let audio = load_for_features(audio_path)?;
+    let total = audio.len();
+    let reference = match args.reference {
+        ReferenceArg::File => {
+            let power = MelExtractor::new().power_spectrogram(&audio);
+            Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max))
+        }
+        ReferenceArg::Follow => Reference::default(),
+    };
+    let mut listener = Listener::new(pulsed, reference, Some(total), args.seed);
+    let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
+    let mut frames = listen_to(&mut listener, &source, &mut samples, stop, |l, f| {
+        status(source.stats(), source.started(), l, f, args.speed)
+    })?;
+    if stop.load(Ordering::Relaxed) {
+        eprintln!("\nstopped");
+    }
+    status(
+        source.stats(),
+        source.started(),
+        &listener,
+        &frames,
+        args.speed,
+    );
+    eprintln!();
+    let keep = mel_frames_for_samples(total) / 3;
+    frames.retain(|f| f.index < keep);
+    summary(
+        source.stats(),
+        source.started(),
+        &listener,
+        &frames,
+        args.speed,
+    );
+    record(args, &frames)
+}
+
+fn status(
+    stats: &SourceStats,
+    started: Instant,
+    listener: &Listener,
+    frames: &[StampedKeypoints],
+    speed: f64,
+) {
+    let played = started.elapsed().as_secs_f64() * speed;
     let (inference, inference_p99) = median_p99(&listener.inference_s);
     let recent = &frames[frames.len().saturating_sub(30)..];
-    let (latency, _) = median_p99(&latencies_s(source, recent, speed));
+    let (latency, _) = median_p99(&latencies_s(started, recent, speed));
     eprint!(
         "\r{played:7.1} s heard  {:6} frames  lookahead {:.2} s  inference {:.2} ms (p99 {:.2})  latency {:.1} ms  overruns {}   ",
         frames.len(),
@@ -78,15 +166,21 @@ fn status(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints],
         inference * 1e3,
         inference_p99 * 1e3,
         latency * 1e3,
-        source.stats().overrun_samples.load(Ordering::Relaxed)
+        stats.overrun_samples.load(Ordering::Relaxed)
     );
     let _ = std::io::stderr().flush();
 }
 
-fn summary(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints], speed: f64) {
+fn summary(
+    stats: &SourceStats,
+    started: Instant,
+    listener: &Listener,
+    frames: &[StampedKeypoints],
+    speed: f64,
+) {
     let (inference, inference_p99) = median_p99(&listener.inference_s);
     let (features, features_p99) = median_p99(&listener.features_s);
-    let (latency, latency_p99) = median_p99(&latencies_s(source, frames, speed));
+    let (latency, latency_p99) = median_p99(&latencies_s(started, frames, speed));
     eprintln!(
         "{} frames; per 30 Hz frame: inference {:.2} ms median, {:.2} ms p99; features per block {:.3} ms median, {:.3} ms p99; audio-to-keypoint latency beyond the {:.2} s lookahead {:.1} ms median, {:.1} ms p99; overruns {}",
         frames.len(),
@@ -97,11 +191,29 @@ fn summary(source: &FileSource, listener: &Listener, frames: &[StampedKeypoints]
         listener.generator().delay_s(),
         latency * 1e3,
         latency_p99 * 1e3,
-        source.stats().overrun_samples.load(Ordering::Relaxed)
+        stats.overrun_samples.load(Ordering::Relaxed)
     );
     debug_assert!(
         frames
             .iter()
             .all(|f| f.values.len() == MOTION_VALUES_PER_FRAME)
     );
+}
+
+/// `conductor devices`: the input devices.
+pub fn devices() -> Result<()> {
+    let devices = conductor_host::live::input_devices()?;
+    if devices.is_empty() {
+        say!("no input devices");
+    }
+    for d in devices {
+        say!(
+            "{}{}  {}  ({})",
+            d.id,
+            if d.default { " [default]" } else { "" },
+            d.name,
+            d.config
+        );
+    }
+    Ok(())
 }

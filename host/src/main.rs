@@ -49,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Command::Robot(args) => robot_commands::robot(args.command),
         Command::Sim(args) => sim_commands::run(args.command),
         Command::Listen(args) => listen_command::listen(&args),
+        Command::Devices => listen_command::devices(),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

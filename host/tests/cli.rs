@@ -121,3 +121,31 @@ fn generate_help_explains_the_noise() {
         "{stdout}"
     );
 }
+
+#[test]
+fn a_missing_microphone_is_named_before_anything_loads() {
+    let out = conductor()
+        .args([
+            "listen",
+            "--mic",
+            "no-such-microphone",
+            "--model",
+            "/no/model.onnx",
+        ])
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("no input device named \"no-such-microphone\"")
+            && stderr.contains("available:"),
+        "{stderr}"
+    );
+    // Listing the devices works with or without a sound card.
+    let out = conductor().arg("devices").output().expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

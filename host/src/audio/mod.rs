@@ -4,4 +4,4 @@ mod file;
 mod resample;
 
 pub use file::{AudioError, DecodedAudio, decode_file, load_for_features};
-pub use resample::resample_mono;
+pub use resample::{StreamingResampler, resample_mono};

@@ -32,6 +32,70 @@ pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f3
     Ok(output.take_data())
 }
 
+/// Resampling of a stream, chunk by chunk, with the same FFT resampler: for a microphone at
+/// its own rate. The resampler's delay is dropped from the start of the output, so that output
+/// sample `n` is at time `n / to_hz` of the input.
+pub struct StreamingResampler {
+    inner: Option<Fft<f32>>,
+    pending: Vec<f32>,
+    skip: usize,
+}
+
+/// Input frames per streaming chunk: 10.7 ms at 48 kHz.
+const STREAM_CHUNK_FRAMES: usize = 512;
+
+impl StreamingResampler {
+    /// A resampler from `from_hz` to `to_hz` (a pass-through when they are equal).
+    pub fn new(from_hz: u32, to_hz: u32) -> Result<Self, String> {
+        if from_hz == 0 || to_hz == 0 {
+            return Err(format!("invalid sample rates {from_hz} Hz → {to_hz} Hz"));
+        }
+        let inner = if from_hz == to_hz {
+            None
+        } else {
+            Some(
+                Fft::<f32>::new(
+                    from_hz as usize,
+                    to_hz as usize,
+                    STREAM_CHUNK_FRAMES,
+                    1,
+                    FixedSync::Input,
+                )
+                .map_err(|e| e.to_string())?,
+            )
+        };
+        let skip = inner.as_ref().map_or(0, |r| r.output_delay());
+        Ok(Self {
+            inner,
+            pending: Vec::new(),
+            skip,
+        })
+    }
+
+    /// Adds input samples; appends the output samples they complete.
+    pub fn push(&mut self, input: &[f32], out: &mut Vec<f32>) -> Result<(), String> {
+        let Some(resampler) = self.inner.as_mut() else {
+            out.extend_from_slice(input);
+            return Ok(());
+        };
+        self.pending.extend_from_slice(input);
+        loop {
+            let need = resampler.input_frames_next();
+            if self.pending.len() < need {
+                return Ok(());
+            }
+            let chunk =
+                InterleavedSlice::new(&self.pending[..need], 1, need).map_err(|e| e.to_string())?;
+            let output = resampler.process(&chunk, None).map_err(|e| e.to_string())?;
+            let data = output.take_data();
+            let drop = self.skip.min(data.len());
+            self.skip -= drop;
+            out.extend_from_slice(&data[drop..]);
+            self.pending.drain(..need);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -43,6 +107,25 @@ mod tests {
                 (2.0 * std::f64::consts::PI * freq_hz * i as f64 / rate_hz as f64).sin() as f32
             })
             .collect()
+    }
+
+    #[test]
+    fn the_streaming_resampler_matches_the_whole_clip_one() {
+        let input = sine(440.0, 48_000, 1.0);
+        let whole = resample_mono(&input, 48_000, 22_050).expect("resample");
+        let mut streaming = StreamingResampler::new(48_000, 22_050).expect("rates");
+        let mut out = Vec::new();
+        for chunk in input.chunks(333) {
+            streaming.push(chunk, &mut out).expect("push");
+        }
+        // Same rate and phase: the tone lines up with the offline one away from the ends.
+        assert!(out.len() > 20_000, "{}", out.len());
+        let worst = out[2000..19000]
+            .iter()
+            .zip(&whole[2000..19000])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 2e-3, "{worst}");
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //!   ([`GeneratorModel::load_pulsable`]), equals the official one within 1.3e-6 beyond its
 //!   8.8 s lookahead of either end;
 //! - [`source`]: audio sources behind a lock-free ring (a file played in real time);
+//! - [`mic`]: microphone capture with cpal into the same kind of ring;
 //! - [`session`]: the reader's loop from the ring to the listener, and the latency measure;
 //! - [`listener`]: streaming features, noise drawn ahead, the pulsed generator, stamped frames;
 //! - [`pulsed`]: the rewritten network pulsed by tract-pulse 0.23.10, one second a pulse, with its
@@ -20,12 +21,14 @@
 //! [`GeneratorModel::load_pulsable`]: crate::inference::GeneratorModel::load_pulsable
 
 pub mod listener;
+pub mod mic;
 pub mod pulsable;
 pub mod pulsed;
 pub mod session;
 pub mod source;
 
 pub use listener::{Listener, StampedKeypoints, median_p99};
+pub use mic::{InputDevice, MicError, MicSource, input_devices};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
 pub use pulsed::{NOISE_REACH_S, PulsedGenerator};
 pub use session::{latencies_s, listen_to};

@@ -40,12 +40,13 @@ pub fn listen_to(
 }
 
 /// Audio-to-keypoint latency of each frame beyond the network's lookahead, s: from when the
-/// audio it needed was played (at `speed` × real time) to when the frame was ready.
-pub fn latencies_s(source: &FileSource, frames: &[StampedKeypoints], speed: f64) -> Vec<f64> {
+/// audio it needed was played or captured (at `speed` × real time from `started`) to when the
+/// frame was ready.
+pub fn latencies_s(started: Instant, frames: &[StampedKeypoints], speed: f64) -> Vec<f64> {
     frames
         .iter()
         .map(|f| {
-            let heard = source.started() + Duration::from_secs_f64(f.needed_audio_s / speed);
+            let heard = started + Duration::from_secs_f64(f.needed_audio_s / speed);
             f.ready.saturating_duration_since(heard).as_secs_f64()
         })
         .collect()
