@@ -310,3 +310,50 @@ fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
     eprintln!("listen vs generate on frames {interior:?}: max |Δ| = {worst:.2e}\n{stderr}");
     assert!(worst <= 1e-4, "max |Δ| = {worst}");
 }
+
+#[test]
+fn a_bounded_lookahead_trades_a_little_quality_for_latency() {
+    let Some(dir) = reference_dir("a_bounded_lookahead_trades_a_little_quality_for_latency") else {
+        return;
+    };
+    let model = official_onnx(&dir);
+    let audio = dir.join("outputs/bach_bwv66_6.wav");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let offline = tmp.path().join("offline.npy");
+    generate_with_seed(&audio, &model, 3, &offline);
+    let recorded = tmp.path().join("bounded.npy");
+    let out = Command::new(conductor_binary())
+        .arg("listen")
+        .arg(&audio)
+        .arg("--model")
+        .arg(&model)
+        .args([
+            "--seed",
+            "3",
+            "--lookahead-s",
+            "4",
+            "--window-s",
+            "12",
+            "--record",
+        ])
+        .arg(&recorded)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("overruns 0"), "{stderr}");
+    let offline = npy::read_f32(&offline).expect("offline keypoints");
+    let bounded = npy::read_f32(&recorded).expect("recorded keypoints");
+    assert_eq!(bounded.shape, offline.shape);
+    let frames = offline.shape[0] as usize;
+    let interior = interior(frames, 264 + 30);
+    let (a, b) = (
+        &bounded.values[interior.start * 26..interior.end * 26],
+        &offline.values[interior.start * 26..interior.end * 26],
+    );
+    let mean = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+    let worst = max_abs_diff(a, b);
+    eprintln!("4 s lookahead in a 12 s window vs offline: mean |Δ| {mean:.4}, max {worst:.3}");
+    // Measured 0.0019 and 0.05 (the keypoints' spread is 0.12): close, not equal.
+    assert!(mean < 0.01 && worst < 0.15, "mean {mean}, max {worst}");
+}

@@ -70,6 +70,13 @@ pub struct ListenArgs {
     /// The features' dB reference.
     #[arg(long, value_enum, default_value_t = ReferenceArg::File)]
     pub reference: ReferenceArg,
+    /// A shorter lookahead than the network's 8.8 s: the offline network on a sliding window
+    /// that ends at the newest audio, keeping this many seconds of future (quality drops).
+    #[arg(long, conflicts_with = "mic")]
+    pub lookahead_s: Option<usize>,
+    /// The sliding window's length, s (with --lookahead-s).
+    #[arg(long, default_value_t = 12, requires = "lookahead_s")]
+    pub window_s: usize,
     /// Play faster than real time (for tests): 1 is real time.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,

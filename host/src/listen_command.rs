@@ -11,9 +11,10 @@ use std::time::Instant;
 use ringbuf::traits::Consumer;
 
 use conductor_host::audio::{StreamingResampler, load_for_features};
+use conductor_host::inference::GeneratorModel;
 use conductor_host::live::{
-    FileSource, Listener, MicSource, PulsedGenerator, SourceStats, StampedKeypoints, latencies_s,
-    listen_to, median_p99,
+    BoundedListener, FileSource, KeypointStream, Listener, MicSource, PulsedGenerator, SourceStats,
+    StampedKeypoints, latencies_s, listen_to, median_p99,
 };
 use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
 use conductor_models::{MelExtractor, Reference, npy};
@@ -104,13 +105,6 @@ fn record(args: &ListenArgs, frames: &[StampedKeypoints]) -> Result<()> {
 
 /// A file played in real time.
 fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBool) -> Result<()> {
-    let pulsed = load_generator(args)?;
-    eprintln!(
-        "{}: pulsed, lookahead {} frames ({:.2} s)",
-        args.model.display(),
-        pulsed.delay_frames(),
-        pulsed.delay_s()
-    );
     let audio = load_for_features(audio_path)?;
     let total = audio.len();
     let reference = match args.reference {
@@ -120,7 +114,38 @@ fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBoo
         }
         ReferenceArg::Follow => Reference::default(),
     };
-    let mut listener = Listener::new(pulsed, reference, Some(total), args.seed);
+    match args.lookahead_s {
+        None => {
+            let listener = Listener::new(load_generator(args)?, reference, Some(total), args.seed);
+            play_file(args, listener, audio, stop)
+        }
+        Some(lookahead_s) => {
+            let model = GeneratorModel::load(&args.model)?;
+            eprintln!(
+                "{}: sliding {} s window, {lookahead_s} s lookahead",
+                args.model.display(),
+                args.window_s
+            );
+            let listener = BoundedListener::new(
+                model,
+                reference,
+                Some(total),
+                args.seed,
+                args.window_s,
+                lookahead_s,
+            )?;
+            play_file(args, listener, audio, stop)
+        }
+    }
+}
+
+fn play_file<L: KeypointStream>(
+    args: &ListenArgs,
+    mut listener: L,
+    audio: Vec<f32>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let total = audio.len();
     let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
     let mut frames = listen_to(&mut listener, &source, &mut samples, stop, |l, f| {
         status(source.stats(), source.started(), l, f, args.speed)
@@ -151,18 +176,25 @@ fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBoo
 fn status(
     stats: &SourceStats,
     started: Instant,
-    listener: &Listener,
+    listener: &dyn KeypointStream,
     frames: &[StampedKeypoints],
     speed: f64,
 ) {
     let played = started.elapsed().as_secs_f64() * speed;
-    let (inference, inference_p99) = median_p99(&listener.inference_s);
-    let recent = &frames[frames.len().saturating_sub(30)..];
+    let (inference, inference_p99) = median_p99(listener.inference_s());
+    let recent = &frames[frames.len().saturating_sub(90)..];
     let (latency, _) = median_p99(&latencies_s(started, recent, speed));
+    // Frames per second over the last three seconds' frames (of audio time, at `speed`).
+    let rate = match (recent.first(), recent.last()) {
+        (Some(a), Some(b)) if b.ready > a.ready => {
+            (recent.len() - 1) as f64 / b.ready.duration_since(a.ready).as_secs_f64() / speed
+        }
+        _ => 0.0,
+    };
     eprint!(
-        "\r{played:7.1} s heard  {:6} frames  lookahead {:.2} s  inference {:.2} ms (p99 {:.2})  latency {:.1} ms  overruns {}   ",
+        "\r{played:7.1} s heard  {:6} frames ({rate:4.1}/s)  lookahead {:.2} s  inference {:.2} ms (p99 {:.2})  latency {:.1} ms  overruns {}   ",
         frames.len(),
-        listener.generator().delay_s(),
+        listener.lookahead_s(),
         inference * 1e3,
         inference_p99 * 1e3,
         latency * 1e3,
@@ -174,21 +206,18 @@ fn status(
 fn summary(
     stats: &SourceStats,
     started: Instant,
-    listener: &Listener,
+    listener: &dyn KeypointStream,
     frames: &[StampedKeypoints],
     speed: f64,
 ) {
-    let (inference, inference_p99) = median_p99(&listener.inference_s);
-    let (features, features_p99) = median_p99(&listener.features_s);
+    let (inference, inference_p99) = median_p99(listener.inference_s());
     let (latency, latency_p99) = median_p99(&latencies_s(started, frames, speed));
     eprintln!(
-        "{} frames; per 30 Hz frame: inference {:.2} ms median, {:.2} ms p99; features per block {:.3} ms median, {:.3} ms p99; audio-to-keypoint latency beyond the {:.2} s lookahead {:.1} ms median, {:.1} ms p99; overruns {}",
+        "{} frames; inference {:.2} ms median, {:.2} ms p99 per run; audio-to-keypoint latency beyond the {:.2} s lookahead {:.1} ms median, {:.1} ms p99; overruns {}",
         frames.len(),
         inference * 1e3,
         inference_p99 * 1e3,
-        features * 1e3,
-        features_p99 * 1e3,
-        listener.generator().delay_s(),
+        listener.lookahead_s(),
         latency * 1e3,
         latency_p99 * 1e3,
         stats.overrun_samples.load(Ordering::Relaxed)

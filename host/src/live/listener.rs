@@ -25,6 +25,42 @@ pub struct StampedKeypoints {
     pub ready: Instant,
 }
 
+/// Samples in, stamped keypoint frames out: the pulsed [`Listener`] or the sliding-window
+/// [`BoundedListener`](super::BoundedListener).
+pub trait KeypointStream {
+    /// Feeds samples at the feature rate; appends the keypoint frames they complete.
+    fn feed(
+        &mut self,
+        samples: &[f32],
+        out: &mut Vec<StampedKeypoints>,
+    ) -> Result<(), InferenceError>;
+    /// Ends the stream; appends the frames still held back.
+    fn finish(&mut self, out: &mut Vec<StampedKeypoints>) -> Result<(), InferenceError>;
+    /// How far the keypoints lag the audio by construction, s.
+    fn lookahead_s(&self) -> f64;
+    /// Wall time of each inference run so far, s.
+    fn inference_s(&self) -> &[f64];
+}
+
+impl KeypointStream for Listener {
+    fn feed(
+        &mut self,
+        samples: &[f32],
+        out: &mut Vec<StampedKeypoints>,
+    ) -> Result<(), InferenceError> {
+        Listener::feed(self, samples, out)
+    }
+    fn finish(&mut self, out: &mut Vec<StampedKeypoints>) -> Result<(), InferenceError> {
+        Listener::finish(self, out)
+    }
+    fn lookahead_s(&self) -> f64 {
+        self.pulsed.delay_s()
+    }
+    fn inference_s(&self) -> &[f64] {
+        &self.inference_s
+    }
+}
+
 /// Mel frames to keypoint frames, one pulse at a time.
 pub struct Listener {
     mel: StreamingMel,

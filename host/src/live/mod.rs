@@ -8,6 +8,7 @@
 //! - [`source`]: audio sources behind a lock-free ring (a file played in real time);
 //! - [`mic`]: microphone capture with cpal into the same kind of ring;
 //! - [`session`]: the reader's loop from the ring to the listener, and the latency measure;
+//! - [`bounded`]: a shorter lookahead: the offline network on a sliding window;
 //! - [`listener`]: streaming features, noise drawn ahead, the pulsed generator, stamped frames;
 //! - [`pulsed`]: the rewritten network pulsed by tract-pulse 0.23.10, one second a pulse, with its
 //!   lookahead read from tract (264 frames, 8.80 s); its frames equal the same network's on the
@@ -20,6 +21,7 @@
 //!
 //! [`GeneratorModel::load_pulsable`]: crate::inference::GeneratorModel::load_pulsable
 
+pub mod bounded;
 pub mod listener;
 pub mod mic;
 pub mod pulsable;
@@ -27,7 +29,8 @@ pub mod pulsed;
 pub mod session;
 pub mod source;
 
-pub use listener::{Listener, StampedKeypoints, median_p99};
+pub use bounded::BoundedListener;
+pub use listener::{KeypointStream, Listener, StampedKeypoints, median_p99};
 pub use mic::{InputDevice, MicError, MicSource, input_devices};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
 pub use pulsed::{NOISE_REACH_S, PulsedGenerator};

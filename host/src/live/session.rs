@@ -5,18 +5,18 @@ use std::time::{Duration, Instant};
 
 use ringbuf::traits::{Consumer, Observer};
 
-use super::listener::{Listener, StampedKeypoints};
+use super::listener::{KeypointStream, StampedKeypoints};
 use super::source::{FileSource, SampleReceiver};
 use crate::inference::InferenceError;
 
-/// Reads `samples` into `listener` until the source ends (then flushes the lookahead) or
+/// Reads `samples` into `listener` (any [`KeypointStream`]) until the source ends (then flushes the lookahead) or
 /// `stop` is set; calls `status` about once a second. Returns every keypoint frame.
-pub fn listen_to(
-    listener: &mut Listener,
+pub fn listen_to<L: KeypointStream>(
+    listener: &mut L,
     source: &FileSource,
     samples: &mut SampleReceiver,
     stop: &AtomicBool,
-    mut status: impl FnMut(&Listener, &[StampedKeypoints]),
+    mut status: impl FnMut(&L, &[StampedKeypoints]),
 ) -> Result<Vec<StampedKeypoints>, InferenceError> {
     let mut block = vec![0.0f32; 2048];
     let mut frames = Vec::new();
