@@ -273,14 +273,13 @@ fn the_pulsed_generator_streams_the_offline_motion_on_interior_frames() {
     }
 }
 
-#[test]
-fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
-    let Some(dir) =
-        reference_dir("listen_in_real_time_records_the_offline_keypoints_on_interior_frames")
-    else {
-        return;
-    };
-    let model = official_onnx(&dir);
+/// `conductor generate --seed 3` and `conductor listen --seed 3 EXTRA…` on the Bach reference:
+/// (offline keypoints, listened keypoints, listen's stderr, how long listen took).
+fn generate_and_listen(
+    dir: &Path,
+    extra: &[&str],
+) -> (npy::NpyArray, npy::NpyArray, String, std::time::Duration) {
+    let model = official_onnx(dir);
     let audio = dir.join("outputs/bach_bwv66_6.wav");
     let tmp = tempfile::tempdir().expect("temp dir");
     let offline = tmp.path().join("offline.npy");
@@ -292,19 +291,33 @@ fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
         .arg(&audio)
         .arg("--model")
         .arg(&model)
-        .args(["--seed", "3", "--record"])
+        .args(["--seed", "3"])
+        .args(extra)
+        .arg("--record")
         .arg(&recorded)
         .output()
         .expect("runs");
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let took = started.elapsed();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{stderr}");
-    assert!(stderr.contains("lookahead 264 frames (8.80 s)"), "{stderr}");
     let offline = npy::read_f32(&offline).expect("offline keypoints");
     let listened = npy::read_f32(&recorded).expect("recorded keypoints");
     assert_eq!(listened.shape, offline.shape);
+    (offline, listened, stderr, took)
+}
+
+#[test]
+fn listen_in_real_time_records_the_offline_keypoints_on_interior_frames() {
+    let Some(dir) =
+        reference_dir("listen_in_real_time_records_the_offline_keypoints_on_interior_frames")
+    else {
+        return;
+    };
+    let (offline, listened, stderr, took) = generate_and_listen(&dir, &[]);
+    assert!(stderr.contains("lookahead 264 frames (8.80 s)"), "{stderr}");
     let frames = offline.shape[0] as usize;
     // Real time: no faster than the audio itself.
-    assert!(started.elapsed().as_secs_f64() >= frames as f64 / 30.0 * 0.95);
+    assert!(took.as_secs_f64() >= frames as f64 / 30.0 * 0.95);
     let interior = interior(frames, 264 + 30);
     let worst = max_diff_on(&listened.values, &offline.values, &interior);
     eprintln!("listen vs generate on frames {interior:?}: max |Δ| = {worst:.2e}\n{stderr}");
@@ -316,35 +329,9 @@ fn a_bounded_lookahead_trades_a_little_quality_for_latency() {
     let Some(dir) = reference_dir("a_bounded_lookahead_trades_a_little_quality_for_latency") else {
         return;
     };
-    let model = official_onnx(&dir);
-    let audio = dir.join("outputs/bach_bwv66_6.wav");
-    let tmp = tempfile::tempdir().expect("temp dir");
-    let offline = tmp.path().join("offline.npy");
-    generate_with_seed(&audio, &model, 3, &offline);
-    let recorded = tmp.path().join("bounded.npy");
-    let out = Command::new(conductor_binary())
-        .arg("listen")
-        .arg(&audio)
-        .arg("--model")
-        .arg(&model)
-        .args([
-            "--seed",
-            "3",
-            "--lookahead-s",
-            "4",
-            "--window-s",
-            "12",
-            "--record",
-        ])
-        .arg(&recorded)
-        .output()
-        .expect("runs");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let (offline, bounded, stderr, _) =
+        generate_and_listen(&dir, &["--lookahead-s", "4", "--window-s", "12"]);
     assert!(stderr.contains("overruns 0"), "{stderr}");
-    let offline = npy::read_f32(&offline).expect("offline keypoints");
-    let bounded = npy::read_f32(&recorded).expect("recorded keypoints");
-    assert_eq!(bounded.shape, offline.shape);
     let frames = offline.shape[0] as usize;
     let interior = interior(frames, 264 + 30);
     let (a, b) = (
