@@ -21,6 +21,8 @@ pub struct ListenBench {
     pub lookahead_s: f64,
     /// Inference per 30 Hz frame: median, p99.
     pub inference_s: (f64, f64),
+    /// The same after the first second (plans warm, the first noise codes computed).
+    pub steady_inference_s: (f64, f64),
     /// Features per block of samples: median, p99.
     pub features_s: (f64, f64),
     /// Audio-to-keypoint latency beyond the lookahead: median, p99.
@@ -55,6 +57,7 @@ pub fn run(model: &Path) -> Result<ListenBench, InferenceError> {
     Ok(ListenBench {
         lookahead_s,
         inference_s: median_p99(&listener.inference_s),
+        steady_inference_s: median_p99(listener.inference_s.get(30..).unwrap_or_default()),
         features_s: median_p99(&listener.features_s),
         latency_s: median_p99(&latencies_s(source.started(), &heard, 1.0)),
         frames: frames.len(),
@@ -70,12 +73,15 @@ pub fn report(b: &ListenBench) -> String {
     format!(
         "live pipeline, {LISTEN_SECONDS} s of music in real time, {} keypoint frames, one thread:\n\
          inference per 30 Hz frame: median {:.2} ms, p99 {:.2} ms (goal p99 ≤ 2 ms)\n\
+         after the first second:    median {:.2} ms, p99 {:.2} ms\n\
          features per block:       median {:.3} ms, p99 {:.3} ms\n\
          audio-to-keypoint latency beyond the {:.2} s lookahead: median {:.1} ms, p99 {:.1} ms (goal ≤ 30 ms)\n\
          overruns: {} samples\n",
         b.frames,
         b.inference_s.0 * 1e3,
         b.inference_s.1 * 1e3,
+        b.steady_inference_s.0 * 1e3,
+        b.steady_inference_s.1 * 1e3,
         b.features_s.0 * 1e3,
         b.features_s.1 * 1e3,
         b.lookahead_s,

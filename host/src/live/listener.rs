@@ -6,7 +6,7 @@ use std::time::Instant;
 use conductor_models::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS};
 use conductor_models::{MelFrame, Reference, StreamingMel};
 
-use super::pulsed::{MEL_FRAMES_PER_PULSE, NOISE_REACH_S, PulsedGenerator};
+use super::pulsed::{CODES_BLOCK_S, MEL_FRAMES_PER_PULSE, NOISE_REACH_S, PulsedGenerator};
 use crate::generate::draw_noise;
 use crate::inference::InferenceError;
 
@@ -151,7 +151,7 @@ impl Listener {
         out: &mut Vec<StampedKeypoints>,
     ) -> Result<(), InferenceError> {
         let second = self.pulsed.pulses() / MOTION_FRAME_HZ as usize;
-        let needed = (second + NOISE_REACH_S + 1) * 8;
+        let needed = (second + CODES_BLOCK_S + NOISE_REACH_S) * 8;
         if self.noise.len() < needed {
             // Drawn ahead, a minute at a time; the sequence's prefix never changes.
             self.noise = draw_noise(needed / 8 + 60, self.seed);

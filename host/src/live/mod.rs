@@ -17,7 +17,8 @@
 //! The noise branch is not pulsed: tract-pulse 0.23.10 misstates the delay of its strided
 //! transposed convolutions (the first reports 13 frames where its output is 1 late), which put
 //! the noise codes out of step with the music codes by about 1e-2 of output. Noise is drawn ahead
-//! from a seed anyway, so the branch runs on a window of ±3 s of noise around each second.
+//! from a seed anyway, so the branch runs on windows of noise that reach 3 s past the seconds
+//! they give codes for, 30 s of codes at a time.
 //!
 //! [`GeneratorModel::load_pulsable`]: crate::inference::GeneratorModel::load_pulsable
 
@@ -33,6 +34,6 @@ pub use bounded::BoundedListener;
 pub use listener::{KeypointStream, Listener, StampedKeypoints, median_p99};
 pub use mic::{InputDevice, MicError, MicSource, input_devices};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
-pub use pulsed::{NOISE_REACH_S, PulsedGenerator};
+pub use pulsed::{CODES_BLOCK_S, NOISE_REACH_S, PulsedGenerator};
 pub use session::{latencies_s, listen_to};
 pub use source::{FileSource, SampleReceiver, SourceStats};

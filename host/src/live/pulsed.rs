@@ -27,6 +27,9 @@ fn chain(e: &anyhow::Error) -> String {
         .join(": ")
 }
 
+/// Seconds of noise codes computed at a time.
+pub const CODES_BLOCK_S: usize = 30;
+
 /// Seconds of noise on either side of a second that its noise codes depend on (the branch's
 /// four transposed convolutions reach about 1.5 s; one more for safety).
 pub const NOISE_REACH_S: usize = 3;
@@ -68,8 +71,8 @@ pub struct PulsedGenerator {
     path: PathBuf,
     state: TypedSimpleState,
     noise_branch: NoiseBranch,
-    /// The noise codes of the present second, (1, C, 30), and which second they are.
-    codes: Option<(usize, Tensor)>,
+    /// Noise codes of a block of seconds, (1, C, 30·n): (first second, seconds, codes).
+    codes: Option<(usize, usize, Tensor)>,
     delay_frames: usize,
     rewrites: Rewrites,
     pulses: usize,
@@ -190,9 +193,9 @@ impl PulsedGenerator {
     }
 
     /// Runs one pulse: `mel` is the next 3 mel frames, (3, 128) row-major; `noise` is the
-    /// stream's noise from its start, (n, 8): it must reach [`NOISE_REACH_S`] seconds past the
-    /// present one, or to the stream's end (noise is drawn ahead from a seed, so a live stream
-    /// has it). Returns one keypoint frame (26 values): output frame `k` of the stream (counting
+    /// stream's noise from its start, (n, 8): it should reach [`CODES_BLOCK_S`] +
+    /// [`NOISE_REACH_S`] seconds past the present one, or to the stream's end (noise is drawn
+    /// ahead from a seed, so a live stream has it; with less, the codes are computed more often). Returns one keypoint frame (26 values): output frame `k` of the stream (counting
     /// pulses) is keypoint frame `k − delay_frames()`; the first `delay_frames()` are not
     /// keypoints yet.
     pub fn push(&mut self, mel: &[f32], noise: &[f32]) -> Result<Vec<f32>, InferenceError> {
@@ -209,24 +212,36 @@ impl PulsedGenerator {
             )));
         }
         let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
-        if self.codes.as_ref().is_none_or(|(s, _)| *s != second) {
-            // This second's noise codes, from a window that reaches as far as they depend.
+        let per_second = MOTION_FRAME_HZ as usize;
+        if self
+            .codes
+            .as_ref()
+            .is_none_or(|(first, n, _)| second < *first || second >= first + n)
+        {
+            // The codes of a block of seconds at once (so that the branch runs once every
+            // CODES_BLOCK_S seconds, not every second), from a window that reaches as far past
+            // each as they depend, or to the stream's end.
             let from = second.saturating_sub(NOISE_REACH_S);
-            let to = (second + NOISE_REACH_S + 1).min(known);
-            let per_second = MOTION_FRAME_HZ as usize;
+            let to = (second + CODES_BLOCK_S + NOISE_REACH_S).min(known);
+            let valid_to = if to == known { to } else { to - NOISE_REACH_S };
             let codes = self
                 .noise_branch
                 .run(&noise[from * NOISE_DIM..to * NOISE_DIM])
                 .and_then(|c| {
-                    let start = (second - from) * per_second;
-                    c.slice(2, start, start + per_second)
+                    c.slice(
+                        2,
+                        (second - from) * per_second,
+                        (valid_to - from) * per_second,
+                    )
                 })
                 .map_err(run)?;
-            self.codes = Some((second, codes));
+            self.codes = Some((second, valid_to - second, codes));
         }
-        let in_second = frame % MOTION_FRAME_HZ as usize;
         let codes = match &self.codes {
-            Some((_, c)) => c.slice(2, in_second, in_second + 1).map_err(run)?,
+            Some((first, _, c)) => {
+                let at = frame - first * per_second;
+                c.slice(2, at, at + 1).map_err(run)?
+            }
             None => return Err(InferenceError::Run("no noise codes".into())),
         };
         let mel = Tensor::from_shape(&[1, MEL_FRAMES_PER_PULSE, N_MELS], mel).map_err(run)?;
