@@ -102,7 +102,8 @@ pub fn bench_audio(seconds: usize) -> Vec<f32> {
         .collect()
 }
 
-fn run_reference(script: &Path, python: &str, args: &[&str]) -> Result<Timing, String> {
+/// Runs a Python reference script that prints its [`Timing`] as JSON.
+pub(crate) fn run_reference(script: &Path, python: &str, args: &[&str]) -> Result<Timing, String> {
     let output = Command::new(python)
         .arg(script)
         .args(args)

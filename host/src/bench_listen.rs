@@ -41,13 +41,14 @@ pub fn run(model: &Path) -> Result<ListenBench, InferenceError> {
     let total = audio.len();
     let mut listener = Listener::new(pulsed, Reference::default(), Some(total), 1);
     let (source, mut samples) = FileSource::play(audio, 2.0, 1.0);
-    let frames = listen_to(
+    let (mut frames, _) = listen_to(
         &mut listener,
-        &source,
+        source.stats(),
         &mut samples,
         &AtomicBool::new(false),
         |_, _| {},
     )?;
+    listener.finish(&mut frames)?;
     // The flushed tail after the end was not heard in real time: only frames before it count.
     let heard: Vec<_> = frames
         .iter()

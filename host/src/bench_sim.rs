@@ -3,12 +3,11 @@
 //! MuJoCo stepping the same MJCF with its own position actuators (`host/bench/sim_reference.py`).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::Context;
 use firmware_shared::dynamixel::control_table::address;
 
-use crate::bench::{Comparison, Timing, time_runs};
+use crate::bench::{Comparison, Timing, run_reference, time_runs};
 use crate::robots;
 use crate::simulated::simulate;
 
@@ -60,28 +59,16 @@ pub fn run(python: &str, runs: usize) -> anyhow::Result<Comparison> {
     if let Some(e) = failure {
         return Err(e.into());
     }
-    let reference = reference_run(python).map_err(|e| format!("MuJoCo: {e}"));
+    let (mjcf, script) = default_paths();
+    let mjcf = mjcf.to_string_lossy();
+    let reference = run_reference(&script, python, &[&mjcf, &SIMULATED_S.to_string()])
+        .map_err(|e| format!("MuJoCo: {e}"));
     Ok(Comparison {
         task: format!("{SIMULATED_S} s of the default robot at 1 kHz (10 servos + dynamics)"),
         ours,
         reference_name: "MuJoCo 3.17.0 (mj_step, position actuators)".into(),
         reference,
     })
-}
-
-fn reference_run(python: &str) -> Result<Timing, String> {
-    let (mjcf, script) = default_paths();
-    let out = Command::new(python)
-        .arg(&script)
-        .arg(&mjcf)
-        .arg(SIMULATED_S.to_string())
-        .output()
-        .map_err(|e| format!("cannot run {python}: {e}"))?;
-    if !out.status.success() {
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        return Err(stderr.lines().last().unwrap_or("failed").to_string());
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())
 }
 
 /// The bundled MJCF and the reference script, from the source tree.

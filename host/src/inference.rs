@@ -42,6 +42,9 @@ pub enum InferenceError {
     /// tract failed while running.
     #[error("inference failed: {0}")]
     Run(String),
+    /// The live input could not be resampled to the feature rate.
+    #[error("resampling the input: {0}")]
+    Resample(String),
     /// The streamed network produced NaN or infinite keypoints.
     #[error("the network produced a non-finite keypoint at frame {0} of the stream")]
     NonFiniteStream(usize),
@@ -55,7 +58,8 @@ pub enum InferenceError {
     },
 }
 
-fn chain(e: &anyhow::Error) -> String {
+/// tract's error with its causes, on one line.
+pub(crate) fn chain(e: &anyhow::Error) -> String {
     e.chain()
         .map(|c| c.to_string())
         .collect::<Vec<_>>()

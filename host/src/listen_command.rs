@@ -8,13 +8,11 @@ use anyhow::{Context, Result, bail};
 
 use std::time::Instant;
 
-use ringbuf::traits::Consumer;
-
 use conductor_host::audio::{StreamingResampler, load_for_features};
 use conductor_host::inference::GeneratorModel;
 use conductor_host::live::{
-    BoundedListener, FileSource, KeypointStream, Listener, MicSource, PulsedGenerator, SourceStats,
-    StampedKeypoints, latencies_s, listen_to, median_p99,
+    BoundedListener, FileSource, KeypointStream, Listener, MicSource, PulsedGenerator, Resampled,
+    SourceStats, StampedKeypoints, latencies_s, listen_to, median_p99,
 };
 use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
 use conductor_models::{MelExtractor, Reference, npy};
@@ -58,32 +56,17 @@ fn listen_mic(args: &ListenArgs, device: Option<&str>, stop: &AtomicBool) -> Res
         mic.device, mic.rate_hz, mic.channels
     );
     let pulsed = load_generator(args)?;
-    let mut resampler = StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ)
+    let resampler = StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ)
         .map_err(|e| anyhow::anyhow!("resampling {} Hz: {e}", mic.rate_hz))?;
-    let mut listener = Listener::new(pulsed, Reference::default(), None, args.seed);
-    let mut block = vec![0.0f32; 4096];
-    let mut resampled = Vec::new();
-    let mut frames = Vec::new();
-    let mut last_status = std::time::Instant::now();
-    while !stop.load(Ordering::Relaxed) {
-        if mic.stats().ended.load(Ordering::Acquire) {
-            eprintln!("\nthe input device stopped (unplugged?)");
-            break;
-        }
-        let n = samples.pop_slice(&mut block);
-        if n == 0 {
-            std::thread::sleep(std::time::Duration::from_millis(1));
-        } else {
-            resampled.clear();
-            resampler
-                .push(&block[..n], &mut resampled)
-                .map_err(|e| anyhow::anyhow!("resampling: {e}"))?;
-            listener.feed(&resampled, &mut frames)?;
-        }
-        if last_status.elapsed() >= std::time::Duration::from_secs(1) {
-            last_status = std::time::Instant::now();
-            status(mic.stats(), mic.started(), &listener, &frames, 1.0);
-        }
+    let mut listener = Resampled::new(
+        resampler,
+        Listener::new(pulsed, Reference::default(), None, args.seed),
+    );
+    let (frames, ended) = listen_to(&mut listener, mic.stats(), &mut samples, stop, |l, f| {
+        status(mic.stats(), mic.started(), l, f, 1.0)
+    })?;
+    if ended {
+        eprintln!("\nthe input device stopped (unplugged?)");
     }
     eprintln!();
     summary(mic.stats(), mic.started(), &listener, &frames, 1.0);
@@ -147,9 +130,13 @@ fn play_file<L: KeypointStream>(
 ) -> Result<()> {
     let total = audio.len();
     let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
-    let mut frames = listen_to(&mut listener, &source, &mut samples, stop, |l, f| {
-        status(source.stats(), source.started(), l, f, args.speed)
-    })?;
+    let (mut frames, ended) =
+        listen_to(&mut listener, source.stats(), &mut samples, stop, |l, f| {
+            status(source.stats(), source.started(), l, f, args.speed)
+        })?;
+    if ended {
+        listener.finish(&mut frames)?;
+    }
     if stop.load(Ordering::Relaxed) {
         eprintln!("\nstopped");
     }

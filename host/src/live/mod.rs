@@ -35,5 +35,5 @@ pub use listener::{KeypointStream, Listener, StampedKeypoints, median_p99};
 pub use mic::{InputDevice, MicError, MicSource, input_devices};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
 pub use pulsed::{CODES_BLOCK_S, NOISE_REACH_S, PulsedGenerator};
-pub use session::{latencies_s, listen_to};
+pub use session::{Resampled, latencies_s, listen_to};
 pub use source::{FileSource, SampleReceiver, SourceStats};

@@ -13,19 +13,12 @@ use conductor_models::contract::{
 };
 
 use super::pulsable::{Rewrites, make_pulsable, split_noise_branch};
-use crate::inference::{InferenceError, SECONDS_SYMBOL};
+use crate::inference::{InferenceError, SECONDS_SYMBOL, chain};
 
 /// Mel frames per pulse: the music encoder's time stride.
 pub const MEL_FRAMES_PER_PULSE: usize = MEL_FRAMES_PER_MOTION_FRAME;
 /// Name of the pulsed model's streaming symbol: keypoint frames.
 const FRAMES_SYMBOL: &str = "T";
-
-fn chain(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
-}
 
 /// Seconds of noise codes computed at a time.
 pub const CODES_BLOCK_S: usize = 30;

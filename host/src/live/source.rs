@@ -3,7 +3,6 @@
 //! locks or logs per block; samples that do not fit are counted as overruns, never dropped
 //! silently.
 
-use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
@@ -13,8 +12,6 @@ use ringbuf::HeapRb;
 use ringbuf::traits::{Producer, Split};
 
 use conductor_models::contract::SAMPLE_RATE_HZ;
-
-use crate::audio::{AudioError, load_for_features};
 
 /// The consumer side of a source's ring.
 pub type SampleReceiver = ringbuf::HeapCons<f32>;
@@ -43,17 +40,6 @@ pub struct FileSource {
 const BLOCK_S: f64 = 0.005;
 
 impl FileSource {
-    /// Decodes `path` to the feature rate (as `conductor generate` does) and starts playing it
-    /// into a ring of `ring_s` seconds; `speed` 1 is real time (faster for tests and benches).
-    pub fn start(
-        path: &Path,
-        ring_s: f64,
-        speed: f64,
-    ) -> Result<(Self, SampleReceiver), AudioError> {
-        let audio = load_for_features(path)?;
-        Ok(Self::play(audio, ring_s, speed))
-    }
-
     /// Plays samples at [`SAMPLE_RATE_HZ`] into a ring of `ring_s` seconds at `speed` × real
     /// time.
     pub fn play(audio: Vec<f32>, ring_s: f64, speed: f64) -> (Self, SampleReceiver) {
