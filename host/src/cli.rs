@@ -35,6 +35,21 @@ pub enum Command {
     Listen(ListenArgs),
     /// List the audio input devices.
     Devices,
+    /// Compare a generated motion with the true one: the paper's MSE, RDE, SCE, SD and SDP, and
+    /// with --beats the beat alignment of both; prints JSON.
+    Eval(EvalArgs),
+}
+
+/// `conductor eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The generated motion, (T, 13, 2) .npy at 30 Hz.
+    pub predicted: PathBuf,
+    /// The true motion, same shape (at least 256 frames, 8.5 s, for RDE).
+    pub truth: PathBuf,
+    /// The piece's beats (beats.json: {"beats": [seconds, ...]}), for the beat alignment.
+    #[arg(long)]
+    pub beats: Option<PathBuf>,
 }
 
 /// How the streaming features reference their decibels.

@@ -18,6 +18,7 @@ macro_rules! say_raw {
 }
 
 mod cli;
+mod eval_command;
 mod listen_command;
 mod robot_commands;
 mod servo_commands;
@@ -50,6 +51,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(args) => sim_commands::run(args.command),
         Command::Listen(args) => listen_command::listen(&args),
         Command::Devices => listen_command::devices(),
+        Command::Eval(args) => eval_command::eval(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

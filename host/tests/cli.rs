@@ -149,3 +149,71 @@ fn a_missing_microphone_is_named_before_anything_loads() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn eval_prints_the_metrics_as_json_and_names_a_mismatch() {
+    use conductor_models::{Motion, npy};
+    let dir = tempfile::tempdir().expect("temp dir");
+    // A right hand bouncing at 120 BPM on the beats of beats.json, 20 s.
+    let beat = |amplitude: f64| {
+        let values = (0..600)
+            .flat_map(|t| {
+                (0..26).map(move |j| {
+                    let s = t as f64 / 30.0 / 0.5;
+                    let bounce = if j == 21 {
+                        (std::f64::consts::PI * s).sin().abs()
+                    } else {
+                        0.0
+                    };
+                    (0.5 - amplitude * bounce) as f32
+                })
+            })
+            .collect();
+        Motion::from_flat(values).unwrap()
+    };
+    let (truth, small) = (dir.path().join("truth.npy"), dir.path().join("small.npy"));
+    npy::write_motion(&truth, &beat(0.1)).unwrap();
+    npy::write_motion(&small, &beat(0.05)).unwrap();
+    let beats = dir.path().join("beats.json");
+    let times: Vec<String> = (0..40).map(|k| format!("{}", 0.5 * k as f64)).collect();
+    std::fs::write(&beats, format!(r#"{{"beats": [{}]}}"#, times.join(","))).unwrap();
+
+    let out = conductor()
+        .args([
+            "eval".as_ref(),
+            small.as_os_str(),
+            truth.as_os_str(),
+            "--beats".as_ref(),
+            beats.as_os_str(),
+        ])
+        .output()
+        .expect("run conductor");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(report["frames"], 600);
+    let sdp = report["metrics"]["sdp"].as_f64().unwrap();
+    assert!((sdp - 50.0).abs() < 0.01, "{sdp}");
+    assert!(report["metrics"]["rde"].as_f64().unwrap() > 0.0);
+    // Half the amplitude, the same beats: every ictus on a beat.
+    for key in ["beat_alignment", "truth_beat_alignment"] {
+        let f = report[key]["f_measure"].as_f64().unwrap();
+        assert!(f > 0.97, "{key}: {f}");
+    }
+
+    let short = dir.path().join("short.npy");
+    npy::write_motion(&short, &Motion::from_flat(vec![0.5; 26 * 300]).unwrap()).unwrap();
+    let out = conductor()
+        .args(["eval".as_ref(), short.as_os_str(), truth.as_os_str()])
+        .output()
+        .expect("run conductor");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("short.npy") && err.contains("300 frames"),
+        "{err}"
+    );
+}

@@ -2,9 +2,11 @@
 //!
 //! Always built (the runtime links it):
 //! - [`contract`]: rates and shapes the network expects and produces;
+//! - [`dataset`]: datasets in the ConductorMotion100 layout;
 //! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
 //!   code (librosa + OpenCV), which is the network's input contract;
 //! - [`motion`]: keypoint sequences, the network's output;
+//! - [`metrics`]: the paper's evaluation metrics and beat alignment;
 //! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout.
 //!
 //! Behind the `train` cargo feature (never enabled by the runtime):
@@ -13,7 +15,9 @@
 #![warn(missing_docs)]
 
 pub mod contract;
+pub mod dataset;
 pub mod features;
+pub mod metrics;
 pub mod motion;
 pub mod npy;
 

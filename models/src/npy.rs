@@ -71,6 +71,21 @@ impl NpyArray {
     }
 }
 
+/// Reads a `(T, 13, 2)` keypoint motion.
+pub fn read_motion(path: &Path) -> Result<crate::Motion, NpyError> {
+    let shape = [None, Some(firmware_shared::KEYPOINT_COUNT as u64), Some(2)];
+    let array = read_f32(path)?.expect_shape(path, &shape)?;
+    crate::Motion::from_flat(array.values).ok_or_else(|| NpyError::Format {
+        path: path.to_path_buf(),
+        reason: "keypoint values are not whole frames".into(),
+    })
+}
+
+/// Writes a motion as a `(T, 13, 2)` float32 array.
+pub fn write_motion(path: &Path, motion: &crate::Motion) -> Result<(), NpyError> {
+    write_f32(path, &motion.shape().map(|d| d as u64), motion.as_flat())
+}
+
 /// Reads a float32 (or float64, converted) `.npy` file in C order.
 pub fn read_f32(path: &Path) -> Result<NpyArray, NpyError> {
     let io = |source| NpyError::Io {
