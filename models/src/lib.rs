@@ -10,8 +10,11 @@
 //! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout.
 //!
 //! Behind the `train` cargo feature (never enabled by the runtime):
-//! - [`generator`]: the M²S-GAN generator defined with burn, the import of the official PyTorch
-//!   checkpoint, and the ONNX export that the runtime runs with tract.
+//! - [`generator`]: the M²S-GAN generator defined with burn and the ONNX export that the runtime
+//!   runs with tract;
+//! - [`m2snet`]: M²S-Net (the music and motion encoders and the fuse layers);
+//! - [`discriminator`]: the critic of M²S-GAN;
+//! - [`checkpoint`]: the import of the official PyTorch checkpoints.
 #![warn(missing_docs)]
 
 pub mod contract;
@@ -22,7 +25,13 @@ pub mod motion;
 pub mod npy;
 
 #[cfg(feature = "train")]
+pub mod checkpoint;
+#[cfg(feature = "train")]
+pub mod discriminator;
+#[cfg(feature = "train")]
 pub mod generator;
+#[cfg(feature = "train")]
+pub mod m2snet;
 
 pub use features::{MelError, MelExtractor, MelFrame, MelSpectrogram, Reference, StreamingMel};
 pub use motion::Motion;

@@ -8,7 +8,6 @@
 //! The official code pads with reflection at the sequence ends, so a window must be long enough
 //! for the widest reflection: see [`MIN_SECONDS`].
 
-mod import;
 mod music_encoder;
 mod noise;
 pub mod onnx;
@@ -17,12 +16,19 @@ mod pose_decoder;
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
-pub use import::{ImportError, load_official};
 pub use music_encoder::MusicEncoder;
 pub use noise::NoiseUpsampler;
 pub use pose_decoder::{PoseDecoder, TCN_DILATIONS, TCN_KERNEL};
 
+use crate::checkpoint::{ImportError, OfficialNetwork, load_official_into};
 use crate::contract::{MEL_FRAME_HZ, NOISE_DIM};
+
+/// Loads the official generator checkpoint (`M2SGAN_official_pretrained.pt`) on `device`.
+pub fn load_official(path: &std::path::Path, device: &Device) -> Result<Generator, ImportError> {
+    let mut generator = Generator::new(device);
+    load_official_into(path, OfficialNetwork::Generator, &mut generator)?;
+    Ok(generator)
+}
 
 /// The shortest input the generator accepts, in seconds of music. The TCN's last block reflects
 /// `2 · 32` frames at each end of a 30 Hz sequence, which must be shorter than the sequence.

@@ -1,13 +1,14 @@
-//! The burn generator with the official weights against the official outputs, and the ONNX
-//! export against burn.
+//! The official checkpoints in burn: the generator against the official outputs, the ONNX export
+//! against burn, and the M²S-Net on the official motion.
 #![cfg(feature = "train")]
 
 use std::path::{Path, PathBuf};
 
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
-use conductor_models::generator::{self, ImportError, onnx};
-use conductor_models::npy;
+use conductor_models::checkpoint::ImportError;
+use conductor_models::generator::{self, onnx};
+use conductor_models::{m2snet, npy};
 
 fn reference_dir(test: &str) -> Option<PathBuf> {
     let dir = std::env::var_os("CONDUCTOR_REFERENCE_DIR")
@@ -130,6 +131,75 @@ fn wrong_checkpoints_are_clear_errors() {
     };
     let err = generator::load_official(&dir.join("M2SNet_official_pretrained.pt"), &device)
         .expect_err("M²S-Net");
-    assert!(matches!(err, ImportError::NotAGenerator { .. }), "{err}");
+    assert!(matches!(err, ImportError::WrongNetwork { .. }), "{err}");
     assert!(err.to_string().contains("M²S-Net"), "{err}");
+}
+
+/// The official M²S-Net's mean sync probability of 10 s windows of `mel` with `motion` late by
+/// `shift` frames (30 Hz).
+fn sync_probability(net: &m2snet::M2SNet, mel: &[f32], motion: &[f32], shift: usize) -> f32 {
+    let device = Device::default();
+    let seconds = mel.len() / (90 * 128);
+    let mut probabilities = Vec::new();
+    let mut start = 0;
+    while (start + 10) * 30 + shift <= seconds * 30 {
+        let m = &mel[start * 90 * 128..(start + 10) * 90 * 128];
+        let y = &motion[(start * 30 + shift) * 26..((start + 10) * 30 + shift) * 26];
+        let m = tensor3(m.to_vec(), [1, 900, 128], &device);
+        let y = Tensor::<4>::from_data(TensorData::new(y.to_vec(), [1, 300, 13, 2]), &device);
+        let p: f32 = net.forward(m, y).mean().into_scalar();
+        probabilities.push(p);
+        start += 10;
+    }
+    assert!(!probabilities.is_empty());
+    probabilities.iter().sum::<f32>() / probabilities.len() as f32
+}
+
+#[test]
+fn the_official_m2snet_finds_the_official_motion_in_sync() {
+    let Some(dir) = reference_dir("the_official_m2snet_finds_the_official_motion_in_sync") else {
+        return;
+    };
+    let device = Device::default();
+    let net = m2snet::load_official(&dir.join("M2SNet_official_pretrained.pt"), &device)
+        .expect("the official M²S-Net loads");
+    for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
+        let outputs = dir.join("outputs");
+        let mel = npy::read_f32(&outputs.join(format!("{name}.mel.npy")))
+            .expect("mel")
+            .values;
+        let motion = npy::read_f32(&outputs.join(format!("{name}.motion.npy")))
+            .expect("motion")
+            .values;
+        let mel = &mel[..motion.len() / 26 * 3 * 128];
+        let in_sync = sync_probability(&net, mel, motion.as_slice(), 0);
+        // Super-hard negatives: the same motion, a fraction of a beat late.
+        assert!(in_sync > 0.5, "{name}: in-sync probability {in_sync}");
+        for shift in [9, 12] {
+            let late = sync_probability(&net, mel, motion.as_slice(), shift);
+            eprintln!("{name}: in sync {in_sync:.3}, {shift} frames late {late:.3}");
+            assert!(
+                in_sync > late + 0.1,
+                "{name}: {in_sync} vs {late} at {shift} frames"
+            );
+        }
+    }
+}
+
+#[test]
+fn each_loader_names_the_other_checkpoint() {
+    let Some(dir) = reference_dir("each_loader_names_the_other_checkpoint") else {
+        return;
+    };
+    let device = Device::default();
+    let err = m2snet::load_official(&dir.join("M2SGAN_official_pretrained.pt"), &device)
+        .expect_err("a generator is not an M²S-Net");
+    let text = err.to_string();
+    assert!(matches!(err, ImportError::WrongNetwork { .. }), "{text}");
+    assert!(
+        text.contains("not an M²S-Net") && text.contains("generator checkpoint"),
+        "{text}"
+    );
+    m2snet::load_official(&dir.join("M2SNet_test_official_pretrained.pt"), &device)
+        .expect("the test-split M²S-Net loads too");
 }
