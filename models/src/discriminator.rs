@@ -146,7 +146,7 @@ mod tests {
             .sum_dim(2)
             .reshape([104])
             .into_data()
-            .to_vec()
+            .try_to_vec::<f32>()
             .unwrap();
         for (c, v) in per_channel.iter().enumerate() {
             if c / JOINT_CHANNELS != 4 {

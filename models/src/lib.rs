@@ -7,14 +7,16 @@
 //!   code (librosa + OpenCV), which is the network's input contract;
 //! - [`motion`]: keypoint sequences, the network's output;
 //! - [`metrics`]: the paper's evaluation metrics and beat alignment;
-//! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout.
+//! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout;
+//! - [`wav`]: writing 16-bit PCM wav files.
 //!
 //! Behind the `train` cargo feature (never enabled by the runtime):
 //! - [`generator`]: the M²S-GAN generator defined with burn and the ONNX export that the runtime
 //!   runs with tract;
 //! - [`m2snet`]: M²S-Net (the music and motion encoders and the fuse layers);
 //! - [`discriminator`]: the critic of M²S-GAN;
-//! - [`checkpoint`]: the import of the official PyTorch checkpoints.
+//! - [`checkpoint`]: the import of the official PyTorch checkpoints;
+//! - [`synthetic`]: the synthetic dataset (composed, rendered and conducted pieces).
 #![warn(missing_docs)]
 
 pub mod contract;
@@ -23,6 +25,7 @@ pub mod features;
 pub mod metrics;
 pub mod motion;
 pub mod npy;
+pub mod wav;
 
 #[cfg(feature = "train")]
 pub mod checkpoint;
@@ -32,6 +35,8 @@ pub mod discriminator;
 pub mod generator;
 #[cfg(feature = "train")]
 pub mod m2snet;
+#[cfg(feature = "train")]
+pub mod synthetic;
 
 pub use features::{MelError, MelExtractor, MelFrame, MelSpectrogram, Reference, StreamingMel};
 pub use motion::Motion;

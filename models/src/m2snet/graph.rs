@@ -54,7 +54,7 @@ mod tests {
     fn columns_sum_to_one_and_the_nose_has_five_neighbours() {
         let a = normalized_adjacency();
         for j in 0..KEYPOINT_COUNT {
-            let sum: f32 = (0..KEYPOINT_COUNT).map(|i| a[i][j]).sum();
+            let sum: f32 = a.iter().map(|row| row[j]).sum();
             assert!((sum - 1.0).abs() < 1e-6);
         }
         // Nose: itself, both eyes, both shoulders.
