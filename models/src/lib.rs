@@ -16,7 +16,8 @@
 //! - [`m2snet`]: M²S-Net (the music and motion encoders and the fuse layers);
 //! - [`discriminator`]: the critic of M²S-GAN;
 //! - [`checkpoint`]: the import of the official PyTorch checkpoints;
-//! - [`synthetic`]: the synthetic dataset (composed, rendered and conducted pieces).
+//! - [`synthetic`]: the synthetic dataset (composed, rendered and conducted pieces);
+//! - [`train`]: the two training stages, their runs and checkpoints.
 #![warn(missing_docs)]
 
 pub mod contract;
@@ -37,6 +38,8 @@ pub mod generator;
 pub mod m2snet;
 #[cfg(feature = "train")]
 pub mod synthetic;
+#[cfg(feature = "train")]
+pub mod train;
 
 pub use features::{MelError, MelExtractor, MelFrame, MelSpectrogram, Reference, StreamingMel};
 pub use motion::Motion;

@@ -60,7 +60,13 @@ impl Generator {
     /// Panics (in burn) if the shapes disagree or `S` is below [`MIN_SECONDS`]; callers check
     /// shapes first (see [`check_input_shapes`]).
     pub fn forward(&self, mel: Tensor<3>, noise: Tensor<3>) -> Tensor<4> {
-        let music = self.music_encoder.forward(mel);
+        self.forward_codes(self.music_encoder.forward(mel), noise)
+    }
+
+    /// The generator after its music encoder: `music`: `(N, 30·S, 64)` music codes; `noise`:
+    /// `(N, S, 8)`; returns `(N, 30·S, 13, 2)` keypoints. Training with a frozen encoder computes
+    /// the codes once.
+    pub fn forward_codes(&self, music: Tensor<3>, noise: Tensor<3>) -> Tensor<4> {
         let noise = self.noise.forward(noise);
         let motion = self.decoder.forward(Tensor::cat(vec![music, noise], 2));
         let [n, frames, _] = motion.dims();

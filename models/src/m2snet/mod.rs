@@ -50,6 +50,12 @@ impl M2SNet {
     pub fn forward(&self, mel: Tensor<3>, motion: Tensor<4>) -> Tensor<2> {
         let music = self.music_encoder.forward(mel);
         let moves = self.motion_encoder.forward(motion);
+        self.fuse(music, moves)
+    }
+
+    /// The sync probability of each frame, `(N, T)`, from music codes and motion codes (both
+    /// `(N, T, 64)`): the encoders run once for several pairings.
+    pub fn fuse(&self, music: Tensor<3>, moves: Tensor<3>) -> Tensor<2> {
         let mut h = Tensor::cat(vec![music, moves], 2).swap_dims(1, 2);
         for (i, layer) in self.fuse.iter().enumerate() {
             h = layer.forward(h);

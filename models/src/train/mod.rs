@@ -1,0 +1,72 @@
+//! Training on CPU with burn (paper section 4, Algorithm 1): the contrastive stage trains
+//! M²S-Net, the generative stage trains the generator against the critic with the frozen
+//! encoders. Runs are seeded, checkpointed and resumable, with a JSON-lines log.
+
+mod data;
+mod gradient_penalty;
+mod m2snet_stage;
+mod pairs;
+mod run;
+
+pub use data::{Batch, Pieces};
+pub use gradient_penalty::{
+    PENALTY_STEP, directional_slope, directional_slope_with_step, gradient_penalty,
+};
+pub use m2snet_stage::{M2SNET_FILE, M2SNetConfig, M2SNetStep, binary_cross_entropy, train_m2snet};
+pub use pairs::{
+    HARD_GAP_S, Negatives, Pairs, SUPER_HARD_SHIFT_S, build_pairs, window_seconds_needed,
+};
+pub use run::{RunDir, RunError, RunState, read_json, write_json};
+
+use std::path::{Path, PathBuf};
+
+use crate::dataset::DatasetError;
+
+/// Errors of a training run.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The options cannot work.
+    #[error("{0}")]
+    Config(String),
+    /// The dataset cannot be read.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The run's folder cannot be used.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A checkpoint cannot be saved or loaded.
+    #[error("{path}: {reason}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// burn's message.
+        reason: String,
+    },
+    /// The network produced NaN or infinity.
+    #[error(
+        "step {step}: the {what} is not finite ({value}); lower the learning rate or resume from the last checkpoint"
+    )]
+    Diverged {
+        /// The step.
+        step: usize,
+        /// The quantity.
+        what: &'static str,
+        /// Its value.
+        value: f32,
+    },
+}
+
+impl TrainError {
+    fn checkpoint(path: &Path, error: impl std::fmt::Display) -> Self {
+        TrainError::Checkpoint {
+            path: path.to_path_buf(),
+            reason: error.to_string(),
+        }
+    }
+}
+
+/// The seed of step `step` of a run seeded `seed`: every step draws afresh, so a resumed run
+/// draws what the uninterrupted one would have.
+pub fn step_seed(seed: u64, step: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (step as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9)
+}
