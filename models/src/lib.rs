@@ -15,6 +15,7 @@
 //!   runs with tract;
 //! - [`m2snet`]: M²S-Net (the music and motion encoders and the fuse layers);
 //! - [`discriminator`]: the critic of M²S-GAN;
+//! - [`evaluate`]: a generator's metrics on a held-out split;
 //! - [`checkpoint`]: the import of the official PyTorch checkpoints;
 //! - [`synthetic`]: the synthetic dataset (composed, rendered and conducted pieces);
 //! - [`train`]: the two training stages, their runs and checkpoints.
@@ -32,6 +33,8 @@ pub mod wav;
 pub mod checkpoint;
 #[cfg(feature = "train")]
 pub mod discriminator;
+#[cfg(feature = "train")]
+pub mod evaluate;
 #[cfg(feature = "train")]
 pub mod generator;
 #[cfg(feature = "train")]

@@ -3,12 +3,17 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use burn::module::Module;
 use burn::tensor::{Device, Distribution, Tensor};
 use clap::{Parser, Subcommand};
 
 use conductor_models::MelExtractor;
 use conductor_models::generator::{self, onnx};
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
+use conductor_models::train::{
+    GanConfig, M2SNetConfig, Negatives, RunDir, train_gan, train_m2snet,
+};
+use conductor_models::{checkpoint, m2snet};
 
 /// Import, train and export conductor's networks.
 #[derive(Debug, Parser)]
@@ -20,12 +25,13 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Load the official M²S-GAN generator checkpoint (PyTorch .pt) and write it as ONNX for the
-    /// runtime. The export is checked: burn and tract must agree on a random input.
+    /// Load an official checkpoint (PyTorch .pt): the M²S-GAN generator is written as ONNX for
+    /// the runtime (checked: burn and tract must agree on a random input); an M²S-Net as burn's
+    /// module file (.bpk), for training and for the sync error of `eval`.
     ImportOfficial {
-        /// The official checkpoint (M2SGAN_official_pretrained.pt).
+        /// The official checkpoint (M2SGAN_official_pretrained.pt or M2SNet_*official_pretrained.pt).
         checkpoint: PathBuf,
-        /// Output ONNX file.
+        /// Output file: .onnx for a generator, .bpk for an M²S-Net.
         #[arg(short, long)]
         output: PathBuf,
     },
@@ -57,9 +63,166 @@ enum Command {
         #[arg(long)]
         soundfont: Option<PathBuf>,
     },
+    /// The contrastive stage: train M²S-Net to tell in-sync music and motion from out-of-sync
+    /// (easy negatives for the first epoch, then --negatives). Adam, BCE.
+    TrainM2snet(TrainM2snetArgs),
+    /// The generative stage: train the generator and the critic with the M²S-Net's frozen
+    /// encoders (Wasserstein loss with gradient penalty, sync loss). RMSprop.
+    TrainGan(TrainGanArgs),
+    /// Write a trained generator (generator.bpk of a train-gan run) as ONNX for the runtime;
+    /// checked: burn and tract must agree on a random input.
+    Export {
+        /// The generator's module file.
+        generator: PathBuf,
+        /// Output ONNX file.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Evaluate a generator on a held-out split: the paper's MSE, RDE, SCE, SD, SDP (and SE, W-dis
+    /// with the networks that measure them) on windows, and the beat alignment of whole pieces.
+    /// Prints JSON.
+    Eval(EvalArgs),
 }
 
-/// Seconds of random input the export check runs.
+/// `conductor-train train-gan`.
+#[derive(Debug, clap::Args)]
+struct TrainGanArgs {
+    /// The dataset.
+    #[arg(long)]
+    data: PathBuf,
+    /// The trained M²S-Net (m2snet.bpk of a train-m2snet run).
+    #[arg(long)]
+    m2snet: PathBuf,
+    /// The run's folder.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The split to train on.
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Generator steps.
+    #[arg(long, default_value_t = 300)]
+    steps: usize,
+    /// Windows per batch.
+    #[arg(long, default_value_t = 8)]
+    batch: usize,
+    /// Window length, s.
+    #[arg(long, default_value_t = 10)]
+    window_s: usize,
+    /// Seconds between the starts of the windows cut from each piece.
+    #[arg(long, default_value_t = 5)]
+    stride_s: usize,
+    /// Critic updates per generator update.
+    #[arg(long, default_value_t = 5)]
+    critic_iterations: usize,
+    /// RMSprop's learning rate.
+    #[arg(long, default_value_t = 5e-4)]
+    learning_rate: f64,
+    /// Weight of the adversarial loss.
+    #[arg(long, default_value_t = 1.0)]
+    adversarial_weight: f64,
+    /// Weight of the sync loss.
+    #[arg(long, default_value_t = 0.05)]
+    sync_weight: f64,
+    /// Weight of the gradient penalty.
+    #[arg(long, default_value_t = 10.0)]
+    penalty_weight: f64,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 25)]
+    checkpoint_every: usize,
+    /// Continue the run in --output from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// `conductor-train eval`.
+#[derive(Debug, clap::Args)]
+struct EvalArgs {
+    /// The dataset.
+    #[arg(long)]
+    data: PathBuf,
+    /// The split.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// The generator: generator.bpk of a train-gan run, or the official .pt checkpoint.
+    #[arg(long)]
+    generator: PathBuf,
+    /// An M²S-Net trained on the test split, for the sync error (.bpk, or the official
+    /// M2SNet_test_official_pretrained.pt).
+    #[arg(long)]
+    sync_net: Option<PathBuf>,
+    /// A trained critic (critic.bpk of a train-gan run), for W-dis.
+    #[arg(long)]
+    critic: Option<PathBuf>,
+    /// Window length, s.
+    #[arg(long, default_value_t = 30)]
+    window_s: usize,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// `conductor-train train-m2snet`.
+#[derive(Debug, clap::Args)]
+struct TrainM2snetArgs {
+    /// The dataset (ConductorMotion100 layout, e.g. from `synth-dataset`).
+    #[arg(long)]
+    data: PathBuf,
+    /// The run's folder: config, log.jsonl, checkpoints.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The split to train on (`test` makes the network that measures the sync error).
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Training steps.
+    #[arg(long, default_value_t = 400)]
+    steps: usize,
+    /// Windows per batch (even).
+    #[arg(long, default_value_t = 8)]
+    batch: usize,
+    /// Window length, s.
+    #[arg(long, default_value_t = 30)]
+    window_s: usize,
+    /// Clip length, s.
+    #[arg(long, default_value_t = 10)]
+    clip_s: usize,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    learning_rate: f64,
+    /// Negatives after the first epoch.
+    #[arg(long, value_enum, default_value_t = NegativesArg::Hard)]
+    negatives: NegativesArg,
+    /// Seed of the weights and of every draw.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 25)]
+    checkpoint_every: usize,
+    /// Continue the run in --output from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum NegativesArg {
+    Easy,
+    Hard,
+    SuperHard,
+}
+
+impl From<NegativesArg> for Negatives {
+    fn from(n: NegativesArg) -> Self {
+        match n {
+            NegativesArg::Easy => Negatives::Easy,
+            NegativesArg::Hard => Negatives::Hard,
+            NegativesArg::SuperHard => Negatives::SuperHard,
+        }
+    }
+}
+
+/// Seconds of random input the export checks run.
 const CHECK_SECONDS: usize = 5;
 
 fn main() -> std::process::ExitCode {
@@ -96,13 +259,41 @@ fn run(cli: Cli) -> Result<()> {
             };
             synth_dataset(&output, &plan, soundfont.as_deref())
         }
+        Command::TrainM2snet(args) => train_m2snet_command(&args),
+        Command::TrainGan(args) => train_gan_command(&args),
+        Command::Export { generator, output } => export(&generator, &output),
+        Command::Eval(args) => eval(&args),
     }
 }
 
-fn import_official(checkpoint: &std::path::Path, output: &std::path::Path) -> Result<()> {
+fn import_official(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
     let device = Device::default();
-    let generator = generator::load_official(checkpoint, &device)?;
-    onnx::write_onnx(&generator, output)?;
+    let generator = match generator::load_official(path, &device) {
+        Ok(generator) => generator,
+        Err(checkpoint::ImportError::WrongNetwork { .. }) => {
+            // An M²S-Net, or nothing we know: the M²S-Net loader says which.
+            let net = m2snet::load_official(path, &device)?;
+            anyhow::ensure!(
+                output.extension().is_some_and(|e| e == "bpk"),
+                "{} is an M²S-Net: its output is burn's module file, name it .bpk",
+                path.display()
+            );
+            net.save_file(output)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
+            eprintln!("{} → {} (M²S-Net)", path.display(), output.display());
+            return Ok(());
+        }
+        Err(e) => return Err(e.into()),
+    };
+    write_checked_onnx(&generator, output)?;
+    eprintln!("{} → {}", path.display(), output.display());
+    Ok(())
+}
+
+/// Writes `generator` as ONNX and checks that tract runs it like burn.
+fn write_checked_onnx(generator: &generator::Generator, output: &std::path::Path) -> Result<()> {
+    let device = Device::default();
+    onnx::write_onnx(generator, output)?;
     let mel = Tensor::<3>::random(
         [1, CHECK_SECONDS * 90, 128],
         Distribution::Uniform(0.0, 1.0),
@@ -113,16 +304,123 @@ fn import_official(checkpoint: &std::path::Path, output: &std::path::Path) -> Re
         Distribution::Normal(0.0, 1.0),
         &device,
     );
-    let worst = onnx::max_difference_with_tract(&generator, output, mel, noise)
+    let worst = onnx::max_difference_with_tract(generator, output, mel, noise)
         .with_context(|| format!("checking {} with tract", output.display()))?;
     eprintln!(
-        "{} → {} (checked: burn and tract agree within {worst:.1e} on {CHECK_SECONDS} s of random input)",
-        checkpoint.display(),
-        output.display()
+        "checked: burn and tract agree within {worst:.1e} on {CHECK_SECONDS} s of random input"
     );
     anyhow::ensure!(
         worst < 1e-4,
         "the exported model differs from burn by {worst:.2e}"
+    );
+    Ok(())
+}
+
+fn export(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
+    let device = Device::default();
+    let generator = generator::Generator::new(&device)
+        .try_load_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: not a generator module file: {e}", path.display()))?;
+    write_checked_onnx(&generator, output)?;
+    eprintln!("{} → {}", path.display(), output.display());
+    Ok(())
+}
+
+/// A generator from a run's module file or the official checkpoint.
+fn load_generator(path: &std::path::Path, device: &Device) -> Result<generator::Generator> {
+    if path.extension().is_some_and(|e| e == "pt") {
+        return Ok(generator::load_official(path, device)?);
+    }
+    generator::Generator::new(device)
+        .try_load_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: not a generator module file: {e}", path.display()))
+}
+
+fn load_m2snet(path: &std::path::Path, device: &Device) -> Result<m2snet::M2SNet> {
+    if path.extension().is_some_and(|e| e == "pt") {
+        return Ok(m2snet::load_official(path, device)?);
+    }
+    m2snet::M2SNet::new(device)
+        .try_load_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: not an M²S-Net module file: {e}", path.display()))
+}
+
+fn eval(args: &EvalArgs) -> Result<()> {
+    use burn::module::Module as _;
+    let device = Device::default();
+    let generator = load_generator(&args.generator, &device)?.valid();
+    let sync = args
+        .sync_net
+        .as_deref()
+        .map(|p| load_m2snet(p, &device).map(|n| n.valid().motion_encoder))
+        .transpose()?;
+    let critic = args
+        .critic
+        .as_deref()
+        .map(|p| {
+            conductor_models::discriminator::Discriminator::new(&device)
+                .try_load_file(p)
+                .map_err(|e| anyhow::anyhow!("{}: not a critic module file: {e}", p.display()))
+        })
+        .transpose()?;
+    let split = conductor_models::dataset::Split::open(&args.data, &args.split)?;
+    let judges = conductor_models::evaluate::Judges {
+        sync: sync.as_ref(),
+        critic: critic.as_ref(),
+    };
+    let report = conductor_models::evaluate::evaluate(
+        &generator,
+        &split,
+        args.window_s,
+        args.seed,
+        &judges,
+        &device,
+    )?;
+    let json = serde_json::json!({
+        "generator": args.generator,
+        "data": args.data,
+        "split": args.split,
+        "seed": args.seed,
+        "report": report,
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(())
+}
+
+fn train_gan_command(args: &TrainGanArgs) -> Result<()> {
+    let config = GanConfig {
+        data: args.data.clone(),
+        split: args.split.clone(),
+        m2snet: args.m2snet.clone(),
+        steps: args.steps,
+        batch: args.batch,
+        window_s: args.window_s,
+        stride_s: args.stride_s,
+        critic_iterations: args.critic_iterations,
+        learning_rate: args.learning_rate,
+        adversarial_weight: args.adversarial_weight,
+        sync_weight: args.sync_weight,
+        penalty_weight: args.penalty_weight,
+        seed: args.seed,
+        checkpoint_every: args.checkpoint_every,
+    };
+    let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
+    let done = state.map_or(0, |s| s.step);
+    let bar = step_bar(config.steps, done);
+    let started = std::time::Instant::now();
+    train_gan(&config, &run, Some(done), &mut |s| {
+        bar.set_position(s.step as u64);
+        bar.set_message(format!(
+            "W {:.4} GP {:.4} sync {:.4} SD {:.4}/{:.4} {:.1} s/step",
+            s.w_distance, s.penalty, s.sync, s.sd_generated, s.sd_real, s.seconds
+        ));
+    })?;
+    bar.finish();
+    eprintln!(
+        "M²S-GAN: {} steps in {:.0} s → {}",
+        config.steps - done,
+        started.elapsed().as_secs_f64(),
+        run.file(conductor_models::train::GENERATOR_FILE).display()
     );
     Ok(())
 }
@@ -162,6 +460,50 @@ fn synth_dataset(
         root.display(),
         renderer.path().display(),
         started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// A progress bar over training steps, its message the latest losses.
+fn step_bar(steps: usize, done: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(steps as u64).with_style(
+        indicatif::ProgressStyle::with_template("[{bar:30}] {pos}/{len} steps, {eta} left | {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_position(done as u64);
+    bar
+}
+
+fn train_m2snet_command(args: &TrainM2snetArgs) -> Result<()> {
+    let config = M2SNetConfig {
+        data: args.data.clone(),
+        split: args.split.clone(),
+        steps: args.steps,
+        batch: args.batch,
+        window_s: args.window_s,
+        clip_s: args.clip_s,
+        learning_rate: args.learning_rate,
+        negatives: args.negatives.into(),
+        seed: args.seed,
+        checkpoint_every: args.checkpoint_every,
+    };
+    let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
+    let done = state.map_or(0, |s| s.step);
+    let bar = step_bar(config.steps, done);
+    let started = std::time::Instant::now();
+    train_m2snet(&config, &run, Some(done), &mut |s| {
+        bar.set_position(s.step as u64);
+        bar.set_message(format!(
+            "{:?} loss {:.4} acc {:.3} (in sync {:.3}, not {:.3}) {:.1} s/step",
+            s.negatives, s.loss, s.accuracy, s.positive, s.negative, s.seconds
+        ));
+    })?;
+    bar.finish();
+    eprintln!(
+        "M²S-Net: {} steps in {:.0} s → {}",
+        config.steps - done,
+        started.elapsed().as_secs_f64(),
+        run.file(conductor_models::train::M2SNET_FILE).display()
     );
     Ok(())
 }

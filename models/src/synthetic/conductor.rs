@@ -43,10 +43,10 @@ impl Style {
     pub fn draw(rng: &mut impl Rng) -> Self {
         Self {
             size: rng.random_range(0.8..1.2),
-            ictus_y: rng.random_range(0.57..0.63),
-            mirroring: rng.random_range(0.3..0.9),
-            sway: rng.random_range(0.003..0.012),
-            jitter: rng.random_range(0.0003..0.0012),
+            ictus_y: rng.random_range(0.6..0.66),
+            mirroring: rng.random_range(0.5..1.0),
+            sway: rng.random_range(0.008..0.025),
+            jitter: rng.random_range(0.001..0.003),
         }
     }
 }
@@ -97,13 +97,13 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
         let scale = scale * ((end - start) / 0.5).clamp(0.5, 1.0).sqrt();
         let in_bar = k % per_bar;
         let next_in_bar = (k + 1) % per_bar;
-        let width = 0.08 * scale;
+        let width = 0.14 * scale;
         let x_from = pattern[in_bar] * width;
         let x_to = pattern[next_in_bar] * width;
         let ease = 0.5 - 0.5 * (std::f64::consts::PI * phase).cos();
         // The rebound: |sin| has a corner at each ictus, as a beat has; the preparation of
         // the downbeat rises higher.
-        let height = 0.1 * scale * if next_in_bar == 0 { 1.3 } else { 1.0 };
+        let height = 0.2 * scale * if next_in_bar == 0 { 1.25 } else { 1.0 };
         let rebound = height * (std::f64::consts::PI * phase).sin().powf(0.8);
 
         // The body: sway with the bars, lean into loud music, nod on downbeats.
@@ -116,9 +116,9 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
             .rev()
             .find(|d| **d <= t)
             .copied();
-        let nod = last_down.map_or(0.0, |d| 0.006 * (-((t - d - 0.05) / 0.08).powi(2)).exp());
+        let nod = last_down.map_or(0.0, |d| 0.015 * (-((t - d - 0.05) / 0.08).powi(2)).exp());
         let body = |x: f64, y: f64| [x + sway, y + lean];
-        let head = |x: f64, y: f64| [x + 1.3 * sway, y + lean + nod];
+        let head = |x: f64, y: f64| [x + 1.5 * sway, y + lean + nod];
 
         let mut xy = [[0.0f64; 2]; KEYPOINT_COUNT];
         xy[Joint::Nose.index()] = head(0.505, 0.37);
@@ -130,8 +130,9 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
         let right_shoulder = body(0.4, 0.45);
         xy[Joint::LeftShoulder.index()] = left_shoulder;
         xy[Joint::RightShoulder.index()] = right_shoulder;
-        xy[Joint::LeftHip.index()] = [0.56, 0.75];
-        xy[Joint::RightHip.index()] = [0.44, 0.75];
+        // The hips turn a little with the sway; their midpoint stays at (0.5, 0.75).
+        xy[Joint::LeftHip.index()] = [0.56 + 0.3 * sway, 0.75];
+        xy[Joint::RightHip.index()] = [0.44 - 0.3 * sway, 0.75];
 
         let right_wrist = [
             right_shoulder[0] + x_from + (x_to - x_from) * ease,
@@ -140,15 +141,15 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
         // The left hand: rest, mirror at forte, rise through a crescendo, cue phrases.
         let rest = [0.6 + sway, 0.64];
         let mirrored = [1.0 - right_wrist[0] + 2.0 * sway, right_wrist[1]];
-        let forte = smoothstep((level - 0.55) / 0.35) * style.mirroring;
+        let forte = smoothstep((level - 0.3) / 0.4) * style.mirroring;
         let rising = ((heard_level(score, t + 0.5) - level) / 0.5 * 2.0).clamp(0.0, 1.0);
         let cue = cued
             .iter()
             .map(|d| (-((t - d + 0.3) / 0.18).powi(2)).exp())
             .fold(0.0, f64::max);
         let left_wrist = [
-            rest[0] + (mirrored[0] - rest[0]) * forte + 0.03 * cue,
-            rest[1] + (mirrored[1] - rest[1]) * forte - 0.08 * rising - 0.08 * cue,
+            rest[0] + (mirrored[0] - rest[0]) * forte + 0.05 * cue,
+            rest[1] + (mirrored[1] - rest[1]) * forte - 0.1 * rising - 0.15 * cue,
         ];
         let (right_elbow, right_wrist) = arm(right_shoulder, right_wrist, -1.0);
         let (left_elbow, left_wrist) = arm(left_shoulder, left_wrist, 1.0);
@@ -248,18 +249,18 @@ mod tests {
                 a.median_offset_s.unwrap().abs() < 0.02,
                 "seed {seed}: {a:?}"
             );
-            // Shoulders 0.2 apart, hips centred at (0.5, 0.75), arms of fixed length.
+            // Shoulders 0.2 apart, hips centred at (0.5, 0.75), arms never longer than they are;
+            // to within the jitter (σ ≤ 0.003).
             for t in (0..motion.frames()).step_by(7) {
                 let p = motion.frame(t).unwrap().xy;
                 let d = |a: Joint, b: Joint| {
                     let (a, b) = (p[a.index()], p[b.index()]);
                     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
                 };
-                assert!((d(Joint::LeftShoulder, Joint::RightShoulder) - 0.2).abs() < 0.01);
-                // Foreshortened arms: never longer than they are.
-                assert!(d(Joint::RightShoulder, Joint::RightElbow) < 0.13 + 0.005);
-                assert!(d(Joint::RightElbow, Joint::RightWrist) < 0.13 + 0.005);
-                assert!(d(Joint::LeftElbow, Joint::LeftWrist) < 0.13 + 0.005);
+                assert!((d(Joint::LeftShoulder, Joint::RightShoulder) - 0.2).abs() < 0.02);
+                assert!(d(Joint::RightShoulder, Joint::RightElbow) < 0.13 + 0.02);
+                assert!(d(Joint::RightElbow, Joint::RightWrist) < 0.13 + 0.02);
+                assert!(d(Joint::LeftElbow, Joint::LeftWrist) < 0.13 + 0.02);
                 let hip_x = 0.5 * (p[Joint::LeftHip.index()][0] + p[Joint::RightHip.index()][0]);
                 assert!((hip_x - 0.5).abs() < 0.01);
                 assert!(p[Joint::RightWrist.index()][0] < p[Joint::LeftShoulder.index()][0]);
@@ -270,7 +271,7 @@ mod tests {
                 for j in 0..KEYPOINT_COUNT {
                     let step = ((a[j][0] - b[j][0]).powi(2) + (a[j][1] - b[j][1]).powi(2)).sqrt();
                     assert!(
-                        step < 0.06,
+                        step < 0.1,
                         "seed {seed}: joint {j} jumps {step} at frame {t}"
                     );
                 }

@@ -3,12 +3,14 @@
 //! encoders. Runs are seeded, checkpointed and resumable, with a JSON-lines log.
 
 mod data;
+mod gan_stage;
 mod gradient_penalty;
 mod m2snet_stage;
 mod pairs;
 mod run;
 
 pub use data::{Batch, Pieces};
+pub use gan_stage::{CRITIC_FILE, GENERATOR_FILE, GanConfig, GanStep, train_gan};
 pub use gradient_penalty::{
     PENALTY_STEP, directional_slope, directional_slope_with_step, gradient_penalty,
 };

@@ -68,9 +68,10 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Starts a run in `dir` with `config`, or with `resume` continues the one there (whose
-    /// configuration must be the same). Returns the folder and the state to resume from.
-    pub fn open<C: Serialize + DeserializeOwned + PartialEq>(
+    /// Starts a run in `dir` with `config`, or with `resume` continues the one there, whose
+    /// configuration must be the same but for `steps` (a run can be extended). Returns the folder
+    /// and the state to resume from.
+    pub fn open<C: Serialize>(
         dir: &Path,
         config: &C,
         resume: bool,
@@ -85,10 +86,21 @@ impl RunDir {
                     path: dir.to_path_buf(),
                 });
             }
-            let existing: C = read_json(&config_path)?;
-            if &existing != config {
+            let existing: serde_json::Value = read_json(&config_path)?;
+            let without_steps = |mut v: serde_json::Value| {
+                if let Some(map) = v.as_object_mut() {
+                    map.remove("steps");
+                }
+                v
+            };
+            let asked = serde_json::to_value(config).map_err(|e| RunError::Json {
+                path: config_path.clone(),
+                reason: e.to_string(),
+            })?;
+            if without_steps(existing) != without_steps(asked) {
                 return Err(RunError::ConfigChanged { path: config_path });
             }
+            write_json(&config_path, config)?;
             let state_path = dir.join("state.json");
             let state = if state_path.is_file() {
                 Some(read_json(&state_path)?)
@@ -174,13 +186,22 @@ mod tests {
     #[derive(Debug, PartialEq, Serialize, serde::Deserialize)]
     struct Config {
         steps: usize,
+        rate: f64,
     }
 
     #[test]
     fn a_run_resumes_only_when_asked_and_with_the_same_configuration() {
         let root = tempfile::tempdir().unwrap();
         let dir = root.path().join("run");
-        let (run, state) = RunDir::open(&dir, &Config { steps: 5 }, false).unwrap();
+        let (run, state) = RunDir::open(
+            &dir,
+            &Config {
+                steps: 5,
+                rate: 0.1,
+            },
+            false,
+        )
+        .unwrap();
         assert_eq!(state, None);
         run.log(&serde_json::json!({"step": 1, "loss": 0.5}))
             .unwrap();
@@ -188,14 +209,37 @@ mod tests {
             .unwrap();
         run.save_state(2).unwrap();
         assert!(matches!(
-            RunDir::open(&dir, &Config { steps: 5 }, false),
+            RunDir::open(
+                &dir,
+                &Config {
+                    steps: 5,
+                    rate: 0.1
+                },
+                false
+            ),
             Err(RunError::Exists { .. })
         ));
         assert!(matches!(
-            RunDir::open(&dir, &Config { steps: 6 }, true),
+            RunDir::open(
+                &dir,
+                &Config {
+                    steps: 5,
+                    rate: 0.2
+                },
+                true
+            ),
             Err(RunError::ConfigChanged { .. })
         ));
-        let (_, state) = RunDir::open(&dir, &Config { steps: 5 }, true).unwrap();
+        // More steps: the same run, extended.
+        let (_, state) = RunDir::open(
+            &dir,
+            &Config {
+                steps: 9,
+                rate: 0.1,
+            },
+            true,
+        )
+        .unwrap();
         assert_eq!(state, Some(RunState { step: 2 }));
         let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
         assert_eq!(log.lines().count(), 2);

@@ -1,0 +1,157 @@
+//! Both training stages on a tiny rendered dataset: they run, a resumed run draws and learns
+//! exactly what the uninterrupted one does, the trained generator exports to ONNX that tract
+//! runs like burn, and the evaluation reports the metrics.
+#![cfg(feature = "train")]
+
+use std::path::Path;
+
+use burn::tensor::{Device, Distribution, Tensor};
+
+use conductor_models::MelExtractor;
+use conductor_models::dataset::Split;
+use conductor_models::evaluate::{Judges, evaluate};
+use conductor_models::generator::onnx;
+use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
+use conductor_models::train::{
+    GanConfig, M2SNET_FILE, M2SNetConfig, M2SNetStep, Negatives, RunDir, train_gan, train_m2snet,
+};
+
+/// Two 20 s training pieces and one test piece, rendered; `None` (said) without a SoundFont.
+fn tiny_dataset(root: &Path) -> Option<()> {
+    let renderer = match Renderer::open(None) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("SKIPPED the training tests: {e} (CI installs timgm6mb-soundfont)");
+            return None;
+        }
+    };
+    let plan = SyntheticPlan {
+        splits: vec![("train".into(), 2), ("test".into(), 1)],
+        seconds: 20.0,
+        seed: 4,
+        audio_splits: vec![],
+    };
+    let mut extractor = MelExtractor::new();
+    for (split, count) in &plan.splits {
+        for i in 0..*count {
+            write_synthetic_piece(root, split, i, &plan, &renderer, &mut extractor).unwrap();
+        }
+    }
+    Some(())
+}
+
+fn m2snet_config(data: &Path, steps: usize) -> M2SNetConfig {
+    M2SNetConfig {
+        data: data.to_path_buf(),
+        split: "train".into(),
+        steps,
+        batch: 2,
+        window_s: 20,
+        clip_s: 5,
+        learning_rate: 1e-3,
+        negatives: Negatives::Hard,
+        seed: 9,
+        checkpoint_every: 1,
+    }
+}
+
+fn run_m2snet(dir: &Path, config: &M2SNetConfig, resume: bool) -> Vec<M2SNetStep> {
+    let (run, state) = RunDir::open(dir, config, resume).unwrap();
+    let mut steps = Vec::new();
+    train_m2snet(config, &run, state.map(|s| s.step), &mut |s| {
+        steps.push(s.clone())
+    })
+    .unwrap();
+    steps
+}
+
+#[test]
+fn both_stages_train_resume_export_and_evaluate() {
+    let root = tempfile::tempdir().unwrap();
+    let data = root.path().join("data");
+    if tiny_dataset(&data).is_none() {
+        return;
+    }
+
+    // M²S-Net: three steps at once, and two then one more.
+    let whole = run_m2snet(&root.path().join("whole"), &m2snet_config(&data, 3), false);
+    assert_eq!(whole.len(), 3);
+    assert_eq!(
+        whole[0].negatives,
+        Negatives::Easy,
+        "the first epoch is easy"
+    );
+    assert!(
+        whole
+            .iter()
+            .all(|s| s.loss.is_finite() && (0.0..=1.0).contains(&s.accuracy))
+    );
+    let split_dir = root.path().join("split");
+    run_m2snet(&split_dir, &m2snet_config(&data, 2), false);
+    let rest = run_m2snet(&split_dir, &m2snet_config(&data, 3), true);
+    assert_eq!(rest.len(), 1);
+    assert_eq!(rest[0].step, 3);
+    assert!(
+        (rest[0].loss - whole[2].loss).abs() < 1e-5,
+        "resumed {} vs uninterrupted {}",
+        rest[0].loss,
+        whole[2].loss
+    );
+    let log = std::fs::read_to_string(split_dir.join("log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3);
+
+    // M²S-GAN on the trained encoders.
+    let gan = GanConfig {
+        data: data.clone(),
+        split: "train".into(),
+        m2snet: root.path().join("whole").join(M2SNET_FILE),
+        steps: 2,
+        batch: 2,
+        window_s: 10,
+        stride_s: 5,
+        critic_iterations: 2,
+        learning_rate: 5e-4,
+        adversarial_weight: 1.0,
+        sync_weight: 0.05,
+        penalty_weight: 10.0,
+        seed: 2,
+        checkpoint_every: 10,
+    };
+    let (run, _) = RunDir::open(&root.path().join("gan"), &gan, false).unwrap();
+    let mut records = Vec::new();
+    let (generator, critic) =
+        train_gan(&gan, &run, None, &mut |s| records.push(s.clone())).unwrap();
+    assert_eq!(records.len(), 2);
+    for r in &records {
+        assert!(
+            r.critic_loss.is_finite() && r.penalty >= 0.0 && r.sync >= 0.0,
+            "{r:?}"
+        );
+    }
+    assert!(run.file("generator.bpk").is_file() && run.file("critic.bpk").is_file());
+
+    // Export: tract runs it like burn.
+    let onnx_path = root.path().join("m2sgan.onnx");
+    onnx::write_onnx(&generator, &onnx_path).unwrap();
+    let device = Device::default();
+    let mel = Tensor::<3>::random([1, 4 * 90, 128], Distribution::Uniform(0.0, 1.0), &device);
+    let noise = Tensor::<3>::random([1, 4, 8], Distribution::Normal(0.0, 1.0), &device);
+    let worst = onnx::max_difference_with_tract(&generator, &onnx_path, mel, noise).unwrap();
+    assert!(worst < 1e-4, "burn and tract differ by {worst}");
+
+    // Evaluation on the test piece, with the critic for W-dis.
+    let split = Split::open(&data, "test").unwrap();
+    let judges = Judges {
+        sync: None,
+        critic: Some(&critic),
+    };
+    let report = evaluate(&generator, &split, 10, 1, &judges, &device).unwrap();
+    assert_eq!((report.pieces, report.windows), (1, 2));
+    assert!(report.mse.is_finite() && report.rde.is_finite() && report.sce.is_finite());
+    assert!(report.w_dis.is_some_and(f64::is_finite) && report.se.is_none());
+    let truth = report.truth_beat_alignment.unwrap();
+    assert!(
+        truth.f_measure > 0.9,
+        "the dataset's own conductor: {truth:?}"
+    );
+}
