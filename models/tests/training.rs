@@ -116,6 +116,7 @@ fn both_stages_train_resume_export_and_evaluate() {
         penalty_weight: 10.0,
         seed: 2,
         checkpoint_every: 10,
+        lookahead_frames: None,
     };
     let (run, _) = RunDir::open(&root.path().join("gan"), &gan, false).unwrap();
     let mut records = Vec::new();

@@ -82,6 +82,35 @@ enum Command {
     /// with the networks that measure them) on windows, and the beat alignment of whole pieces.
     /// Prints JSON.
     Eval(EvalArgs),
+    /// Time one training step of each stage against the same networks and step in PyTorch on
+    /// CPU (models/bench/train_reference.py), with the same batch; prints windows/s and ratios.
+    Bench(BenchArgs),
+}
+
+/// `conductor-train bench`.
+#[derive(Debug, clap::Args)]
+struct BenchArgs {
+    /// Python interpreter with PyTorch.
+    #[arg(long, default_value = "python3")]
+    python: String,
+    /// Timed steps per side (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 3)]
+    runs: usize,
+    /// M²S-Net windows per batch (two clips each).
+    #[arg(long, default_value_t = 4)]
+    m2snet_batch: usize,
+    /// M²S-Net clip length, s.
+    #[arg(long, default_value_t = 5)]
+    clip_s: usize,
+    /// GAN windows per batch.
+    #[arg(long, default_value_t = 8)]
+    gan_batch: usize,
+    /// GAN window length, s.
+    #[arg(long, default_value_t = 10)]
+    window_s: usize,
+    /// Critic updates per generator update.
+    #[arg(long, default_value_t = 5)]
+    critic_iterations: usize,
 }
 
 /// `conductor-train train-gan`.
@@ -132,6 +161,10 @@ struct TrainGanArgs {
     /// Steps between checkpoints.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: usize,
+    /// Train the streaming variant: its pose decoder looks at most this many 30 Hz frames
+    /// ahead (zero padding, mostly in the past), for live conducting with a bounded latency.
+    #[arg(long)]
+    lookahead_frames: Option<usize>,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -263,6 +296,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::TrainGan(args) => train_gan_command(&args),
         Command::Export { generator, output } => export(&generator, &output),
         Command::Eval(args) => eval(&args),
+        Command::Bench(args) => bench(&args),
     }
 }
 
@@ -317,21 +351,25 @@ fn write_checked_onnx(generator: &generator::Generator, output: &std::path::Path
 }
 
 fn export(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
-    let device = Device::default();
-    let generator = generator::Generator::new(&device)
-        .try_load_file(path)
-        .map_err(|e| anyhow::anyhow!("{}: not a generator module file: {e}", path.display()))?;
+    let generator = load_generator(path, &Device::default())?;
     write_checked_onnx(&generator, output)?;
     eprintln!("{} → {}", path.display(), output.display());
     Ok(())
 }
 
-/// A generator from a run's module file or the official checkpoint.
+/// A generator from a run's module file (its shape from `generator.json` beside it) or the
+/// official checkpoint.
 fn load_generator(path: &std::path::Path, device: &Device) -> Result<generator::Generator> {
     if path.extension().is_some_and(|e| e == "pt") {
         return Ok(generator::load_official(path, device)?);
     }
-    generator::Generator::new(device)
+    let shape_file = path.with_file_name(conductor_models::train::SHAPE_FILE);
+    let shape = if shape_file.is_file() {
+        conductor_models::train::read_json(&shape_file)?
+    } else {
+        generator::GeneratorShape::default()
+    };
+    generator::Generator::with_shape(device, shape)
         .try_load_file(path)
         .map_err(|e| anyhow::anyhow!("{}: not a generator module file: {e}", path.display()))
 }
@@ -403,6 +441,7 @@ fn train_gan_command(args: &TrainGanArgs) -> Result<()> {
         penalty_weight: args.penalty_weight,
         seed: args.seed,
         checkpoint_every: args.checkpoint_every,
+        lookahead_frames: args.lookahead_frames,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);
@@ -505,5 +544,138 @@ fn train_m2snet_command(args: &TrainM2snetArgs) -> Result<()> {
         started.elapsed().as_secs_f64(),
         run.file(conductor_models::train::M2SNET_FILE).display()
     );
+    Ok(())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// Times `step` `runs` times after one warm-up.
+fn time_steps(runs: usize, mut step: impl FnMut() -> Result<()>) -> Result<Vec<f64>> {
+    step()?;
+    (0..runs)
+        .map(|_| {
+            let started = std::time::Instant::now();
+            step()?;
+            Ok(started.elapsed().as_secs_f64())
+        })
+        .collect()
+}
+
+fn bench(args: &BenchArgs) -> Result<()> {
+    use conductor_models::train::{Batch, GanBatch, GanTrainer, GanWeights, M2SNetTrainer, Pairs};
+    // burn's CPU backend runs on rayon's pool of every core; PyTorch gets as many threads.
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    let device = Device::default().autodiff();
+    device.seed(1);
+    let uniform = Distribution::Uniform(0.0, 1.0);
+    let (b, c) = (args.m2snet_batch, args.clip_s);
+    let clip = || Batch {
+        mel: Tensor::<3>::random([b, 90 * c, 128], uniform, &device),
+        motion: Tensor::<4>::random([b, 30 * c, 13, 2], uniform, &device),
+    };
+    let pairs = Pairs {
+        first: clip(),
+        second: clip(),
+    };
+    let mut m2snet = M2SNetTrainer::new(&device, 1e-3);
+    let m2snet_s = time_steps(args.runs, || {
+        m2snet
+            .step(pairs.clone())
+            .map(|_| ())
+            .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
+    })?;
+    let weights = GanWeights {
+        critic_iterations: args.critic_iterations,
+        learning_rate: 5e-4,
+        adversarial: 1.0,
+        sync: 0.05,
+        penalty: 10.0,
+    };
+    let mut gan = GanTrainer::new(
+        &device,
+        m2snet::M2SNet::new(&device),
+        generator::GeneratorShape::default(),
+        weights,
+    );
+    let (n, w) = (args.gan_batch, args.window_s);
+    let batch = GanBatch {
+        music: Tensor::<3>::random([n, 30 * w, 64], uniform, &device),
+        real_moves: Tensor::<3>::random([n, 30 * w, 64], uniform, &device),
+        real: Tensor::<4>::random([n, 30 * w, 13, 2], uniform, &device),
+        noise: Tensor::<3>::random([n, w, 8], Distribution::Normal(0.0, 1.0), &device),
+    };
+    let gan_s = time_steps(args.runs, || {
+        gan.step(batch.clone())
+            .map(|_| ())
+            .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
+    })?;
+
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/train_reference.py");
+    let out = std::process::Command::new(&args.python)
+        .arg(&script)
+        .args([
+            "--threads",
+            &threads.to_string(),
+            "--runs",
+            &args.runs.to_string(),
+        ])
+        .args(["--m2snet-batch", &b.to_string(), "--clip-s", &c.to_string()])
+        .args(["--gan-batch", &n.to_string(), "--window-s", &w.to_string()])
+        .args(["--critic-iterations", &args.critic_iterations.to_string()])
+        .output()
+        .with_context(|| format!("running {} {}", args.python, script.display()))?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{} failed (pip install torch): {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reference: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .with_context(|| format!("reading {}'s output", script.display()))?;
+    let seconds = |key: &str| -> Vec<f64> {
+        reference[key]
+            .as_array()
+            .map(|a| a.iter().filter_map(|v| v.as_f64()).collect())
+            .unwrap_or_default()
+    };
+    let (torch_m2snet, torch_gan) = (
+        median(seconds("m2snet_step_s")),
+        median(seconds("gan_step_s")),
+    );
+    let (ours_m2snet, ours_gan) = (median(m2snet_s), median(gan_s));
+    println!(
+        "training step, {threads} threads each, median of {} (PyTorch {})",
+        args.runs,
+        reference["torch"].as_str().unwrap_or("?")
+    );
+    println!("| step | batch | burn (flex) | PyTorch | ratio |");
+    println!("|---|---|---|---|---|");
+    for (name, batch, ours, theirs) in [
+        (
+            format!("M²S-Net (Adam, 2 × {c} s clips per window)"),
+            b,
+            ours_m2snet,
+            torch_m2snet,
+        ),
+        (
+            format!(
+                "M²S-GAN ({} critic updates + generator, {w} s windows)",
+                args.critic_iterations
+            ),
+            n,
+            ours_gan,
+            torch_gan,
+        ),
+    ] {
+        println!(
+            "| {name} | {batch} | {ours:.2} s = {:.2} windows/s | {theirs:.2} s = {:.2} windows/s | {:.2}× |",
+            batch as f64 / ours,
+            batch as f64 / theirs,
+            theirs / ours
+        );
+    }
     Ok(())
 }

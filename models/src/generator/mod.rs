@@ -18,7 +18,7 @@ use burn::tensor::{Device, Tensor};
 
 pub use music_encoder::MusicEncoder;
 pub use noise::NoiseUpsampler;
-pub use pose_decoder::{PoseDecoder, TCN_DILATIONS, TCN_KERNEL};
+pub use pose_decoder::{PoseDecoder, TCN_DILATIONS, TCN_KERNEL, TemporalBlock, WeightNormConv1d};
 
 use crate::checkpoint::{ImportError, OfficialNetwork, load_official_into};
 use crate::contract::{MEL_FRAME_HZ, NOISE_DIM};
@@ -33,6 +33,14 @@ pub fn load_official(path: &std::path::Path, device: &Device) -> Result<Generato
 /// The shortest input the generator accepts, in seconds of music. The TCN's last block reflects
 /// `2 · 32` frames at each end of a 30 Hz sequence, which must be shorter than the sequence.
 pub const MIN_SECONDS: usize = 3;
+
+/// Which generator: the official one, or the streaming variant whose pose decoder looks at most
+/// `lookahead_frames` (30 Hz) ahead. Saved beside a trained generator as `generator.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct GeneratorShape {
+    /// `None`: the official, centred decoder (8.4 s ahead).
+    pub lookahead_frames: Option<usize>,
+}
 
 /// The M²S-GAN generator.
 #[derive(Module, Debug)]
@@ -52,6 +60,23 @@ impl Generator {
             music_encoder: MusicEncoder::new(device),
             noise: NoiseUpsampler::new(device),
             decoder: PoseDecoder::new(device),
+        }
+    }
+
+    /// A generator of `shape` with fresh weights.
+    pub fn with_shape(device: &Device, shape: GeneratorShape) -> Self {
+        let mut generator = Self::new(device);
+        if let Some(frames) = shape.lookahead_frames {
+            generator.decoder = PoseDecoder::with_lookahead(device, frames);
+        }
+        generator
+    }
+
+    /// Its shape.
+    pub fn shape(&self) -> GeneratorShape {
+        let streaming = self.decoder.blocks.iter().any(|b| b.causal_pool);
+        GeneratorShape {
+            lookahead_frames: streaming.then(|| self.decoder.lookahead_frames()),
         }
     }
 

@@ -285,6 +285,11 @@ impl GraphBuilder {
         self.node("Pad", &[x, &pads], vec![string("mode", "reflect")])
     }
 
+    fn zero_pad(&mut self, x: &str, pads: &[i64]) -> String {
+        let pads = self.int_constant("pads", pads);
+        self.node("Pad", &[x, &pads], vec![string("mode", "constant")])
+    }
+
     fn conv(&mut self, x: &str, conv: FoldedConv, dilation: i64) -> String {
         let spatial = conv.weight.dims.len() - 2;
         let out_channels = conv.weight.dims[0];
@@ -356,8 +361,12 @@ fn temporal_block(
 ) -> Result<String, ExportError> {
     let mut h = x.to_string();
     for (conv, bn) in [(&block.conv1, &block.bn1), (&block.conv2, &block.bn2)] {
-        let pad = conv.padding() as i64;
-        let padded = g.reflect_pad(&h, &[0, 0, pad, 0, 0, pad]);
+        let pads = [0, 0, conv.pad_left as i64, 0, 0, conv.pad_right as i64];
+        let padded = if conv.zero_padded {
+            g.zero_pad(&h, &pads)
+        } else {
+            g.reflect_pad(&h, &pads)
+        };
         let out = g.conv(
             &padded,
             FoldedConv::weight_norm(name, conv, bn)?,
@@ -365,16 +374,25 @@ fn temporal_block(
         );
         h = g.relu(&out);
     }
-    let pooled = g.node(
-        "AveragePool",
-        &[&h],
-        vec![
-            ints("kernel_shape", &[3]),
-            ints("strides", &[1]),
-            ints("pads", &[1, 1]),
-            int("count_include_pad", 1),
-        ],
-    );
+    let pooled = if block.causal_pool {
+        let padded = g.zero_pad(&h, &[0, 0, 2, 0, 0, 0]);
+        g.node(
+            "AveragePool",
+            &[&padded],
+            vec![ints("kernel_shape", &[3]), ints("strides", &[1])],
+        )
+    } else {
+        g.node(
+            "AveragePool",
+            &[&h],
+            vec![
+                ints("kernel_shape", &[3]),
+                ints("strides", &[1]),
+                ints("pads", &[1, 1]),
+                int("count_include_pad", 1),
+            ],
+        )
+    };
     let skip = match &block.downsample {
         Some(conv) => g.conv(x, FoldedConv::conv1d(name, conv, None)?, 1),
         None => x.to_string(),

@@ -4,6 +4,10 @@
 //! The official blocks pad each convolution by reflection with `4·d` frames and then trim `2·d`
 //! from each end, which is the same as reflect-padding by `2·d`: a centred "same" convolution.
 //! Each block ends with a 3-tap average pool that counts its zero padding.
+//!
+//! The streaming variant ([`PoseDecoder::with_lookahead`]) pads with zeros and mostly in the
+//! past: its convolutions together look at most a given number of frames ahead, and its pools
+//! none, so that live conducting waits for little future music.
 
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv1d, Conv1dConfig};
@@ -25,7 +29,8 @@ pub const TCN_CHANNELS: usize = 64;
 pub const DECODER_INPUT: usize = 128;
 
 /// A dilated 1-D convolution with weight normalisation (`w = g · v / ‖v‖`, norm per output
-/// channel), centred, with reflect padding.
+/// channel): centred with reflect padding (the official), or zero-padded `pad_left` frames
+/// before and `pad_right` after (the streaming variant).
 #[derive(Module, Debug)]
 pub struct WeightNormConv1d {
     /// Per-output-channel magnitude `(C_out, 1, 1)`.
@@ -36,6 +41,12 @@ pub struct WeightNormConv1d {
     pub bias: Param<Tensor<1>>,
     /// Dilation in frames.
     pub dilation: usize,
+    /// Frames of padding before the sequence.
+    pub pad_left: usize,
+    /// Frames of padding after it: how far the convolution looks ahead.
+    pub pad_right: usize,
+    /// Zero padding instead of reflection.
+    pub zero_padded: bool,
 }
 
 impl WeightNormConv1d {
@@ -46,12 +57,25 @@ impl WeightNormConv1d {
             device,
         );
         let g = v.clone().powi_scalar(2).sum_dim(2).sum_dim(1).sqrt();
+        let centred = (TCN_KERNEL - 1) / 2 * dilation;
         Self {
             weight_g: Param::from_tensor(g),
             weight_v: Param::from_tensor(v),
             bias: Param::from_tensor(Tensor::zeros([channels_out], device)),
             dilation,
+            pad_left: centred,
+            pad_right: centred,
+            zero_padded: false,
         }
+    }
+
+    /// Zero-pads the convolution to look `ahead` frames into the future (at most its whole
+    /// reach) and the rest of its reach into the past.
+    fn look_ahead(&mut self, ahead: usize) {
+        let reach = (TCN_KERNEL - 1) * self.dilation;
+        self.pad_right = ahead.min(reach);
+        self.pad_left = reach - self.pad_right;
+        self.zero_padded = true;
     }
 
     /// The effective kernel `g · v / ‖v‖`.
@@ -61,15 +85,14 @@ impl WeightNormConv1d {
         v * (self.weight_g.val() / norm)
     }
 
-    /// Frames of reflection on each side.
-    pub fn padding(&self) -> usize {
-        (TCN_KERNEL - 1) / 2 * self.dilation
-    }
-
     /// `(N, C_in, L)` → `(N, C_out, L)`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let pad = self.padding();
-        let padded = x.pad([(pad, pad)], PadMode::Reflect);
+        let mode = if self.zero_padded {
+            PadMode::Constant(0.0)
+        } else {
+            PadMode::Reflect
+        };
+        let padded = x.pad([(self.pad_left, self.pad_right)], mode);
         conv1d(
             padded,
             self.weight(),
@@ -92,6 +115,9 @@ pub struct TemporalBlock {
     pub bn2: BatchNorm,
     /// 1×1 convolution of the skip path when the channel count changes (first block only).
     pub downsample: Option<Conv1d>,
+    /// The average pool takes the frame and the two before it (streaming), not the frames on
+    /// either side.
+    pub causal_pool: bool,
 }
 
 impl TemporalBlock {
@@ -103,21 +129,33 @@ impl TemporalBlock {
             bn2: BatchNormConfig::new(TCN_CHANNELS).init(device),
             downsample: (channels_in != TCN_CHANNELS)
                 .then(|| Conv1dConfig::new(channels_in, TCN_CHANNELS, 1).init(device)),
+            causal_pool: false,
         }
+    }
+
+    /// Frames the block looks ahead.
+    pub fn lookahead_frames(&self) -> usize {
+        self.conv1.pad_right + self.conv2.pad_right + usize::from(!self.causal_pool)
     }
 
     /// `(N, C_in, L)` → `(N, 64, L)`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let h = relu(self.bn1.forward(self.conv1.forward(x.clone())));
         let h = relu(self.bn2.forward(self.conv2.forward(h)));
-        // AvgPool1d(3, stride 1, padding 1), zeros counted in the mean.
-        let h = avg_pool1d(
-            h,
-            AvgPoolOptions::new([3])
-                .with_stride([1])
-                .with_padding([1])
-                .with_count_include_pad(true),
-        );
+        // AvgPool1d(3, stride 1), zeros counted in the mean: padding 1 on each side (official),
+        // or 2 before (streaming).
+        let h = if self.causal_pool {
+            let padded = h.pad([(2, 0)], PadMode::Constant(0.0));
+            avg_pool1d(padded, AvgPoolOptions::new([3]).with_stride([1]))
+        } else {
+            avg_pool1d(
+                h,
+                AvgPoolOptions::new([3])
+                    .with_stride([1])
+                    .with_padding([1])
+                    .with_count_include_pad(true),
+            )
+        };
         let skip = match &self.downsample {
             Some(conv) => conv.forward(x),
             None => x,
@@ -158,6 +196,31 @@ impl PoseDecoder {
         }
     }
 
+    /// The streaming variant: zero padding, causal pools, and convolutions that together look
+    /// at most `lookahead_frames` ahead (given to the first, least dilated, convolutions first).
+    pub fn with_lookahead(device: &Device, lookahead_frames: usize) -> Self {
+        let mut decoder = Self::new(device);
+        let mut budget = lookahead_frames;
+        for block in &mut decoder.blocks {
+            for conv in [&mut block.conv1, &mut block.conv2] {
+                let reach = (TCN_KERNEL - 1) / 2 * conv.dilation;
+                let ahead = budget.min(reach);
+                budget -= ahead;
+                conv.look_ahead(ahead);
+            }
+            block.causal_pool = true;
+        }
+        decoder
+    }
+
+    /// Frames the decoder looks ahead (258 for the official one, 8.6 s).
+    pub fn lookahead_frames(&self) -> usize {
+        self.blocks
+            .iter()
+            .map(TemporalBlock::lookahead_frames)
+            .sum()
+    }
+
     /// `(N, L, 128)` → `(N, L, 26)`.
     pub fn forward(&self, codes: Tensor<3>) -> Tensor<3> {
         let mut h = codes.swap_dims(1, 2);
@@ -171,5 +234,47 @@ impl PoseDecoder {
             h = if i == last { sigmoid(h) } else { relu(h) };
         }
         h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_streaming_decoder_never_looks_further_than_its_lookahead() {
+        let device = Device::default();
+        let decoder = PoseDecoder::with_lookahead(&device, 8);
+        assert_eq!(decoder.lookahead_frames(), 8);
+        assert_eq!(PoseDecoder::new(&device).lookahead_frames(), 258);
+        let codes = Tensor::<3>::random(
+            [1, 120, DECODER_INPUT],
+            Distribution::Normal(0.0, 1.0),
+            &device,
+        );
+        let base: Vec<f32> = decoder
+            .forward(codes.clone())
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        // Change the codes from frame 60 on: frames up to 60 − 8 − 1 must not move, frame 60 − 8 may.
+        let mut changed: Vec<f32> = codes.into_data().try_to_vec().unwrap();
+        for v in &mut changed[60 * DECODER_INPUT..] {
+            *v += 1.0;
+        }
+        let changed =
+            Tensor::<1>::from_floats(changed.as_slice(), &device).reshape([1, 120, DECODER_INPUT]);
+        let moved: Vec<f32> = decoder.forward(changed).into_data().try_to_vec().unwrap();
+        let frame_moved = |t: usize| {
+            (0..MOTION_VALUES_PER_FRAME).any(|k| {
+                let i = t * MOTION_VALUES_PER_FRAME + k;
+                (base[i] - moved[i]).abs() > 0.0
+            })
+        };
+        assert!(
+            (0..60 - 8).all(|t| !frame_moved(t)),
+            "a frame moved before its lookahead"
+        );
+        assert!(frame_moved(60 - 8), "the lookahead is used");
     }
 }

@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use burn::module::Module;
-use burn::optim::{GradientsParams, RmsPropConfig};
+use burn::optim::{GradientsParams, ModuleOptimizer, RmsPropConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,12 +18,12 @@ use serde::{Deserialize, Serialize};
 
 use super::data::Pieces;
 use super::gradient_penalty::gradient_penalty;
-use super::run::RunDir;
+use super::run::{RunDir, write_json};
 use super::{TrainError, step_seed};
 use crate::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, NOISE_DIM};
 use crate::dataset::{Split, windows};
 use crate::discriminator::Discriminator;
-use crate::generator::{Generator, MIN_SECONDS};
+use crate::generator::{Generator, GeneratorShape, MIN_SECONDS};
 use crate::m2snet::{M2SNet, MOTION_CODES, MotionEncoder};
 
 /// What a GAN run is asked to do.
@@ -57,6 +57,10 @@ pub struct GanConfig {
     pub seed: u64,
     /// Steps between checkpoints.
     pub checkpoint_every: usize,
+    /// Train the streaming variant, whose pose decoder looks at most this many 30 Hz frames
+    /// ahead; `None`: the official generator.
+    #[serde(default)]
+    pub lookahead_frames: Option<usize>,
 }
 
 /// What one step did.
@@ -88,6 +92,10 @@ pub struct GanStep {
 pub const GENERATOR_FILE: &str = "generator.bpk";
 /// The critic's checkpoint in a run folder.
 pub const CRITIC_FILE: &str = "critic.bpk";
+/// The generator's shape ([`GeneratorShape`]) beside its checkpoint.
+pub const SHAPE_FILE: &str = "generator.json";
+const GENERATOR_OPTIMIZER: &str = "generator.optim.bpk";
+const CRITIC_OPTIMIZER: &str = "critic.optim.bpk";
 
 /// The training windows with the frozen encoders' codes.
 struct EncodedWindows {
@@ -201,36 +209,14 @@ pub fn train_gan(
     let device = Device::default().autodiff();
     device.seed(config.seed);
     let m2snet = load(&device)?;
-    let motion_encoder: MotionEncoder = m2snet.motion_encoder.freeze();
-    let mut generator = Generator::new(&device);
-    generator.music_encoder = m2snet.music_encoder.freeze();
-    let mut critic = Discriminator::new(&device);
-    let rmsprop = || {
-        RmsPropConfig::new()
-            .with_alpha(0.99)
-            .with_momentum(0.0)
-            .with_epsilon(1e-8)
-            .init()
+    let shape = GeneratorShape {
+        lookahead_frames: config.lookahead_frames,
     };
-    let (mut optim_g, mut optim_d) = (rmsprop(), rmsprop());
+    write_json(&run.file(SHAPE_FILE), &shape)?;
+    let mut trainer = GanTrainer::new(&device, m2snet, shape, GanWeights::of(config));
     let start = resume_from.unwrap_or(0);
     if start > 0 {
-        let path = run.file(GENERATOR_FILE);
-        generator = generator
-            .try_load_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file(CRITIC_FILE);
-        critic = critic
-            .try_load_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file("generator.optim.bpk");
-        optim_g = optim_g
-            .load(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file("critic.optim.bpk");
-        optim_d = optim_d
-            .load(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        trainer.load(run)?;
     }
 
     let frames = encoded.frames;
@@ -248,48 +234,179 @@ pub fn train_gan(
             picks.iter().flat_map(|&i| all[i].iter().copied()).collect()
         };
         let n = picks.len();
-        let music = tensor3(gather(&encoded.music), n, MOTION_CODES);
-        let real_moves = tensor3(gather(&encoded.moves), n, MOTION_CODES);
-        let real = Tensor::<4>::from_data(
-            TensorData::new(gather(&encoded.motion), [n, frames, 13, 2]),
-            &device,
-        );
-        let noise = Tensor::<3>::random(
-            [n, config.window_s, NOISE_DIM],
-            Distribution::Normal(0.0, 1.0),
-            &device,
-        );
-        let fake = generator.forward_codes(music, noise);
+        let batch = GanBatch {
+            music: tensor3(gather(&encoded.music), n, MOTION_CODES),
+            real_moves: tensor3(gather(&encoded.moves), n, MOTION_CODES),
+            real: Tensor::<4>::from_data(
+                TensorData::new(gather(&encoded.motion), [n, frames, 13, 2]),
+                &device,
+            ),
+            noise: Tensor::<3>::random(
+                [n, config.window_s, NOISE_DIM],
+                Distribution::Normal(0.0, 1.0),
+                &device,
+            ),
+        };
+        let losses = trainer
+            .step(batch)
+            .map_err(|(what, value)| TrainError::Diverged {
+                step: step + 1,
+                what,
+                value,
+            })?;
+        let record = GanStep {
+            step: step + 1,
+            steps: config.steps,
+            critic_loss: losses.critic_loss,
+            penalty: losses.penalty,
+            w_distance: losses.w_distance,
+            adversarial: losses.adversarial,
+            sync: losses.sync,
+            sd_generated: losses.sd_generated,
+            sd_real: losses.sd_real,
+            seconds: began.elapsed().as_secs_f64(),
+        };
+        run.log(&record)?;
+        report(&record);
+        if (step + 1) % config.checkpoint_every.max(1) == 0 || step + 1 == config.steps {
+            trainer.save(run)?;
+            run.save_state(step + 1)?;
+        }
+    }
+    Ok((trainer.generator.valid(), trainer.critic.valid()))
+}
 
+/// The loss weights of the generative stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GanWeights {
+    /// Critic updates per generator update.
+    pub critic_iterations: usize,
+    /// RMSprop's learning rate.
+    pub learning_rate: f64,
+    /// Weight of the adversarial loss.
+    pub adversarial: f64,
+    /// Weight of the sync loss.
+    pub sync: f64,
+    /// Weight of the gradient penalty.
+    pub penalty: f64,
+}
+
+impl GanWeights {
+    /// The weights of a run's configuration.
+    pub fn of(config: &GanConfig) -> Self {
+        Self {
+            critic_iterations: config.critic_iterations,
+            learning_rate: config.learning_rate,
+            adversarial: config.adversarial_weight,
+            sync: config.sync_weight,
+            penalty: config.penalty_weight,
+        }
+    }
+}
+
+/// One batch of the generative stage.
+#[derive(Debug, Clone)]
+pub struct GanBatch {
+    /// The frozen music encoder's codes `(N, T, 64)`.
+    pub music: Tensor<3>,
+    /// The frozen motion encoder's codes of the real motion `(N, T, 64)`.
+    pub real_moves: Tensor<3>,
+    /// The real motion `(N, T, 13, 2)`.
+    pub real: Tensor<4>,
+    /// Noise `(N, T / 30, 8)`.
+    pub noise: Tensor<3>,
+}
+
+/// The losses of one generative step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GanLosses {
+    /// The critic's loss at its last update.
+    pub critic_loss: f32,
+    /// The gradient penalty at its last update.
+    pub penalty: f32,
+    /// D(real) − D(fake) at its last update.
+    pub w_distance: f32,
+    /// −D(fake) for the generator.
+    pub adversarial: f32,
+    /// The sync loss.
+    pub sync: f32,
+    /// SD of the generated batch.
+    pub sd_generated: f32,
+    /// SD of the real batch.
+    pub sd_real: f32,
+}
+
+/// The generator, the critic, the frozen motion encoder and their optimisers.
+pub struct GanTrainer {
+    /// The generator being trained (its music encoder frozen).
+    pub generator: Generator,
+    /// The critic being trained.
+    pub critic: Discriminator,
+    motion_encoder: MotionEncoder,
+    optim_g: ModuleOptimizer,
+    optim_d: ModuleOptimizer,
+    weights: GanWeights,
+}
+
+/// RMSprop as PyTorch defines it.
+fn rmsprop() -> ModuleOptimizer {
+    RmsPropConfig::new()
+        .with_alpha(0.99)
+        .with_momentum(0.0)
+        .with_epsilon(1e-8)
+        .init()
+}
+
+impl GanTrainer {
+    /// A fresh generator of `shape` and critic on `device` (autodiff), with the encoders of
+    /// `m2snet` frozen.
+    pub fn new(
+        device: &Device,
+        m2snet: M2SNet,
+        shape: GeneratorShape,
+        weights: GanWeights,
+    ) -> Self {
+        let mut generator = Generator::with_shape(device, shape);
+        generator.music_encoder = m2snet.music_encoder.freeze();
+        Self {
+            generator,
+            critic: Discriminator::new(device),
+            motion_encoder: m2snet.motion_encoder.freeze(),
+            optim_g: rmsprop(),
+            optim_d: rmsprop(),
+            weights,
+        }
+    }
+
+    /// One step: the critic `critic_iterations` times on one generated batch, then the
+    /// generator once. Fails with the quantity that is not finite (nothing more updated).
+    pub fn step(&mut self, batch: GanBatch) -> Result<GanLosses, (&'static str, f32)> {
+        let w = self.weights;
+        let fake = self.generator.forward_codes(batch.music, batch.noise);
+        let real = batch.real;
         let (mut critic_loss, mut penalty_value, mut w_distance) = (0.0f32, 0.0f32, 0.0f32);
-        for _ in 0..config.critic_iterations {
-            let on_real = critic.forward(real.clone()).mean();
-            let on_fake = critic.forward(fake.clone().detach()).mean();
-            let penalty = gradient_penalty(&critic, real.clone(), fake.clone());
-            let loss = on_fake.clone() - on_real.clone() + penalty.clone() * config.penalty_weight;
+        for _ in 0..w.critic_iterations {
+            let on_real = self.critic.forward(real.clone()).mean();
+            let on_fake = self.critic.forward(fake.clone().detach()).mean();
+            let penalty = gradient_penalty(&self.critic, real.clone(), fake.clone());
+            let loss = on_fake.clone() - on_real.clone() + penalty.clone() * w.penalty;
             critic_loss = loss.clone().into_scalar();
             penalty_value = penalty.into_scalar();
             w_distance = (on_real - on_fake).into_scalar();
             if !critic_loss.is_finite() {
-                return Err(TrainError::Diverged {
-                    step: step + 1,
-                    what: "critic loss",
-                    value: critic_loss,
-                });
+                return Err(("critic loss", critic_loss));
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &critic);
-            critic = optim_d.step(config.learning_rate, critic, grads);
+            let grads = GradientsParams::from_grads(loss.backward(), &self.critic);
+            self.critic = self
+                .optim_d
+                .step(w.learning_rate, self.critic.clone(), grads);
         }
-
-        let adversarial = critic.forward(fake.clone()).mean().neg();
-        let sync = (motion_encoder.forward(fake.clone()) - real_moves)
+        let adversarial = self.critic.forward(fake.clone()).mean().neg();
+        let sync = (self.motion_encoder.forward(fake.clone()) - batch.real_moves)
             .abs()
             .mean();
-        let loss =
-            adversarial.clone() * config.adversarial_weight + sync.clone() * config.sync_weight;
-        let record = GanStep {
-            step: step + 1,
-            steps: config.steps,
+        let loss = adversarial.clone() * w.adversarial + sync.clone() * w.sync;
+        let losses = GanLosses {
             critic_loss,
             penalty: penalty_value,
             w_distance,
@@ -297,43 +414,63 @@ pub fn train_gan(
             sync: sync.into_scalar(),
             sd_generated: batch_sd(&fake.clone().detach()),
             sd_real: batch_sd(&real),
-            seconds: 0.0,
         };
-        if !record.sync.is_finite() || !record.adversarial.is_finite() {
-            return Err(TrainError::Diverged {
-                step: step + 1,
-                what: "generator loss",
-                value: record.sync + record.adversarial,
-            });
+        if !(losses.sync + losses.adversarial).is_finite() {
+            return Err(("generator loss", losses.sync + losses.adversarial));
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &generator);
-        generator = optim_g.step(config.learning_rate, generator, grads);
-        let record = GanStep {
-            seconds: began.elapsed().as_secs_f64(),
-            ..record
-        };
-        run.log(&record)?;
-        report(&record);
-        if (step + 1) % config.checkpoint_every.max(1) == 0 || step + 1 == config.steps {
-            for (module_path, save) in [
-                (
-                    GENERATOR_FILE,
-                    generator.clone().save_file(run.file(GENERATOR_FILE)),
-                ),
-                (CRITIC_FILE, critic.clone().save_file(run.file(CRITIC_FILE))),
-                (
-                    "generator.optim.bpk",
-                    optim_g.save(run.file("generator.optim.bpk")),
-                ),
-                (
-                    "critic.optim.bpk",
-                    optim_d.save(run.file("critic.optim.bpk")),
-                ),
-            ] {
-                save.map_err(|e| TrainError::checkpoint(&run.file(module_path), e))?;
-            }
-            run.save_state(step + 1)?;
-        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.generator);
+        self.generator = self
+            .optim_g
+            .step(w.learning_rate, self.generator.clone(), grads);
+        Ok(losses)
     }
-    Ok((generator.valid(), critic.valid()))
+
+    /// Writes the networks and the optimisers' states into the run's folder.
+    pub fn save(&self, run: &RunDir) -> Result<(), TrainError> {
+        let saves = [
+            (
+                GENERATOR_FILE,
+                self.generator.clone().save_file(run.file(GENERATOR_FILE)),
+            ),
+            (
+                CRITIC_FILE,
+                self.critic.clone().save_file(run.file(CRITIC_FILE)),
+            ),
+            (
+                GENERATOR_OPTIMIZER,
+                self.optim_g.save(run.file(GENERATOR_OPTIMIZER)),
+            ),
+            (
+                CRITIC_OPTIMIZER,
+                self.optim_d.save(run.file(CRITIC_OPTIMIZER)),
+            ),
+        ];
+        for (name, saved) in saves {
+            saved.map_err(|e| TrainError::checkpoint(&run.file(name), e))?;
+        }
+        Ok(())
+    }
+
+    /// Reads them back.
+    pub fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
+        let fail =
+            |name: &str, e: burn::store::RecordError| TrainError::checkpoint(&run.file(name), e);
+        self.generator = self
+            .generator
+            .clone()
+            .try_load_file(run.file(GENERATOR_FILE))
+            .map_err(|e| fail(GENERATOR_FILE, e))?;
+        self.critic = self
+            .critic
+            .clone()
+            .try_load_file(run.file(CRITIC_FILE))
+            .map_err(|e| fail(CRITIC_FILE, e))?;
+        self.optim_g = std::mem::replace(&mut self.optim_g, rmsprop())
+            .load(run.file(GENERATOR_OPTIMIZER))
+            .map_err(|e| fail(GENERATOR_OPTIMIZER, e))?;
+        self.optim_d = std::mem::replace(&mut self.optim_d, rmsprop())
+            .load(run.file(CRITIC_OPTIMIZER))
+            .map_err(|e| fail(CRITIC_OPTIMIZER, e))?;
+        Ok(())
+    }
 }

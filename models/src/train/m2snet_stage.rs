@@ -8,14 +8,14 @@
 use std::path::PathBuf;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::Pieces;
-use super::pairs::{Negatives, build_pairs, window_seconds_needed};
+use super::pairs::{Negatives, Pairs, build_pairs, window_seconds_needed};
 use super::run::RunDir;
 use super::{TrainError, step_seed};
 use crate::m2snet::M2SNet;
@@ -68,6 +68,8 @@ pub struct M2SNetStep {
 
 /// The checkpoint of the M²S-Net in a run folder.
 pub const M2SNET_FILE: &str = "m2snet.bpk";
+/// Its optimiser's state.
+const OPTIMIZER_FILE: &str = "m2snet.optim.bpk";
 
 /// Binary cross-entropy of probabilities `p` against a constant `target` (0 or 1), mean over the
 /// batch; log clamped as PyTorch's `BCELoss` does.
@@ -109,18 +111,10 @@ pub fn train_m2snet(
 
     let device = Device::default().autodiff();
     device.seed(config.seed);
-    let mut net = M2SNet::new(&device);
-    let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
+    let mut trainer = M2SNetTrainer::new(&device, config.learning_rate);
     let start = resume_from.unwrap_or(0);
     if start > 0 {
-        let path = run.file(M2SNET_FILE);
-        net = net
-            .try_load_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file("m2snet.optim.bpk");
-        optim = optim
-            .load(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        trainer.load(run)?;
     }
     let steps_per_epoch = (pieces.mels.len() / config.batch).max(1);
     for step in start..config.steps {
@@ -136,6 +130,66 @@ pub fn train_m2snet(
             .random_batch(&mut rng, config.batch, config.window_s, &device)
             .ok_or_else(|| TrainError::Config("no window long enough".into()))?;
         let pairs = build_pairs(&batch, negatives, config.window_s, config.clip_s, &mut rng);
+        let losses = trainer.step(pairs).map_err(|value| TrainError::Diverged {
+            step: step + 1,
+            what: "M²S-Net loss",
+            value,
+        })?;
+        let record = M2SNetStep {
+            step: step + 1,
+            steps: config.steps,
+            negatives,
+            loss: losses.loss,
+            accuracy: losses.accuracy,
+            positive: losses.positive,
+            negative: losses.negative,
+            seconds: began.elapsed().as_secs_f64(),
+        };
+        run.log(&record)?;
+        report(&record);
+        if (step + 1) % config.checkpoint_every.max(1) == 0 || step + 1 == config.steps {
+            trainer.save(run)?;
+            run.save_state(step + 1)?;
+        }
+    }
+    Ok(trainer.net.valid())
+}
+
+/// The losses of one M²S-Net step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct M2SNetLosses {
+    /// The BCE of the four pairings.
+    pub loss: f32,
+    /// Frames classified right.
+    pub accuracy: f32,
+    /// Mean in-sync probability of positive pairs.
+    pub positive: f32,
+    /// Mean in-sync probability of negative pairs.
+    pub negative: f32,
+}
+
+/// An M²S-Net and its optimiser: one training step at a time.
+pub struct M2SNetTrainer {
+    /// The network being trained.
+    pub net: M2SNet,
+    optim: ModuleOptimizer,
+    learning_rate: f64,
+}
+
+impl M2SNetTrainer {
+    /// A fresh network on `device` (an autodiff device) with Adam at `learning_rate`.
+    pub fn new(device: &Device, learning_rate: f64) -> Self {
+        Self {
+            net: M2SNet::new(device),
+            optim: AdamConfig::new().with_epsilon(1e-8).init(),
+            learning_rate,
+        }
+    }
+
+    /// One step on `pairs`: `(music₁, motion₁)` and `(music₂, motion₂)` in sync, the crossed
+    /// pairings not. Returns the losses, or the loss when it is not finite (nothing updated).
+    pub fn step(&mut self, pairs: Pairs) -> Result<M2SNetLosses, f32> {
+        let net = &self.net;
         let music_1 = net.music_encoder.forward(pairs.first.mel);
         let music_2 = net.music_encoder.forward(pairs.second.mel);
         let moves_1 = net.motion_encoder.forward(pairs.first.motion);
@@ -155,42 +209,45 @@ pub fn train_m2snet(
         let accuracy = (p11.clone().greater_elem(0.5).float().mean()
             + p12.clone().lower_elem(0.5).float().mean())
             / 2.0;
-        let record = M2SNetStep {
-            step: step + 1,
-            steps: config.steps,
-            negatives,
+        let losses = M2SNetLosses {
             loss: loss.clone().into_scalar(),
             accuracy: accuracy.into_scalar(),
             positive: ((p11.mean() + p22.mean()) / 2.0).into_scalar(),
             negative: ((p12.mean() + p21.mean()) / 2.0).into_scalar(),
-            seconds: 0.0,
         };
-        if !record.loss.is_finite() {
-            return Err(TrainError::Diverged {
-                step: step + 1,
-                what: "M²S-Net loss",
-                value: record.loss,
-            });
+        if !losses.loss.is_finite() {
+            return Err(losses.loss);
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = optim.step(config.learning_rate, net, grads);
-        let record = M2SNetStep {
-            seconds: began.elapsed().as_secs_f64(),
-            ..record
-        };
-        run.log(&record)?;
-        report(&record);
-        if (step + 1) % config.checkpoint_every.max(1) == 0 || step + 1 == config.steps {
-            let path = run.file(M2SNET_FILE);
-            net.clone()
-                .save_file(&path)
-                .map_err(|e| TrainError::checkpoint(&path, e))?;
-            let path = run.file("m2snet.optim.bpk");
-            optim
-                .save(&path)
-                .map_err(|e| TrainError::checkpoint(&path, e))?;
-            run.save_state(step + 1)?;
-        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        self.net = self.optim.step(self.learning_rate, self.net.clone(), grads);
+        Ok(losses)
     }
-    Ok(net.valid())
+
+    /// Writes the network and the optimiser's state into the run's folder.
+    pub fn save(&self, run: &RunDir) -> Result<(), TrainError> {
+        let path = run.file(M2SNET_FILE);
+        self.net
+            .clone()
+            .save_file(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        let path = run.file(OPTIMIZER_FILE);
+        self.optim
+            .save(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))
+    }
+
+    /// Reads them back.
+    pub fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
+        let path = run.file(M2SNET_FILE);
+        self.net = self
+            .net
+            .clone()
+            .try_load_file(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        let path = run.file(OPTIMIZER_FILE);
+        self.optim = std::mem::replace(&mut self.optim, AdamConfig::new().init())
+            .load(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        Ok(())
+    }
 }

@@ -10,11 +10,17 @@ mod pairs;
 mod run;
 
 pub use data::{Batch, Pieces};
-pub use gan_stage::{CRITIC_FILE, GENERATOR_FILE, GanConfig, GanStep, train_gan};
+pub use gan_stage::{
+    CRITIC_FILE, GENERATOR_FILE, GanBatch, GanConfig, GanLosses, GanStep, GanTrainer, GanWeights,
+    SHAPE_FILE, train_gan,
+};
 pub use gradient_penalty::{
     PENALTY_STEP, directional_slope, directional_slope_with_step, gradient_penalty,
 };
-pub use m2snet_stage::{M2SNET_FILE, M2SNetConfig, M2SNetStep, binary_cross_entropy, train_m2snet};
+pub use m2snet_stage::{
+    M2SNET_FILE, M2SNetConfig, M2SNetLosses, M2SNetStep, M2SNetTrainer, binary_cross_entropy,
+    train_m2snet,
+};
 pub use pairs::{
     HARD_GAP_S, Negatives, Pairs, SUPER_HARD_SHIFT_S, build_pairs, window_seconds_needed,
 };
