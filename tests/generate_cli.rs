@@ -344,3 +344,47 @@ fn a_bounded_lookahead_trades_a_little_quality_for_latency() {
     // Measured 0.0019 and 0.05 (the keypoints' spread is 0.12): close, not equal.
     assert!(mean < 0.01 && worst < 0.15, "mean {mean}, max {worst}");
 }
+
+#[test]
+fn the_streaming_variant_looks_at_most_half_a_second_ahead_and_pulses() {
+    use burn::tensor::{Distribution, Tensor};
+    use generator::{Generator, GeneratorShape};
+    let device = Device::default();
+    let shape = GeneratorShape {
+        lookahead_frames: Some(8),
+    };
+    let model = Generator::with_shape(&device, shape);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("streaming.onnx");
+    onnx::write_onnx(&model, &path).expect("export");
+    let seconds = 12;
+    let mel: Vec<f32> = Tensor::<2>::random(
+        [seconds * 90, 128],
+        Distribution::Uniform(0.0, 1.0),
+        &device,
+    )
+    .into_data()
+    .try_to_vec()
+    .unwrap();
+    let noise: Vec<f32> =
+        Tensor::<2>::random([seconds, 8], Distribution::Normal(0.0, 1.0), &device)
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+    let mut pulsed = PulsedGenerator::load(&path).expect("tract-pulse streams the variant");
+    // The decoder's 8 frames plus the music encoder's centred 3×3 convolutions and pools.
+    let delay = pulsed.delay_frames();
+    eprintln!(
+        "streaming variant: lookahead {delay} frames ({:.2} s)",
+        pulsed.delay_s()
+    );
+    assert!(delay <= 15, "lookahead {delay} frames is more than 0.5 s");
+    let streamed = stream(&mut pulsed, &mel, &noise, seconds);
+    let whole = GeneratorModel::load_pulsable(&path)
+        .expect("loads")
+        .run(&mel, &noise)
+        .expect("runs");
+    let head = 0..seconds * 30 - delay - 30;
+    let worst = max_diff_on(&streamed, &whole, &head);
+    assert!(worst <= 1e-4, "pulsed vs whole: max |Δ| = {worst}");
+}

@@ -2,7 +2,6 @@
 //! inference time of the pulsed generator (median and p99), the features' time per block, and
 //! the audio-to-keypoint latency beyond the network's lookahead.
 
-use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use conductor_models::Reference;
@@ -10,6 +9,7 @@ use conductor_models::Reference;
 use crate::bench::bench_audio;
 use crate::inference::InferenceError;
 use crate::live::{FileSource, Listener, PulsedGenerator, latencies_s, listen_to, median_p99};
+use crate::model_file::ModelFile;
 
 /// Seconds of audio played.
 pub const LISTEN_SECONDS: usize = 20;
@@ -34,7 +34,7 @@ pub struct ListenBench {
 }
 
 /// Plays [`LISTEN_SECONDS`] of the benchmark's music in real time through the pipeline.
-pub fn run(model: &Path) -> Result<ListenBench, InferenceError> {
+pub fn run(model: ModelFile) -> Result<ListenBench, InferenceError> {
     let pulsed = PulsedGenerator::load(model)?;
     let lookahead_s = pulsed.delay_s();
     let audio = bench_audio(LISTEN_SECONDS);

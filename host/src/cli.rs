@@ -76,9 +76,10 @@ pub struct ListenArgs {
     /// `conductor devices`); runs until Ctrl-C.
     #[arg(long, num_args = 0..=1)]
     pub mic: Option<Option<String>>,
-    /// ONNX generator (see `conductor-train import-official`).
+    /// ONNX generator; default: the bundled streaming model (0.47 s of lookahead), or with
+    /// --lookahead-s the bundled offline one.
     #[arg(long)]
-    pub model: PathBuf,
+    pub model: Option<PathBuf>,
     /// Noise seed: the same noise as `conductor generate --seed`.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -267,7 +268,8 @@ pub struct GenerateArgs {
     /// Seed of the noise generator.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// ONNX generator model (make one with `conductor-train import-official`).
+    /// ONNX generator model; default: the bundled model (trained by the project, see
+    /// models/README.md). `conductor-train import-official` makes one of the official weights.
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Output .npy file.
@@ -300,8 +302,8 @@ pub struct BenchArgs {
     #[arg(long, conflicts_with = "listen")]
     pub sim: bool,
     /// Measure the live pipeline (per-frame inference, latency) on 20 s of music played in
-    /// real time, instead; needs --model.
-    #[arg(long, requires = "model")]
+    /// real time, instead (with --model, or the bundled streaming model).
+    #[arg(long)]
     pub listen: bool,
 }
 

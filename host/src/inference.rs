@@ -5,11 +5,12 @@
 //! for that length, and the specialised plans are kept for reuse.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use tract_onnx::prelude::*;
 
+use crate::model_file::ModelFile;
 use conductor_models::contract::{
     MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
 };
@@ -75,34 +76,32 @@ pub struct GeneratorModel {
 }
 
 impl GeneratorModel {
-    /// Loads an ONNX generator and checks its inputs and output.
-    pub fn load(path: &Path) -> Result<Self, InferenceError> {
-        Self::load_as(path, false)
+    /// Loads an ONNX generator (a file, or the bundled one) and checks its inputs and output.
+    pub fn load(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
+        Self::load_as(&model.into(), false)
     }
 
     /// Loads an ONNX generator rewritten as the streamed one is (zero padding along time, see
     /// [`make_pulsable`](crate::live::make_pulsable)): the whole-sequence twin of
     /// [`PulsedGenerator`](crate::live::PulsedGenerator).
-    pub fn load_pulsable(path: &Path) -> Result<Self, InferenceError> {
-        Self::load_as(path, true)
+    pub fn load_pulsable(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
+        Self::load_as(&model.into(), true)
     }
 
-    fn load_as(path: &Path, pulsable: bool) -> Result<Self, InferenceError> {
-        let bytes = std::fs::read(path).map_err(|source| InferenceError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    fn load_as(model: &ModelFile, pulsable: bool) -> Result<Self, InferenceError> {
+        let bytes = model.read()?;
+        let path = model.label();
         let model_error = |e: anyhow::Error| InferenceError::Model {
-            path: path.to_path_buf(),
+            path: path.clone(),
             reason: chain(&e),
         };
         let onnx = tract_onnx::onnx();
         let mut proto = onnx
-            .proto_model_for_read(&mut bytes.as_slice())
+            .proto_model_for_read(&mut &bytes[..])
             .map_err(model_error)?;
         if pulsable {
             crate::live::make_pulsable(&mut proto).map_err(|reason| InferenceError::Model {
-                path: path.to_path_buf(),
+                path: path.clone(),
                 reason,
             })?;
         }
@@ -113,7 +112,7 @@ impl GeneratorModel {
             .map_err(model_error)?;
         let seconds = typed.symbols.sym(SECONDS_SYMBOL);
         let this = Self {
-            path: path.to_path_buf(),
+            path,
             typed,
             seconds,
             plans: HashMap::new(),

@@ -3,6 +3,7 @@
 //! - [`audio`]: audio input: files of any common format, rate and channel count, decoded, mixed
 //!   down and resampled to the feature rate;
 //! - [`inference`]: the M²S-GAN generator run with tract on ONNX models;
+//! - [`model_file`]: a model file, or the bundled model;
 //! - [`live`]: the generator streamed with tract-pulse;
 //! - [`generate`]: whole pieces of any length, in overlapping windows cross-faded without seams;
 //! - [`bench`]: the measured comparisons against the Python reference implementations;
@@ -26,6 +27,7 @@ pub mod bench_sim;
 pub mod generate;
 pub mod inference;
 pub mod live;
+pub mod model_file;
 pub mod robots;
 pub mod servo;
 pub mod simulated;

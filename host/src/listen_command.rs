@@ -14,6 +14,7 @@ use conductor_host::live::{
     BoundedListener, FileSource, KeypointStream, Listener, MicSource, PulsedGenerator, Resampled,
     SourceStats, StampedKeypoints, latencies_s, listen_to, median_p99,
 };
+use conductor_host::model_file::{Bundled, ModelFile};
 use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
 use conductor_models::{MelExtractor, Reference, npy};
 
@@ -37,10 +38,11 @@ pub fn listen(args: &ListenArgs) -> Result<()> {
 }
 
 fn load_generator(args: &ListenArgs) -> Result<PulsedGenerator> {
-    let pulsed = PulsedGenerator::load(&args.model)?;
+    let model = ModelFile::from_arg(args.model.as_deref(), Bundled::Streaming);
+    let pulsed = PulsedGenerator::load(model.clone())?;
     eprintln!(
         "{}: pulsed, lookahead {} frames ({:.2} s)",
-        args.model.display(),
+        model.label().display(),
         pulsed.delay_frames(),
         pulsed.delay_s()
     );
@@ -103,10 +105,11 @@ fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBoo
             play_file(args, listener, audio, stop)
         }
         Some(lookahead_s) => {
-            let model = GeneratorModel::load(&args.model)?;
+            let file = ModelFile::from_arg(args.model.as_deref(), Bundled::Offline);
+            let model = GeneratorModel::load(file.clone())?;
             eprintln!(
                 "{}: sliding {} s window, {lookahead_s} s lookahead",
-                args.model.display(),
+                file.label().display(),
                 args.window_s
             );
             let listener = BoundedListener::new(

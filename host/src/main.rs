@@ -32,6 +32,7 @@ use clap::Parser;
 use conductor_host::audio::load_for_features;
 use conductor_host::generate::{draw_noise, generate_motion, noise_seconds_for};
 use conductor_host::inference::GeneratorModel;
+use conductor_host::model_file::{Bundled, ModelFile};
 use conductor_host::{audio, bench};
 use conductor_models::contract::{N_MELS, NOISE_DIM};
 use conductor_models::npy::{self, NpyError};
@@ -107,18 +108,8 @@ fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>, NpyError> {
     Ok(array.expect_shape(path, &shape)?.values)
 }
 
-fn default_model() -> Result<PathBuf> {
-    bail!(
-        "no model given, and conductor has no bundled model yet: pass --model M.onnx \
-         (make one from the official weights with `conductor-train import-official M2SGAN_official_pretrained.pt -o m2sgan.onnx`)"
-    )
-}
-
 fn generate(args: GenerateArgs) -> Result<()> {
-    let model_path = match &args.model {
-        Some(path) => path.clone(),
-        None => default_model()?,
-    };
+    let model_file = ModelFile::from_arg(args.model.as_deref(), Bundled::Offline);
     let mel = match (&args.mel, &args.audio) {
         (Some(path), _) => read_sequence(path, N_MELS as u64)?,
         (None, Some(path)) => features_of(path)?.into_flat(),
@@ -135,7 +126,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
             draw_noise(noise_seconds_for(frames), seed)
         }
     };
-    let mut model = GeneratorModel::load(&model_path)?;
+    let mut model = GeneratorModel::load(model_file)?;
     let bar = indicatif::ProgressBar::new(0).with_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} windows")
             .context("progress bar template")?,
@@ -170,8 +161,10 @@ fn run_bench(args: BenchArgs) -> Result<()> {
         return Ok(());
     }
     if args.listen {
-        let model = args.model.as_deref().context("--listen needs --model")?;
-        let result = conductor_host::bench_listen::run(model)?;
+        let result = conductor_host::bench_listen::run(ModelFile::from_arg(
+            args.model.as_deref(),
+            Bundled::Streaming,
+        ))?;
         say_raw!("{}", conductor_host::bench_listen::report(&result));
         return Ok(());
     }

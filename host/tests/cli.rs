@@ -67,21 +67,28 @@ fn a_missing_file_is_named_and_fails() {
 }
 
 #[test]
-fn generate_without_a_model_says_how_to_get_one() {
+fn generate_without_a_model_runs_the_bundled_one() {
     let dir = tempfile::tempdir().expect("temp dir");
     let wav = dir.path().join("tone.wav");
     write_tone_wav(&wav, 4.0);
+    let out = dir.path().join("motion.npy");
     let run = conductor()
         .arg("generate")
         .arg(&wav)
-        .args(["-o", "/tmp/never.npy"])
+        .args(["--seed", "3", "-o"])
+        .arg(&out)
         .output()
         .expect("run");
-    assert!(!run.status.success());
-    let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
-        stderr.contains("--model") && stderr.contains("import-official"),
-        "{stderr}"
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let motion = conductor_models::npy::read_motion(&out).expect("a (T, 13, 2) motion");
+    assert_eq!(motion.frames(), 120, "4 s at 30 Hz");
+    assert!(
+        motion.as_flat().iter().all(|v| (0.0..=1.0).contains(v)),
+        "keypoints in the image's [0, 1]"
     );
 }
 
@@ -216,4 +223,29 @@ fn eval_prints_the_metrics_as_json_and_names_a_mismatch() {
         err.contains("short.npy") && err.contains("300 frames"),
         "{err}"
     );
+}
+
+#[test]
+fn listen_without_a_model_streams_the_bundled_streaming_one() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("tone.wav");
+    write_tone_wav(&wav, 4.0);
+    let out = dir.path().join("listened.npy");
+    let run = conductor()
+        .arg("listen")
+        .arg(&wav)
+        .args(["--seed", "3", "--speed", "4", "--record"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    // Half a second of lookahead, not the official network's 8.8 s.
+    assert!(
+        stderr.contains("m2sgan-synthetic-streaming.onnx")
+            && stderr.contains("lookahead 14 frames"),
+        "{stderr}"
+    );
+    let motion = conductor_models::npy::read_motion(&out).expect("a (T, 13, 2) motion");
+    assert_eq!(motion.frames(), 120, "4 s at 30 Hz");
 }

@@ -84,7 +84,7 @@ fn both_stages_train_resume_export_and_evaluate() {
     assert!(
         whole
             .iter()
-            .all(|s| s.loss.is_finite() && (0.0..=1.0).contains(&s.accuracy))
+            .all(|s| s.losses.loss.is_finite() && (0.0..=1.0).contains(&s.losses.accuracy))
     );
     let split_dir = root.path().join("split");
     run_m2snet(&split_dir, &m2snet_config(&data, 2), false);
@@ -92,10 +92,10 @@ fn both_stages_train_resume_export_and_evaluate() {
     assert_eq!(rest.len(), 1);
     assert_eq!(rest[0].step, 3);
     assert!(
-        (rest[0].loss - whole[2].loss).abs() < 1e-5,
+        (rest[0].losses.loss - whole[2].losses.loss).abs() < 1e-5,
         "resumed {} vs uninterrupted {}",
-        rest[0].loss,
-        whole[2].loss
+        rest[0].losses.loss,
+        whole[2].losses.loss
     );
     let log = std::fs::read_to_string(split_dir.join("log.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 3);
@@ -123,7 +123,7 @@ fn both_stages_train_resume_export_and_evaluate() {
     let (generator, critic) =
         train_gan(&gan, &run, None, &mut |s| records.push(s.clone())).unwrap();
     assert_eq!(records.len(), 2);
-    for r in &records {
+    for r in records.iter().map(|r| r.losses) {
         assert!(
             r.critic_loss.is_finite() && r.penalty >= 0.0 && r.sync >= 0.0,
             "{r:?}"

@@ -14,6 +14,7 @@ use conductor_models::contract::{
 
 use super::pulsable::{Rewrites, make_pulsable, split_noise_branch};
 use crate::inference::{InferenceError, SECONDS_SYMBOL, chain};
+use crate::model_file::ModelFile;
 
 /// Mel frames per pulse: the music encoder's time stride.
 pub const MEL_FRAMES_PER_PULSE: usize = MEL_FRAMES_PER_MOTION_FRAME;
@@ -76,19 +77,18 @@ impl PulsedGenerator {
     /// [`make_pulsable`](super::pulsable::make_pulsable)), splits off its noise branch (see
     /// [`split_noise_branch`](super::pulsable::split_noise_branch)) and prepares the streaming
     /// state.
-    pub fn load(path: &Path) -> Result<Self, InferenceError> {
-        let bytes = std::fs::read(path).map_err(|source| InferenceError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    pub fn load(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
+        let model = model.into();
+        let bytes = model.read()?;
+        let path = model.label();
         let model_error = |reason: String| InferenceError::Model {
-            path: path.to_path_buf(),
+            path: path.clone(),
             reason,
         };
         let tract_error = |e: anyhow::Error| model_error(chain(&e));
         let onnx = tract_onnx::onnx();
         let mut proto = onnx
-            .proto_model_for_read(&mut bytes.as_slice())
+            .proto_model_for_read(&mut &bytes[..])
             .map_err(tract_error)?;
         let rewrites = make_pulsable(&mut proto).map_err(model_error)?;
         let split = split_noise_branch(&proto).map_err(model_error)?;
@@ -145,7 +145,7 @@ impl PulsedGenerator {
             .map_err(tract_error)?;
         let state = SimpleState::new(&plan).map_err(tract_error)?;
         Ok(Self {
-            path: path.to_path_buf(),
+            path,
             state,
             noise_branch: NoiseBranch {
                 typed: branch,

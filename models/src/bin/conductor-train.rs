@@ -451,7 +451,12 @@ fn train_gan_command(args: &TrainGanArgs) -> Result<()> {
         bar.set_position(s.step as u64);
         bar.set_message(format!(
             "W {:.4} GP {:.4} sync {:.4} SD {:.4}/{:.4} {:.1} s/step",
-            s.w_distance, s.penalty, s.sync, s.sd_generated, s.sd_real, s.seconds
+            s.losses.w_distance,
+            s.losses.penalty,
+            s.losses.sync,
+            s.losses.sd_generated,
+            s.losses.sd_real,
+            s.seconds
         ));
     })?;
     bar.finish();
@@ -534,7 +539,12 @@ fn train_m2snet_command(args: &TrainM2snetArgs) -> Result<()> {
         bar.set_position(s.step as u64);
         bar.set_message(format!(
             "{:?} loss {:.4} acc {:.3} (in sync {:.3}, not {:.3}) {:.1} s/step",
-            s.negatives, s.loss, s.accuracy, s.positive, s.negative, s.seconds
+            s.negatives,
+            s.losses.loss,
+            s.losses.accuracy,
+            s.losses.positive,
+            s.losses.negative,
+            s.seconds
         ));
     })?;
     bar.finish();

@@ -70,20 +70,9 @@ pub struct GanStep {
     pub step: usize,
     /// Steps in the run.
     pub steps: usize,
-    /// The critic's loss at its last update (−D(real) + D(fake) + w·penalty).
-    pub critic_loss: f32,
-    /// The gradient penalty at the critic's last update.
-    pub penalty: f32,
-    /// Wasserstein distance estimate, D(real) − D(fake).
-    pub w_distance: f32,
-    /// The generator's adversarial loss, −D(fake).
-    pub adversarial: f32,
-    /// The sync loss, L1 of motion codes.
-    pub sync: f32,
-    /// SD of the generated motion (the paper's SD).
-    pub sd_generated: f32,
-    /// SD of the real motion.
-    pub sd_real: f32,
+    /// Its losses.
+    #[serde(flatten)]
+    pub losses: GanLosses,
     /// Seconds this step took.
     pub seconds: f64,
 }
@@ -257,13 +246,7 @@ pub fn train_gan(
         let record = GanStep {
             step: step + 1,
             steps: config.steps,
-            critic_loss: losses.critic_loss,
-            penalty: losses.penalty,
-            w_distance: losses.w_distance,
-            adversarial: losses.adversarial,
-            sync: losses.sync,
-            sd_generated: losses.sd_generated,
-            sd_real: losses.sd_real,
+            losses,
             seconds: began.elapsed().as_secs_f64(),
         };
         run.log(&record)?;
@@ -318,19 +301,19 @@ pub struct GanBatch {
 }
 
 /// The losses of one generative step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct GanLosses {
-    /// The critic's loss at its last update.
+    /// The critic's loss at its last update (−D(real) + D(fake) + w·penalty).
     pub critic_loss: f32,
     /// The gradient penalty at its last update.
     pub penalty: f32,
-    /// D(real) − D(fake) at its last update.
+    /// Wasserstein distance estimate at its last update, D(real) − D(fake).
     pub w_distance: f32,
-    /// −D(fake) for the generator.
+    /// The generator's adversarial loss, −D(fake).
     pub adversarial: f32,
-    /// The sync loss.
+    /// The sync loss, L1 of motion codes.
     pub sync: f32,
-    /// SD of the generated batch.
+    /// SD of the generated batch (the paper's SD).
     pub sd_generated: f32,
     /// SD of the real batch.
     pub sd_real: f32,

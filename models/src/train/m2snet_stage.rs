@@ -54,14 +54,9 @@ pub struct M2SNetStep {
     pub steps: usize,
     /// The negatives drawn.
     pub negatives: Negatives,
-    /// The BCE loss of the four pairings.
-    pub loss: f32,
-    /// Frames classified right: in-sync above 0.5, out-of-sync below.
-    pub accuracy: f32,
-    /// Mean in-sync probability of positive pairs.
-    pub positive: f32,
-    /// Mean in-sync probability of negative pairs.
-    pub negative: f32,
+    /// Its losses.
+    #[serde(flatten)]
+    pub losses: M2SNetLosses,
     /// Seconds this step took.
     pub seconds: f64,
 }
@@ -139,10 +134,7 @@ pub fn train_m2snet(
             step: step + 1,
             steps: config.steps,
             negatives,
-            loss: losses.loss,
-            accuracy: losses.accuracy,
-            positive: losses.positive,
-            negative: losses.negative,
+            losses,
             seconds: began.elapsed().as_secs_f64(),
         };
         run.log(&record)?;
@@ -156,11 +148,11 @@ pub fn train_m2snet(
 }
 
 /// The losses of one M²S-Net step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct M2SNetLosses {
     /// The BCE of the four pairings.
     pub loss: f32,
-    /// Frames classified right.
+    /// Frames classified right: in-sync above 0.5, out-of-sync below.
     pub accuracy: f32,
     /// Mean in-sync probability of positive pairs.
     pub positive: f32,
