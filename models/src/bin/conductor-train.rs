@@ -499,7 +499,8 @@ fn synth_dataset(
     }
     bar.finish_and_clear();
     eprintln!(
-        "{total} pieces of {} s in {} (rendered with {}) in {:.0} s",
+        "{total} piece{} of {} s in {} (rendered with {}) in {:.0} s",
+        if total == 1 { "" } else { "s" },
         plan.seconds,
         root.display(),
         renderer.path().display(),
