@@ -62,6 +62,13 @@ enum Command {
         /// (Debian: timgm6mb-soundfont).
         #[arg(long)]
         soundfont: Option<PathBuf>,
+        /// Real scores to add: a folder of NAME.mid with NAME.beats.json (tools/music21_scores.py
+        /// exports music21's corpus so), each rendered and conducted on its beats.
+        #[arg(long)]
+        scores: Option<PathBuf>,
+        /// The split the real scores join.
+        #[arg(long, default_value = "train")]
+        scores_split: String,
     },
     /// The contrastive stage: train M²S-Net to tell in-sync music and motion from out-of-sync
     /// (easy negatives for the first epoch, then --negatives). Adam, BCE.
@@ -279,6 +286,8 @@ fn run(cli: Cli) -> Result<()> {
             seconds,
             seed,
             soundfont,
+            scores,
+            scores_split,
         } => {
             let plan = SyntheticPlan {
                 splits: vec![
@@ -290,7 +299,8 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 audio_splits: vec!["val".into(), "test".into()],
             };
-            synth_dataset(&output, &plan, soundfont.as_deref())
+            let scores = scores.map(|dir| (dir, scores_split));
+            synth_dataset(&output, &plan, soundfont.as_deref(), scores.as_ref())
         }
         Command::TrainM2snet(args) => train_m2snet_command(&args),
         Command::TrainGan(args) => train_gan_command(&args),
@@ -473,6 +483,7 @@ fn synth_dataset(
     root: &std::path::Path,
     plan: &SyntheticPlan,
     soundfont: Option<&std::path::Path>,
+    scores: Option<&(PathBuf, String)>,
 ) -> Result<()> {
     anyhow::ensure!(
         plan.seconds >= 10.0,
@@ -480,7 +491,19 @@ fn synth_dataset(
         plan.seconds
     );
     let renderer = Renderer::open(soundfont)?;
-    let total: usize = plan.splits.iter().map(|(_, n)| n).sum();
+    let score_files = match scores {
+        Some((dir, _)) => {
+            let files = conductor_models::synthetic::score_files(dir)?;
+            anyhow::ensure!(
+                !files.is_empty(),
+                "{}: no NAME.mid with a NAME.beats.json beside it (make them with tools/music21_scores.py)",
+                dir.display()
+            );
+            files
+        }
+        None => Vec::new(),
+    };
+    let total: usize = plan.splits.iter().map(|(_, n)| n).sum::<usize>() + score_files.len();
     let bar = indicatif::ProgressBar::new(total as u64).with_style(
         indicatif::ProgressStyle::with_template(
             "{msg:>6} [{bar:40}] {pos}/{len} pieces, {eta} left",
@@ -497,11 +520,34 @@ fn synth_dataset(
             bar.inc(1);
         }
     }
+    if let Some((_, split)) = scores {
+        bar.set_message(format!("{split} (scores)"));
+        let composed = plan
+            .splits
+            .iter()
+            .find(|(s, _)| s == split)
+            .map_or(0, |(_, n)| *n);
+        for (k, file) in score_files.iter().enumerate() {
+            conductor_models::synthetic::write_score_piece(
+                root,
+                split,
+                composed + k,
+                file,
+                plan,
+                &renderer,
+                &mut extractor,
+            )
+            .with_context(|| format!("making a piece of {}", file.midi.display()))?;
+            bar.inc(1);
+        }
+    }
     bar.finish_and_clear();
     eprintln!(
-        "{total} piece{} of {} s in {} (rendered with {}) in {:.0} s",
+        "{total} piece{} ({} composed of {} s, {} real scores) in {} (rendered with {}) in {:.0} s",
         if total == 1 { "" } else { "s" },
+        total - score_files.len(),
         plan.seconds,
+        score_files.len(),
         root.display(),
         renderer.path().display(),
         started.elapsed().as_secs_f64()

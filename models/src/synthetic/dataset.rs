@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{RenderError, Renderer, Style, compose, conduct};
+use super::{
+    RenderError, Renderer, Score, ScoreError, ScoreFile, Style, compose, conduct, render_score,
+};
 use crate::contract::{
     MEL_FRAMES_PER_MOTION_FRAME, MOTION_VALUES_PER_FRAME, N_MELS, SAMPLE_RATE_HZ,
 };
@@ -33,6 +35,9 @@ pub enum SyntheticError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// A real score cannot be used.
+    #[error(transparent)]
+    Score(#[from] ScoreError),
     /// Writing failed.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
@@ -65,11 +70,48 @@ pub fn write_synthetic_piece(
 ) -> Result<PathBuf, SyntheticError> {
     let mut rng = ChaCha8Rng::seed_from_u64(piece_seed(plan.seed, split, index));
     let score = compose(&mut rng, plan.seconds);
-    let style = Style::draw(&mut rng);
-    let motion = conduct(&score, &style, &mut rng);
-    let mut audio = renderer.render(&score)?;
-    // Whole seconds, as the dataset's windows are.
+    let audio = renderer.render(&score)?;
     let seconds = plan.seconds.floor() as usize;
+    write_conducted(
+        root, split, index, &score, audio, seconds, &mut rng, plan, extractor,
+    )
+}
+
+/// Renders the real score `file` and writes it, conducted, as piece `index` of `split`;
+/// returns its folder. Its length is the music's, in whole seconds.
+pub fn write_score_piece(
+    root: &Path,
+    split: &str,
+    index: usize,
+    file: &ScoreFile,
+    plan: &SyntheticPlan,
+    renderer: &Renderer,
+    extractor: &mut MelExtractor,
+) -> Result<PathBuf, SyntheticError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(piece_seed(plan.seed, split, index));
+    let (score, audio) = render_score(file, renderer)?;
+    let seconds = score.duration_s.floor() as usize;
+    write_conducted(
+        root, split, index, &score, audio, seconds, &mut rng, plan, extractor,
+    )
+}
+
+/// Draws a conductor for `score`, and writes the features, motion, beats and (for the splits
+/// that keep it) the audio, cut to `seconds`.
+#[allow(clippy::too_many_arguments)]
+fn write_conducted(
+    root: &Path,
+    split: &str,
+    index: usize,
+    score: &Score,
+    mut audio: Vec<f32>,
+    seconds: usize,
+    rng: &mut ChaCha8Rng,
+    plan: &SyntheticPlan,
+    extractor: &mut MelExtractor,
+) -> Result<PathBuf, SyntheticError> {
+    let style = Style::draw(rng);
+    let motion = conduct(score, &style, rng);
     audio.truncate(seconds * SAMPLE_RATE_HZ as usize);
     let dir = root.join(split).join(index.to_string());
     let mel = extractor
@@ -113,6 +155,98 @@ mod tests {
     use super::*;
     use crate::dataset::Split;
     use crate::metrics::beat_alignment;
+
+    /// A format-0 MIDI file at 120 BPM: a piano chord on each of `beats` beats, accented on the
+    /// first of every four.
+    fn midi_on_the_beat(beats: usize) -> Vec<u8> {
+        let mut track = vec![0x00, 0xFF, 0x51, 0x03, 0x07, 0xA1, 0x20, 0x00, 0xC0, 0x00];
+        for b in 0..beats {
+            let velocity = if b % 4 == 0 { 110 } else { 70 };
+            for (i, key) in [60u8, 64, 67].iter().enumerate() {
+                track.extend([
+                    if i == 0 && b > 0 { 0x60 } else { 0x00 },
+                    0x90,
+                    *key,
+                    velocity,
+                ]);
+            }
+            track.extend([0x60, 0x80, 60, 0, 0x00, 0x80, 64, 0, 0x00, 0x80, 67, 0]);
+        }
+        track.extend([0x00, 0xFF, 0x2F, 0x00]);
+        let mut file = b"MThd".to_vec();
+        file.extend([0, 0, 0, 6, 0, 0, 0, 1, 0, 0xC0]); // format 0, 1 track, 192 ticks a beat
+        file.extend(b"MTrk");
+        file.extend((track.len() as u32).to_be_bytes());
+        file.extend(track);
+        file
+    }
+
+    #[test]
+    fn a_real_score_is_rendered_and_conducted_on_its_beats() {
+        let renderer = match Renderer::open(None) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("SKIPPED a_real_score_is_rendered_and_conducted_on_its_beats: {e}");
+                return;
+            }
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let scores = dir.path().join("scores");
+        std::fs::create_dir_all(&scores).unwrap();
+        std::fs::write(scores.join("march.mid"), midi_on_the_beat(24)).unwrap();
+        let beats: Vec<String> = (0..24).map(|k| format!("{}", 0.5 * k as f64)).collect();
+        std::fs::write(
+            scores.join("march.beats.json"),
+            format!(
+                r#"{{"beats": [{}], "time_signatures": [[4, 4, 0.0]]}}"#,
+                beats.join(",")
+            ),
+        )
+        .unwrap();
+        std::fs::write(scores.join("orphan.mid"), midi_on_the_beat(4)).unwrap();
+        let files = super::super::score_files(&scores).unwrap();
+        assert_eq!(files.len(), 1, "a MIDI file without beats is not a score");
+        let plan = SyntheticPlan {
+            splits: vec![],
+            seconds: 60.0,
+            seed: 2,
+            audio_splits: vec![],
+        };
+        let root = dir.path().join("data");
+        let mut extractor = MelExtractor::new();
+        write_score_piece(
+            &root,
+            "train",
+            0,
+            &files[0],
+            &plan,
+            &renderer,
+            &mut extractor,
+        )
+        .unwrap();
+        let piece = Split::open(&root, "train").unwrap().piece(0).unwrap();
+        // 24 beats at 120 BPM; the last chord's release at 11.75 s ends the music: 11 whole s.
+        assert_eq!(piece.motion.frames(), 11 * 30);
+        let a = beat_alignment(&piece.motion, &piece.beats.unwrap().beats);
+        assert!(a.f_measure > 0.95, "{a:?}");
+
+        std::fs::write(scores.join("march.beats.json"), r#"{"beats": [0.0, 40.0]}"#).unwrap();
+        let err = write_score_piece(
+            &root,
+            "train",
+            1,
+            &files[0],
+            &plan,
+            &renderer,
+            &mut extractor,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("march.beats.json") && err.contains("past the music"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn pieces_are_reproducible_and_seeded_apart() {

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use rustysynth::{SoundFont, Synthesizer, SynthesizerSettings};
+use rustysynth::{MidiFile, MidiFileSequencer, SoundFont, Synthesizer, SynthesizerSettings};
 
 use super::score::Score;
 use crate::contract::SAMPLE_RATE_HZ;
@@ -88,6 +88,31 @@ impl Renderer {
         &self.path
     }
 
+    /// Renders a standard MIDI file to mono samples at [`SAMPLE_RATE_HZ`], as long as its
+    /// music, scaled to a peak of 0.5.
+    pub fn render_midi(&self, path: &Path) -> Result<Vec<f32>, RenderError> {
+        let invalid = |reason: String| RenderError::Invalid {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let mut file = std::fs::File::open(path).map_err(|source| RenderError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let midi = Arc::new(
+            MidiFile::new(&mut file).map_err(|e| invalid(format!("not a MIDI file: {e:?}")))?,
+        );
+        let settings = SynthesizerSettings::new(SAMPLE_RATE_HZ as i32);
+        let synth = Synthesizer::new(&self.sound_font, &settings)
+            .map_err(|e| invalid(format!("{}: {e:?}", self.path.display())))?;
+        let mut sequencer = MidiFileSequencer::new(synth);
+        sequencer.play(&midi, false);
+        let total = (midi.get_length() * SAMPLE_RATE_HZ as f64).round() as usize;
+        let (mut left, mut right) = (vec![0.0f32; total], vec![0.0f32; total]);
+        sequencer.render(&mut left, &mut right);
+        Ok(mix_down(&left, &right))
+    }
+
     /// Renders `score` to mono samples at [`SAMPLE_RATE_HZ`], exactly `score.duration_s` long,
     /// scaled to a peak of 0.5.
     pub fn render(&self, score: &Score) -> Result<Vec<f32>, RenderError> {
@@ -139,15 +164,16 @@ impl Renderer {
             synth.render(&mut left[position..end], &mut right[position..end]);
             position = end;
         }
-        let mut mono: Vec<f32> = left
-            .iter()
-            .zip(&right)
-            .map(|(l, r)| 0.5 * (l + r))
-            .collect();
-        let peak = mono.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        if peak > 0.0 {
-            mono.iter_mut().for_each(|v| *v *= 0.5 / peak);
-        }
-        Ok(mono)
+        Ok(mix_down(&left, &right))
     }
+}
+
+/// The two channels' mean, scaled to a peak of 0.5.
+fn mix_down(left: &[f32], right: &[f32]) -> Vec<f32> {
+    let mut mono: Vec<f32> = left.iter().zip(right).map(|(l, r)| 0.5 * (l + r)).collect();
+    let peak = mono.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    if peak > 0.0 {
+        mono.iter_mut().for_each(|v| *v *= 0.5 / peak);
+    }
+    mono
 }
