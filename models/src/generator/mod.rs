@@ -72,14 +72,6 @@ impl Generator {
         generator
     }
 
-    /// Its shape.
-    pub fn shape(&self) -> GeneratorShape {
-        let streaming = self.decoder.blocks.iter().any(|b| b.causal_pool);
-        GeneratorShape {
-            lookahead_frames: streaming.then(|| self.decoder.lookahead_frames()),
-        }
-    }
-
     /// `mel`: `(N, 90·S, 128)`; `noise`: `(N, S, 8)`; returns `(N, 30·S, 13, 2)` keypoints.
     ///
     /// Panics (in burn) if the shapes disagree or `S` is below [`MIN_SECONDS`]; callers check
