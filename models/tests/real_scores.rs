@@ -7,8 +7,8 @@ use std::path::Path;
 use std::process::Command;
 
 use conductor_models::MelExtractor;
-use conductor_models::contract::N_MELS;
 use conductor_models::dataset::Split;
+use conductor_models::metrics::beat_onset_contrast;
 use conductor_models::synthetic::{Renderer, SyntheticPlan, score_files, write_score_piece};
 
 #[test]
@@ -57,25 +57,13 @@ fn exported_chorales_sound_on_their_beats() {
     for i in 0..files.len() {
         let piece = split.piece(i).unwrap();
         let beats = piece.beats.unwrap();
-        // The features change more just after a beat than anywhere (spectral flux at 90 Hz):
-        // the chords change on the beats music21 reported.
-        let mel = piece.mel.as_flat();
-        let flux = |t: usize| -> f32 {
-            (0..N_MELS)
-                .map(|b| (mel[t * N_MELS + b] - mel[(t - 1) * N_MELS + b]).max(0.0))
-                .sum()
-        };
-        let frames = piece.mel.frames();
-        let mean = (1..frames).map(flux).sum::<f32>() / (frames - 1) as f32;
-        let on_beats: Vec<f32> = beats
-            .beats
-            .iter()
-            .map(|b| (b * 90.0).round() as usize)
-            .filter(|&t| t >= 1 && t + 3 < frames)
-            .map(|t| (t..t + 3).map(flux).fold(0.0, f32::max))
-            .collect();
-        let on = on_beats.iter().sum::<f32>() / on_beats.len() as f32;
-        eprintln!("{}: flux on beats {on:.2}, overall {mean:.2}", beats.source);
-        assert!(on > 1.5 * mean, "{}: {on} vs {mean}", beats.source);
+        // The chords change on the beats music21 reported: the features change more just
+        // after them than anywhere.
+        let contrast = beat_onset_contrast(&piece.mel, &beats.beats).unwrap();
+        eprintln!(
+            "{}: onset contrast on the beats {contrast:.1}",
+            beats.source
+        );
+        assert!(contrast > 2.0, "{}: {contrast}", beats.source);
     }
 }

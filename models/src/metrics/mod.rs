@@ -6,14 +6,16 @@
 //! sums), SCE averages the 26 absolute speeds (the paper writes a sum) and SE is the L1 distance
 //! of motion features (the paper writes MSE). The two metrics that need networks, SE and W-dis,
 //! take the networks' outputs ([`sync_error`], [`wasserstein_distance`]): the networks live behind
-//! the `train` feature.
+//! the `train` feature. [`beat_onset_contrast`] says how clearly music marks given beats.
 
 mod beats;
+mod onsets;
 mod rhythm;
 mod strength;
 pub mod welch;
 
 pub use beats::{BeatAlignment, ICTUS_TOLERANCE_S, beat_alignment, ictus_times_s};
+pub use onsets::beat_onset_contrast;
 pub use rhythm::{RDE_BINS, rhythm_density_error};
 pub use strength::{SCE_POOL_FRAMES, SCE_POOL_STRIDE, strength_contour_error};
 

@@ -154,7 +154,7 @@ fn piece_seed(seed: u64, split: &str, index: usize) -> u64 {
 mod tests {
     use super::*;
     use crate::dataset::Split;
-    use crate::metrics::beat_alignment;
+    use crate::metrics::{beat_alignment, beat_onset_contrast};
 
     /// A format-0 MIDI file at 120 BPM: a piano chord on each of `beats` beats, accented on the
     /// first of every four.
@@ -285,26 +285,8 @@ mod tests {
         let a = beat_alignment(&piece.motion, &beats.beats);
         assert!(a.f_measure > 0.95, "{a:?}");
         // The music marks its beats: the features change more just after a beat than between
-        // beats (spectral flux at 90 Hz).
-        let mel = piece.mel.as_flat();
-        let flux = |t: usize| -> f32 {
-            (0..N_MELS)
-                .map(|b| (mel[t * N_MELS + b] - mel[(t - 1) * N_MELS + b]).max(0.0))
-                .sum()
-        };
-        let frames = piece.mel.frames();
-        let mean_flux = (1..frames).map(flux).sum::<f32>() / (frames - 1) as f32;
-        let on_beats: Vec<f32> = beats
-            .beats
-            .iter()
-            .map(|b| (b * 90.0).round() as usize)
-            .filter(|&t| t >= 1 && t + 3 < frames)
-            .map(|t| (t..t + 3).map(flux).fold(0.0, f32::max))
-            .collect();
-        let mean_on = on_beats.iter().sum::<f32>() / on_beats.len() as f32;
-        assert!(
-            mean_on > 2.0 * mean_flux,
-            "flux on beats {mean_on} vs {mean_flux} overall"
-        );
+        // beats.
+        let contrast = beat_onset_contrast(&piece.mel, &beats.beats).unwrap();
+        assert!(contrast > 2.0, "onset contrast on the beats {contrast}");
     }
 }
