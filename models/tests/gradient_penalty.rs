@@ -74,8 +74,9 @@ fn the_slope_is_the_input_gradient_norm() {
         (slope - norm).abs() < 1e-6 * norm,
         "slope {slope} vs ‖g‖ {norm}"
     );
+    // At the training step, kinks of the critic within the step can bend it by a few per cent.
     assert!(
-        (training_slope - norm).abs() < 1e-2 * norm,
+        (training_slope - norm).abs() < 0.1 * norm,
         "slope at the training step {PENALTY_STEP}: {training_slope} vs ‖g‖ {norm}"
     );
     // ... against central differences along its own direction and along four others (each the

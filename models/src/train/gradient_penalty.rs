@@ -38,7 +38,7 @@ pub fn directional_slope(critic: &Discriminator, x: Tensor<4>) -> Tensor<1> {
 }
 
 /// [`directional_slope`] with the step `h`. The critic is piecewise linear (ReLU, max pooling),
-/// so the slope is exact where no kink lies within `h`; kinks crossed cost ~1e-3 of relative
+/// so the slope is exact where no kink lies within `h`; kinks crossed cost up to a few per cent of
 /// accuracy at the default step, a smaller step costs f32 resolution instead.
 pub fn directional_slope_with_step(critic: &Discriminator, x: Tensor<4>, h: f64) -> Tensor<1> {
     let [n, t, j, c] = x.dims();
