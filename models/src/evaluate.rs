@@ -13,7 +13,8 @@ use crate::discriminator::Discriminator;
 use crate::generator::Generator;
 use crate::m2snet::MotionEncoder;
 use crate::metrics::{
-    BeatAlignment, MetricsError, beat_alignment, motion_metrics, sync_error, wasserstein_distance,
+    BeatAlignment, MetricsError, MotionMetrics, beat_alignment, motion_metrics, sync_error,
+    wasserstein_distance,
 };
 
 /// The networks that measure SE and W-dis, when available.
@@ -33,18 +34,9 @@ pub struct EvaluationReport {
     pub windows: usize,
     /// Window length, s.
     pub window_s: usize,
-    /// Mean MSE.
-    pub mse: f64,
-    /// Mean RDE.
-    pub rde: f64,
-    /// Mean SCE.
-    pub sce: f64,
-    /// Mean SD of the generated motion.
-    pub sd: f64,
-    /// Mean SD of the true motion.
-    pub sd_truth: f64,
-    /// `100 · sd / sd_truth`.
-    pub sdp: f64,
+    /// The model-free metrics, each the mean over the windows (SDP from the mean SDs).
+    #[serde(flatten)]
+    pub metrics: MotionMetrics,
     /// Mean sync error, with a sync network.
     pub se: Option<f64>,
     /// Mean W-dis, with a critic.
@@ -203,12 +195,14 @@ pub fn evaluate(
         pieces: split.pieces.len(),
         windows,
         window_s,
-        mse: mean(0),
-        rde: mean(1),
-        sce: mean(2),
-        sd: mean(3),
-        sd_truth: mean(4),
-        sdp: 100.0 * mean(3) / mean(4),
+        metrics: MotionMetrics {
+            mse: mean(0),
+            rde: mean(1),
+            sce: mean(2),
+            sd: mean(3),
+            sd_truth: mean(4),
+            sdp: 100.0 * mean(3) / mean(4),
+        },
         se: average(&se),
         w_dis: average(&w_dis),
         beat_alignment: mean_alignment(&alignments),

@@ -148,7 +148,8 @@ fn both_stages_train_resume_export_and_evaluate() {
     };
     let report = evaluate(&generator, &split, 10, 1, &judges, &device).unwrap();
     assert_eq!((report.pieces, report.windows), (1, 2));
-    assert!(report.mse.is_finite() && report.rde.is_finite() && report.sce.is_finite());
+    let m = report.metrics;
+    assert!(m.mse.is_finite() && m.rde.is_finite() && m.sce.is_finite());
     assert!(report.w_dis.is_some_and(f64::is_finite) && report.se.is_none());
     let truth = report.truth_beat_alignment.unwrap();
     assert!(

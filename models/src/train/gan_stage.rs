@@ -159,7 +159,7 @@ pub fn train_gan(
     resume_from: Option<usize>,
     report: &mut dyn FnMut(&GanStep),
 ) -> Result<(Generator, Discriminator), TrainError> {
-    if config.window_s < MIN_SECONDS.max(3) {
+    if config.window_s < MIN_SECONDS {
         return Err(TrainError::Config(format!(
             "{} s windows are too short: the generator needs {MIN_SECONDS} s and the critic 2 s",
             config.window_s
