@@ -16,6 +16,14 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Conduct: the music (the bundled demo, a file, or a microphone) to the robot's servos
+    /// (the simulator by default), recorded with a page to watch it.
+    Conduct(ConductArgs),
+    /// The runtime's configuration.
+    Config(ConfigArgs),
+    /// Write a recording's page (the audio with the keypoint figure and the robot side by
+    /// side) and its beat-alignment plot.
+    Render(RenderArgs),
     /// Compute the network's mel features of an audio file: (T90, 128) float32 .npy.
     Mel(MelArgs),
     /// Generate a conductor's motion for a whole piece: (T30, 13, 2) float32 .npy at 30 Hz.
@@ -38,6 +46,105 @@ pub enum Command {
     /// Compare a generated motion with the true one: the paper's MSE, RDE, SCE, SD and SDP, and
     /// with --beats the beat alignment of both; prints JSON.
     Eval(EvalArgs),
+}
+
+/// Settings that override the configuration file.
+#[derive(Debug, Args, Default)]
+pub struct ConfigOverrides {
+    /// The configuration (TOML; see `conductor config show` for every field).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// A bundled robot's name, or an MJCF/URDF path (its servo map beside it).
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// `sim` (the simulator on a pseudo-terminal) or a serial port (/dev/ttyUSB0).
+    #[arg(long)]
+    pub bus: Option<String>,
+    /// The bus's baud rate, bit/s (default: the servo map's).
+    #[arg(long)]
+    pub baud: Option<u32>,
+    /// A streaming ONNX generator (default: the bundled one).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// How keypoints become joint angles.
+    #[arg(long, value_enum)]
+    pub method: Option<conductor_host::conduct::config::MethodName>,
+    /// The control loop's rate, Hz.
+    #[arg(long)]
+    pub control_hz: Option<f64>,
+    /// The servos' response lag the commands lead by, s.
+    #[arg(long)]
+    pub servo_lag_s: Option<f64>,
+    /// The generator's noise seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// `conductor conduct`.
+#[derive(Debug, Args)]
+#[command(after_long_help = "\
+SAFETY
+  The torque comes on at the present pose and ramps into the music (soft start); at the end of
+  the music, on Ctrl-C, when inference stalls (watchdog) or a servo faults, the arm ramps to its
+  rest pose (soft stop) and the torque goes off. Every command passes the safety limiter; NaN or
+  wild keypoint frames are rejected and the last good one held.
+
+RECORDING
+  DIR gets the keypoints, the commanded and measured joints (npy), an MCAP log for Foxglove,
+  report.json (beat alignment, limit hits, dropped frames, latency budget), view.html and
+  beats.png. See host/src/conduct/recording.rs for the layout.")]
+pub struct ConductArgs {
+    /// Audio file (wav, flac, mp3, ogg/vorbis); default: the bundled demo piece.
+    #[arg(conflicts_with = "mic")]
+    pub audio: Option<PathBuf>,
+    /// Listen to a microphone instead: the default input, or the one named (`conductor
+    /// devices`); runs until Ctrl-C or --duration.
+    #[arg(long, num_args = 0..=1)]
+    pub mic: Option<Option<String>>,
+    /// The file's beats (beats.json), for the beat alignment; default: NAME.beats.json or
+    /// beats.json beside the file.
+    #[arg(long, conflicts_with = "mic")]
+    pub beats: Option<PathBuf>,
+    /// Configuration and its overrides.
+    #[command(flatten)]
+    pub settings: ConfigOverrides,
+    /// The recording's folder (default: conductor-recording, or -2, -3 … if taken).
+    #[arg(long, conflicts_with = "no_record")]
+    pub record: Option<PathBuf>,
+    /// Record nothing.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Stop after this many seconds of music.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// A fault scenario for the simulator (TOML, as `conductor sim serve --faults`).
+    #[arg(long)]
+    pub faults: Option<PathBuf>,
+}
+
+/// `conductor config`.
+#[derive(Debug, Args)]
+pub struct ConfigArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: ConfigCommand,
+}
+
+/// The `conductor config` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ConfigCommand {
+    /// Print the effective configuration (defaults, the file, then the flags) as TOML.
+    Show(ConfigOverrides),
+}
+
+/// `conductor render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// A recording folder (`conductor conduct --record DIR`).
+    pub recording: PathBuf,
+    /// The page to write (default: DIR/view.html); the plot goes beside it as beats.png.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
 }
 
 /// `conductor eval`.

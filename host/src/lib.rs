@@ -1,4 +1,4 @@
-//! The `conductor` runtime: from sound to keypoints (and, as the project grows, to servos).
+//! The `conductor` runtime: from sound to keypoints to servos.
 //!
 //! - [`audio`]: audio input: files of any common format, rate and channel count, decoded, mixed
 //!   down and resampled to the feature rate;
@@ -13,7 +13,10 @@
 //! - [`bench_sim`]: the simulator's speed against MuJoCo's;
 //! - [`robots`]: the bundled robots, and finding a robot by name or path;
 //! - [`servo`]: the Dynamixel bus, the servo map and safe servo management;
-//! - [`simulated`]: a robot's servos mounted on its simulated body.
+//! - [`simulated`]: a robot's servos mounted on its simulated body;
+//! - [`conduct`]: the runtime that joins them: sound to servos, safe, recorded;
+//! - [`demo`]: the bundled demo piece;
+//! - [`render`]: a recording as a page to watch and a beat plot.
 //!
 //! The binary (`src/main.rs`) is a thin command line over these modules.
 #![warn(missing_docs)]
@@ -24,10 +27,13 @@ pub mod bench_ik;
 pub mod bench_listen;
 pub mod bench_servos;
 pub mod bench_sim;
+pub mod conduct;
+pub mod demo;
 pub mod generate;
 pub mod inference;
 pub mod live;
 pub mod model_file;
+pub mod render;
 pub mod robots;
 pub mod servo;
 pub mod simulated;

@@ -18,6 +18,7 @@ macro_rules! say_raw {
 }
 
 mod cli;
+mod conduct_command;
 mod eval_command;
 mod listen_command;
 mod robot_commands;
@@ -43,6 +44,9 @@ use cli::{BenchArgs, Cli, Command, GenerateArgs, MelArgs};
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Conduct(args) => conduct_command::conduct_command(&args),
+        Command::Config(args) => conduct_command::config(&args.command),
+        Command::Render(args) => conduct_command::render_command(&args),
         Command::Mel(args) => mel(args),
         Command::Generate(args) => generate(args),
         Command::Bench(args) => run_bench(args),

@@ -101,6 +101,19 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
         path: path.to_path_buf(),
         source,
     })?;
+    decode_source(Box::new(file), path)
+}
+
+/// Decodes audio held in memory (the bundled demo); `label` names it in errors, and its
+/// extension hints the format.
+pub fn decode_bytes(bytes: &'static [u8], label: &Path) -> Result<DecodedAudio, AudioError> {
+    decode_source(Box::new(std::io::Cursor::new(bytes)), label)
+}
+
+fn decode_source(
+    source: Box<dyn symphonia::core::io::MediaSource>,
+    path: &Path,
+) -> Result<DecodedAudio, AudioError> {
     let not_audio = |reason: String| AudioError::NotAudio {
         path: path.to_path_buf(),
         reason,
@@ -109,7 +122,7 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
     if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
         hint.with_extension(ext);
     }
-    let stream = MediaSourceStream::new(Box::new(file), Default::default());
+    let stream = MediaSourceStream::new(source, Default::default());
     let mut format = symphonia::default::get_probe()
         .probe(
             &hint,
@@ -196,7 +209,11 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, AudioError> {
 
 /// Decodes a file and brings it to the feature contract: mono at [`SAMPLE_RATE_HZ`].
 pub fn load_for_features(path: &Path) -> Result<Vec<f32>, AudioError> {
-    let audio = decode_file(path)?;
+    to_feature_rate(decode_file(path)?, path)
+}
+
+/// Decoded audio at the feature contract's rate; `path` names it in errors.
+pub fn to_feature_rate(audio: DecodedAudio, path: &Path) -> Result<Vec<f32>, AudioError> {
     if audio.sample_rate_hz == SAMPLE_RATE_HZ {
         return Ok(audio.samples);
     }

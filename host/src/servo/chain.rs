@@ -44,7 +44,7 @@ pub enum ChainError {
     },
     /// A servo reports a hardware error; torque has been switched off everywhere.
     #[error(
-        "joint {joint:?} (servo {id}) reports {faults}; torque is off on every servo (`conductor servos reboot` clears it)"
+        "joint {joint:?} (servo {id}) reports {faults}; its torque is off (`conductor servos reboot` clears it)"
     )]
     Hardware {
         /// The joint.
@@ -87,6 +87,7 @@ pub struct ServoChain<B: ServoBus> {
     limiter: SafetyLimiter<MAX_JOINTS>,
     torque_on: bool,
     torque_off_on_drop: bool,
+    torque_off_on_fault: bool,
     records: Vec<u8>,
     read_buf: Vec<u8>,
     alerts: Vec<bool>,
@@ -124,6 +125,7 @@ impl<B: ServoBus> ServoChain<B> {
             limiter,
             torque_on: false,
             torque_off_on_drop: true,
+            torque_off_on_fault: true,
             records: Vec::with_capacity(n * 5),
             read_buf: vec![0; n * usize::from(STATE_BYTES)],
             alerts: vec![false; n],
@@ -149,6 +151,14 @@ impl<B: ServoBus> ServoChain<B> {
     /// by default a dropped chain switches it off.
     pub fn keep_torque_on_drop(&mut self) {
         self.torque_off_on_drop = false;
+    }
+
+    /// Whether a hardware fault switches the torque off everywhere at once (the default). A
+    /// caller that clears this takes the fault over: the faulty servo has shut itself down,
+    /// and the caller must bring the others to rest and switch them off (the conduct loop's
+    /// soft stop).
+    pub fn set_torque_off_on_fault(&mut self, on: bool) {
+        self.torque_off_on_fault = on;
     }
 
     /// Changes how the limiter meets its bounds (say, [`LimiterMode::Delay`] for a
@@ -377,8 +387,10 @@ impl<B: ServoBus> ServoChain<B> {
             }
         }
         if let Some((index, error)) = fault {
-            // Stop everything first; report the fault even if that fails.
-            let _ = self.disable_torque();
+            if self.torque_off_on_fault {
+                // Stop everything first; report the fault even if that fails.
+                let _ = self.disable_torque();
+            }
             let joint = &self.map.joints()[index];
             return Err(ChainError::Hardware {
                 joint: joint.name.clone(),

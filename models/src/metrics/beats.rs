@@ -53,7 +53,14 @@ pub fn ictus_times_s(motion: &Motion) -> Vec<f64> {
         .step_by(MOTION_VALUES_PER_FRAME)
         .map(|v| f64::from(*v))
         .collect();
-    let rate = f64::from(MOTION_FRAME_HZ);
+    ictus_times_in(&y, f64::from(MOTION_FRAME_HZ))
+}
+
+/// The ictus times, s from the first sample, of any conducting hand's downward coordinate `y`
+/// sampled at `rate_hz`, in the image's units (a robot's hand height scaled so that its
+/// shoulders are 0.2 apart, as the dataset's are): the lowest points of its strokes.
+pub fn ictus_times_in(y: &[f64], rate_hz: f64) -> Vec<f64> {
+    let rate = rate_hz;
     let reach = (DEPTH_REACH_S * rate).round() as usize;
     let spacing = ICTUS_MIN_SPACING_S * rate;
     let mut ictus: Vec<(f64, f64)> = Vec::new(); // (frame, y)
@@ -96,8 +103,14 @@ pub fn ictus_times_s(motion: &Motion) -> Vec<f64> {
 /// Aligns the motion's ictus with `beats_s` (beat times in seconds from the motion's first frame,
 /// ascending); beats outside the motion's span are ignored.
 pub fn beat_alignment(motion: &Motion, beats_s: &[f64]) -> BeatAlignment {
-    let ictus = ictus_times_s(motion);
-    let span = motion.duration_s();
+    align_ictus(&ictus_times_s(motion), motion.duration_s(), beats_s)
+}
+
+/// Aligns ictus times with `beats_s` (both in seconds, ascending) over a span of `span_s` from
+/// 0; beats outside the span are ignored.
+pub fn align_ictus(ictus: &[f64], span_s: f64, beats_s: &[f64]) -> BeatAlignment {
+    let ictus = ictus.to_vec();
+    let span = span_s;
     let beats: Vec<f64> = beats_s
         .iter()
         .copied()

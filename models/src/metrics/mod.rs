@@ -14,7 +14,9 @@ mod rhythm;
 mod strength;
 pub mod welch;
 
-pub use beats::{BeatAlignment, ICTUS_TOLERANCE_S, beat_alignment, ictus_times_s};
+pub use beats::{
+    BeatAlignment, ICTUS_TOLERANCE_S, align_ictus, beat_alignment, ictus_times_in, ictus_times_s,
+};
 pub use onsets::beat_onset_contrast;
 pub use rhythm::{RDE_BINS, rhythm_density_error};
 pub use strength::{SCE_POOL_FRAMES, SCE_POOL_STRIDE, strength_contour_error};

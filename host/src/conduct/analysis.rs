@@ -1,0 +1,306 @@
+//! What a run measured: the servos' response lag and how closely they tracked the commands, the
+//! robot's beats against the music's, and the latency budget.
+
+use conductor_kinematics::retarget::Retargeter;
+use conductor_models::Motion;
+use conductor_models::contract::MOTION_VALUES_PER_FRAME;
+use conductor_models::metrics::{BeatAlignment, align_ictus, beat_alignment, ictus_times_in};
+
+use super::telemetry::{ControlSample, KeypointSample, Phase};
+
+/// Longest servo lag looked for, s.
+const MAX_LAG_S: f64 = 0.4;
+
+/// How the measured joints followed the commanded ones.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Tracking {
+    /// The delay that best aligns the measured angles with the commanded ones, s.
+    pub servo_lag_s: f64,
+    /// RMS of measured − commanded at that delay, rad (over every joint and cycle).
+    pub rms_error_rad: f64,
+    /// RMS of the commanded angles' motion about their means, rad (the scale of the motion).
+    pub rms_motion_rad: f64,
+    /// Cycles compared.
+    pub cycles: usize,
+}
+
+/// The median interval between the control cycles, s.
+pub fn control_period_s(control: &[ControlSample]) -> Option<f64> {
+    let mut dt: Vec<f64> = control
+        .windows(2)
+        .map(|w| w[1].wall_s - w[0].wall_s)
+        .collect();
+    if dt.is_empty() {
+        return None;
+    }
+    dt.sort_by(f64::total_cmp);
+    Some(dt[dt.len() / 2])
+}
+
+/// The servo lag and tracking error over the cycles where the robot followed the music.
+pub fn tracking(control: &[ControlSample]) -> Option<Tracking> {
+    let running: Vec<&ControlSample> = control
+        .iter()
+        .filter(|s| s.phase == Phase::Running)
+        .collect();
+    let period = control_period_s(control)?;
+    let n = running.first()?.joints;
+    let max_lag = ((MAX_LAG_S / period) as usize).min(running.len() / 4);
+    let error_at = |lag: usize| -> (f64, usize) {
+        let mut sum = 0.0;
+        let mut count = 0;
+        for t in lag..running.len() {
+            for j in 0..n {
+                let (m, c) = (
+                    running[t].measured_rad[j],
+                    running[t - lag].commanded_rad[j],
+                );
+                if m.is_finite() && c.is_finite() {
+                    sum += f64::from(m - c).powi(2);
+                    count += 1;
+                }
+            }
+        }
+        (
+            if count > 0 {
+                sum / count as f64
+            } else {
+                f64::INFINITY
+            },
+            count,
+        )
+    };
+    let errors: Vec<f64> = (0..=max_lag).map(|l| error_at(l).0).collect();
+    let best = (0..errors.len()).min_by(|&a, &b| errors[a].total_cmp(&errors[b]))?;
+    if !errors[best].is_finite() {
+        return None;
+    }
+    // Sub-cycle refinement by a parabola through the neighbours.
+    let shift = if best > 0 && best + 1 < errors.len() {
+        let (a, b, c) = (errors[best - 1], errors[best], errors[best + 1]);
+        let curvature = a - 2.0 * b + c;
+        if curvature > 0.0 {
+            (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    } else {
+        0.0
+    };
+    let mut motion = 0.0;
+    let mut count = 0;
+    for j in 0..n {
+        let values: Vec<f64> = running
+            .iter()
+            .map(|s| f64::from(s.commanded_rad[j]))
+            .filter(|v| v.is_finite())
+            .collect();
+        if values.is_empty() {
+            continue;
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        motion += values.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+        count += values.len();
+    }
+    Some(Tracking {
+        servo_lag_s: (best as f64 + shift) * period,
+        rms_error_rad: errors[best].sqrt(),
+        rms_motion_rad: (motion / count.max(1) as f64).sqrt(),
+        cycles: error_at(best).1 / n.max(1),
+    })
+}
+
+/// The beat alignment of the keypoints and of the robot's right hand, commanded and measured.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Beats {
+    /// The network's keypoints (the right wrist's lowest points).
+    pub keypoints: BeatAlignment,
+    /// The robot's right hand as retargeted, before the safety limiter.
+    pub targets: Option<BeatAlignment>,
+    /// The robot's right hand as commanded.
+    pub commanded: Option<BeatAlignment>,
+    /// The robot's right hand as measured: the beat the audience sees.
+    pub measured: Option<BeatAlignment>,
+}
+
+/// The accepted keypoint frames as a motion from frame 0 (a gap holds the frame before it).
+pub fn accepted_motion(keypoints: &[KeypointSample]) -> Option<Motion> {
+    let last = keypoints
+        .iter()
+        .filter(|k| k.rejected.is_none())
+        .map(|k| k.index)
+        .max()?;
+    let mut values = vec![f32::NAN; (last + 1) * MOTION_VALUES_PER_FRAME];
+    for k in keypoints.iter().filter(|k| k.rejected.is_none()) {
+        values[k.index * MOTION_VALUES_PER_FRAME..][..MOTION_VALUES_PER_FRAME]
+            .copy_from_slice(&k.values);
+    }
+    let mut previous: Option<Vec<f32>> = None;
+    for frame in values.chunks_exact_mut(MOTION_VALUES_PER_FRAME) {
+        if frame[0].is_nan() {
+            match &previous {
+                Some(p) => frame.copy_from_slice(p),
+                None => frame.fill(0.5),
+            }
+        }
+        previous = Some(frame.to_vec());
+    }
+    Motion::from_flat(values)
+}
+
+/// Which angles of a control sample.
+#[derive(Clone, Copy, Debug)]
+pub enum Angles {
+    /// The retargeted angles, before the limiter.
+    Targets,
+    /// What was sent.
+    Commanded,
+    /// What was read back.
+    Measured,
+}
+
+/// The robot's right-hand height on a uniform grid over the music (audio time ≥ 0, cycles
+/// while running or stopping), scaled to image units (its shoulders 0.2 apart) and downwards:
+/// `(rate_hz, y)` from audio time 0.
+pub fn hand_height(
+    control: &[ControlSample],
+    angles: Angles,
+    retargeter: &mut Retargeter,
+    hinge_of_servo: &[usize],
+) -> Option<(f64, Vec<f64>)> {
+    let period = control_period_s(control)?;
+    let rate = 1.0 / period;
+    let shoulders = {
+        use conductor_kinematics::retarget::Side;
+        let (r, _, _) = retargeter.arm_geometry(Side::Right);
+        let (l, _, _) = retargeter.arm_geometry(Side::Left);
+        (r - l).norm()
+    };
+    if shoulders <= 1e-6 {
+        return None;
+    }
+    let scale = 0.2 / shoulders;
+    let mut q = retargeter.rest().to_vec();
+    let mut samples: Vec<(f64, f64)> = Vec::new();
+    for s in control
+        .iter()
+        .filter(|s| s.audio_s >= 0.0 && s.phase != Phase::Starting)
+    {
+        let values = match angles {
+            Angles::Targets => &s.targets_rad,
+            Angles::Commanded => &s.commanded_rad,
+            Angles::Measured => &s.measured_rad,
+        };
+        if values[..s.joints].iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        for (&h, &v) in hinge_of_servo.iter().zip(values) {
+            q[h] = f64::from(v);
+        }
+        let [(_, wrist), _] = retargeter.arm_points(&q);
+        samples.push((s.audio_s, -wrist.z * scale));
+    }
+    if samples.is_empty() {
+        return None;
+    }
+    Some((rate, uniform(&samples, rate)))
+}
+
+/// `(time s, value)` samples (ascending) linearly interpolated onto the grid `k / rate` from
+/// time 0 to the last sample; before the first sample, its value.
+pub fn uniform(series: &[(f64, f64)], rate: f64) -> Vec<f64> {
+    let Some(&(_, first)) = series.first() else {
+        return Vec::new();
+    };
+    let end = series.last().map_or(0.0, |s| s.0);
+    let frames = (end * rate).floor().max(0.0) as usize + 1;
+    let mut out = Vec::with_capacity(frames);
+    let mut j = 0;
+    for k in 0..frames {
+        let t = k as f64 / rate;
+        while j + 1 < series.len() && series[j + 1].0 < t {
+            j += 1;
+        }
+        let (a, b) = (series[j], series[(j + 1).min(series.len() - 1)]);
+        if t <= a.0 {
+            out.push(if j == 0 { first } else { a.1 });
+        } else {
+            let w = if b.0 > a.0 {
+                (t - a.0) / (b.0 - a.0)
+            } else {
+                0.0
+            };
+            out.push(a.1 + w.clamp(0.0, 1.0) * (b.1 - a.1));
+        }
+    }
+    out
+}
+
+/// Beat alignment of the keypoints and of the robot's hand against `beats_s`.
+pub fn beats(
+    keypoints: &[KeypointSample],
+    control: &[ControlSample],
+    beats_s: &[f64],
+    retargeter: &mut Retargeter,
+    hinge_of_servo: &[usize],
+) -> Option<Beats> {
+    let motion = accepted_motion(keypoints)?;
+    let mut robot = |angles| {
+        let (rate, y) = hand_height(control, angles, retargeter, hinge_of_servo)?;
+        let span = y.len() as f64 / rate;
+        Some(align_ictus(&ictus_times_in(&y, rate), span, beats_s))
+    };
+    Some(Beats {
+        keypoints: beat_alignment(&motion, beats_s),
+        targets: robot(Angles::Targets),
+        commanded: robot(Angles::Commanded),
+        measured: robot(Angles::Measured),
+    })
+}
+
+/// The delay from a sound to the robot's motion, stage by stage, s.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LatencyBudget {
+    /// The features' STFT window reaches this far past a frame's time.
+    pub features_window_s: f64,
+    /// The network's lookahead.
+    pub model_lookahead_s: f64,
+    /// Inference of one 30 Hz frame, median.
+    pub inference_s: f64,
+    /// Inference of one frame, 99th percentile.
+    pub inference_p99_s: f64,
+    /// Live input: from the last sample a frame needs being captured to the frame being
+    /// ready (audio buffering, features, inference, scheduling), median.
+    pub processing_s: Option<f64>,
+    /// Live input: the margin the loop keeps behind the newest frame.
+    pub live_margin_s: Option<f64>,
+    /// One control cycle's work (interpolation, retargeting, limiter, Sync Write, Sync Read),
+    /// median; the write's share of it is inside the servo lag.
+    pub control_work_s: f64,
+    /// The servos' response, measured from the commands as sent to the angles read back
+    /// (the Sync Write's wire time included).
+    pub servo_lag_s: Option<f64>,
+    /// The whole delay from a sound to the robot's motion, without compensation.
+    pub total_s: f64,
+    /// How much of it the loop compensates: for a file, everything but the servo lag runs
+    /// ahead of the play-out, and the commands lead by the configured servo lag; live, only
+    /// the servo lag is predicted.
+    pub compensated_s: f64,
+    /// What is left: total − compensated (positive: the robot is late).
+    pub residual_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_uniform_grid_interpolates_and_holds_the_first_value() {
+        let series = [(0.05, 1.0), (0.15, 3.0), (0.25, 3.0)];
+        let grid = uniform(&series, 10.0);
+        assert_eq!(grid.len(), 3);
+        assert_eq!(grid[0], 1.0);
+        assert!((grid[1] - 2.0).abs() < 1e-9);
+        assert!((grid[2] - 3.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,29 @@
+//! `conductor conduct`: the live runtime from sound to servos.
+//!
+//! Threads, as in the design: the listening stage ([`stage`]: capture or file, streaming
+//! features and the pulsed generator) sends stamped keypoint frames to the control loop
+//! ([`control`]: a fixed rate, keypoints interpolated to the music's present plus the servo
+//! lag, retargeting, the safety limiter, one Sync Write and one Sync Read a cycle, soft start
+//! and stop, the watchdog, faults), which sends every cycle to the recorder ([`recording`])
+//! through a bounded queue that drops (and counts) rather than block ([`telemetry`]).
+//!
+//! - [`config`]: the TOML configuration and its checks;
+//! - [`timeline`]: the frame gate (NaN and wild frames rejected) and interpolation;
+//! - [`analysis`]: servo lag, tracking, beat alignment, the latency budget;
+//! - [`mcap_log`]: the MCAP log; [`output`]: the recording's arrays and report;
+//! - [`run`]: one run, from the robot and its bus to the report.
+
+pub mod analysis;
+pub mod config;
+pub mod control;
+pub mod mcap_log;
+pub mod output;
+pub mod recording;
+pub mod run;
+pub mod stage;
+pub mod telemetry;
+pub mod timeline;
+
+pub use config::ConductConfig;
+pub use control::StopReason;
+pub use run::{ConductError, ConductInput, ConductReport, ConductRun, conduct};

@@ -1,0 +1,407 @@
+//! One conducting run: the robot and its bus, the listening stage, the control loop, the
+//! recorder, and the report.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use conductor_kinematics::retarget::{RetargetError, Retargeter};
+use conductor_sim::{PtyServos, Scenario};
+
+use crate::inference::InferenceError;
+use crate::live::PulsedGenerator;
+use crate::model_file::{Bundled, ModelFile};
+use crate::robots::{self, Robot, RobotError};
+use crate::servo::{BusError, ChainError, DynamixelBus, ServoChain, ServoMap};
+use crate::simulated::{self, SimulatedRobotError};
+
+use super::analysis::{self, Beats, LatencyBudget, Tracking};
+use super::config::{ConductConfig, ConductConfigError};
+use super::control::{AudioClock, ControlLoop, ControlOutcome};
+use super::output;
+use super::recording::{Recorder, RecordingError};
+use super::stage::{self, MicStageError, StageTimings};
+use super::telemetry::telemetry_channel;
+
+/// What to conduct.
+#[derive(Clone, Debug)]
+pub enum ConductInput {
+    /// A decoded file at the feature rate.
+    File {
+        /// Mono samples at 22 050 Hz.
+        samples: Arc<Vec<f32>>,
+        /// How to name it.
+        label: String,
+        /// Its beats, s, when known (for the beat alignment).
+        beats: Option<Vec<f64>>,
+    },
+    /// A microphone: the default input, or the one named.
+    Mic {
+        /// The device.
+        device: Option<String>,
+    },
+}
+
+/// A run's settings.
+pub struct ConductRun<'a> {
+    /// The effective configuration.
+    pub config: &'a ConductConfig,
+    /// Where it came from (for messages).
+    pub config_origin: &'a Path,
+    /// The music.
+    pub input: ConductInput,
+    /// The recording's folder.
+    pub record: Option<&'a Path>,
+    /// Stop after this much music, s.
+    pub duration_s: Option<f64>,
+    /// Faults for the simulator to inject (bus `sim` only).
+    pub faults: Option<Scenario>,
+    /// Set by Ctrl-C.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// Why a run could not start (once it runs, faults end it softly and are in its report).
+#[derive(Debug, thiserror::Error)]
+pub enum ConductError {
+    /// The robot.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    /// The robot has no servo map.
+    #[error("robot {0}: no servo map (NAME.servos.toml beside the description)")]
+    NoServoMap(String),
+    /// A servo's joint is not in the description.
+    #[error("robot {robot}: the servo map's joint {joint:?} is not in the description")]
+    UnknownJoint {
+        /// The robot.
+        robot: String,
+        /// The joint.
+        joint: String,
+    },
+    /// The configuration.
+    #[error(transparent)]
+    Config(#[from] ConductConfigError),
+    /// The simulated robot.
+    #[error(transparent)]
+    Simulated(#[from] SimulatedRobotError),
+    /// The simulator's pseudo-terminal.
+    #[error("opening the simulator's pseudo-terminal: {0}")]
+    Pty(std::io::Error),
+    /// Faults were given for real servos.
+    #[error("fault injection needs the simulator (bus = \"sim\"), not {0}")]
+    FaultsNeedSim(String),
+    /// The bus.
+    #[error("servo bus {port}: {source}")]
+    Bus {
+        /// The port.
+        port: String,
+        /// Why.
+        source: BusError,
+    },
+    /// The servos.
+    #[error(transparent)]
+    Chain(#[from] ChainError),
+    /// The model.
+    #[error(transparent)]
+    Model(#[from] InferenceError),
+    /// The microphone.
+    #[error(transparent)]
+    Mic(#[from] MicStageError),
+    /// Retargeting.
+    #[error(transparent)]
+    Retarget(#[from] RetargetError),
+    /// The recording.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// A thread could not start.
+    #[error("cannot start a thread: {0}")]
+    Thread(std::io::Error),
+}
+
+/// What a run did and measured (`report.json`).
+#[derive(Debug, serde::Serialize)]
+pub struct ConductReport {
+    /// The robot.
+    pub robot: String,
+    /// The bus.
+    pub bus: String,
+    /// The model.
+    pub model: String,
+    /// The music.
+    pub input: String,
+    /// How it ended, with the loop's counters.
+    pub outcome: ControlOutcome,
+    /// Telemetry messages dropped because the recorder fell behind.
+    pub telemetry_dropped: u64,
+    /// The median control period, s.
+    pub control_period_s: Option<f64>,
+    /// The servos' lag and tracking error.
+    pub tracking: Option<Tracking>,
+    /// Beat alignment (when the beats are known).
+    pub beats: Option<Beats>,
+    /// The latency budget.
+    pub latency: LatencyBudget,
+    /// Why the recording is incomplete, if it is.
+    pub recording_error: Option<String>,
+    /// In the simulator: each joint's peak torque against its motor's limit.
+    pub simulated_load: Option<Vec<JointLoad>>,
+    /// The configuration the run used.
+    pub config: ConductConfig,
+    /// The recording's folder.
+    pub recording: Option<PathBuf>,
+}
+
+/// How hard one joint's motor worked (in the simulator).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct JointLoad {
+    /// The joint.
+    pub joint: String,
+    /// The largest torque on it, N·m.
+    pub peak_torque_nm: f64,
+    /// Its motor's torque limit from the description, N·m.
+    pub max_torque_nm: Option<f64>,
+}
+
+fn joint_load(observation: &conductor_sim::Observation, robot: &Robot) -> Vec<JointLoad> {
+    let n = observation.joint_names.len().max(1);
+    observation
+        .joint_names
+        .iter()
+        .enumerate()
+        .map(|(j, name)| JointLoad {
+            joint: name.clone(),
+            peak_torque_nm: observation
+                .torques_nm
+                .iter()
+                .skip(j)
+                .step_by(n)
+                .fold(0.0f64, |m, t| m.max(t.abs())),
+            max_torque_nm: robot
+                .model
+                .hinge_index(name)
+                .and_then(|h| robot.model.hinges[h].max_torque_nm),
+        })
+        .collect()
+}
+
+/// The robot, its limits tightened by the configuration.
+fn robot_with_limits(
+    config: &ConductConfig,
+    origin: &Path,
+) -> Result<(Robot, ServoMap), ConductError> {
+    let robot = robots::find(&config.robot)?;
+    let mut map = robot
+        .servos
+        .clone()
+        .ok_or_else(|| ConductError::NoServoMap(robot.origin.clone()))?;
+    let names: Vec<&str> = map.joints().iter().map(|j| j.name.as_str()).collect();
+    map.limits = config.tighten(&map.limits, &names, origin)?;
+    Ok((robot, map))
+}
+
+/// Conducts `run.input` on the configured robot and bus; returns the report (also written
+/// to the recording).
+pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
+    let config = run.config;
+    let (robot, map) = robot_with_limits(config, run.config_origin)?;
+    let hinge_of_servo = map
+        .joints()
+        .iter()
+        .map(|j| {
+            robot
+                .model
+                .hinge_index(&j.name)
+                .ok_or_else(|| ConductError::UnknownJoint {
+                    robot: robot.origin.clone(),
+                    joint: j.name.clone(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let rest_hinges = robot.model.rest_pose_rad();
+    let rest_rad: Vec<f32> = hinge_of_servo
+        .iter()
+        .zip(&map.limits)
+        .map(|(&h, l)| l.clamp_position(rest_hinges[h] as f32))
+        .collect();
+    let joint_names: Vec<String> = map.joints().iter().map(|j| j.name.clone()).collect();
+    let baud = config.baud.unwrap_or(map.config.baud);
+
+    // The recording's folder first: a bad path is said before anything moves.
+    let (telemetry, receiver) = telemetry_channel(8192);
+    let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
+
+    // The bus: the simulator on a pseudo-terminal, driven through the real serial driver.
+    let sim = if config.is_sim() {
+        let mut sim = simulated::simulate(&robot)?;
+        if let Some(scenario) = &run.faults {
+            sim.set_scenario(scenario);
+        }
+        // The true joint state, for the joints' load in the report.
+        sim.start_recording();
+        Some(PtyServos::serve(sim, Some(baud)).map_err(ConductError::Pty)?)
+    } else {
+        if run.faults.is_some() {
+            return Err(ConductError::FaultsNeedSim(config.bus.clone()));
+        }
+        None
+    };
+    let port = sim
+        .as_ref()
+        .map_or_else(|| PathBuf::from(&config.bus), |s| s.path().to_path_buf());
+    let bus = DynamixelBus::open(&port, baud).map_err(|source| ConductError::Bus {
+        port: port.display().to_string(),
+        source,
+    })?;
+    let mut chain = ServoChain::connect(bus, map)?;
+
+    let model = ModelFile::from_arg(config.model_path(), Bundled::Streaming);
+    let pulsed = PulsedGenerator::load(model.clone())?;
+    let model_lookahead_s = pulsed.delay_s();
+    let retargeter = Retargeter::new(robot.model.clone(), config.method.method())?;
+
+    let (stage, frames, clock, input_label) = match &run.input {
+        ConductInput::File { samples, label, .. } => {
+            let (stage, frames) = stage::start_file(pulsed, samples.clone(), config.seed)
+                .map_err(ConductError::Thread)?;
+            (stage, frames, AudioClock::File, label.clone())
+        }
+        ConductInput::Mic { device } => {
+            let (stage, frames, started, name) =
+                stage::start_mic(pulsed, device.clone(), config.seed)?;
+            (stage, frames, AudioClock::Live { started }, name)
+        }
+    };
+
+    let mut control = ControlLoop {
+        chain: &mut chain,
+        retargeter,
+        hinge_of_servo,
+        rest_rad,
+        config: config.clone(),
+        duration_s: run.duration_s,
+    };
+    let outcome = control.run(&frames, clock, &run.stop, &telemetry);
+    let ControlLoop {
+        mut retargeter,
+        hinge_of_servo,
+        ..
+    } = control;
+    let timings = stage.finish();
+    let dropped = telemetry.dropped();
+    drop(telemetry);
+    let (collected, recording_error) = recorder.finish();
+    drop(chain);
+    let load = sim
+        .as_ref()
+        .and_then(|s| s.with_simulation(|s| s.take_observation()))
+        .map(|o| joint_load(&o, &robot));
+    drop(sim);
+    let outcome = outcome?;
+
+    let tracking = analysis::tracking(&collected.control);
+    let beats = match &run.input {
+        ConductInput::File {
+            beats: Some(beats), ..
+        } => analysis::beats(
+            &collected.keypoints,
+            &collected.control,
+            beats,
+            &mut retargeter,
+            &hinge_of_servo,
+        ),
+        _ => None,
+    };
+    let control_period_s = analysis::control_period_s(&collected.control);
+    let latency = latency_budget(
+        config,
+        &clock,
+        &timings,
+        model_lookahead_s,
+        &collected.control,
+        tracking.as_ref(),
+    );
+    let mut report = ConductReport {
+        robot: robot.origin.clone(),
+        bus: if config.is_sim() {
+            format!("sim ({})", port.display())
+        } else {
+            config.bus.clone()
+        },
+        model: model.label().display().to_string(),
+        input: input_label,
+        outcome,
+        telemetry_dropped: dropped,
+        control_period_s,
+        tracking,
+        beats,
+        latency,
+        recording_error: recording_error.map(|e| e.to_string()),
+        simulated_load: load,
+        config: config.clone(),
+        recording: run.record.map(Path::to_path_buf),
+    };
+    if let Some(dir) = run.record {
+        let audio = match &run.input {
+            ConductInput::File { samples, beats, .. } => {
+                Some((samples.as_slice(), beats.as_deref()))
+            }
+            ConductInput::Mic { .. } => None,
+        };
+        if let Err(e) = output::write(
+            dir,
+            &collected,
+            &report,
+            &joint_names,
+            &robot,
+            &hinge_of_servo,
+            audio,
+        ) {
+            report.recording_error.get_or_insert(e.to_string());
+        }
+    }
+    Ok(report)
+}
+
+fn latency_budget(
+    config: &ConductConfig,
+    clock: &AudioClock,
+    timings: &StageTimings,
+    model_lookahead_s: f64,
+    control: &[super::telemetry::ControlSample],
+    tracking: Option<&Tracking>,
+) -> LatencyBudget {
+    use conductor_models::contract::{N_FFT, SAMPLE_RATE_HZ};
+    let (inference_s, inference_p99_s) = crate::live::median_p99(&timings.inference_s);
+    let features_window_s = (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ);
+    let work: Vec<f64> = control.iter().map(|s| s.work_s).collect();
+    let control_work_s = crate::live::median_p99(&work).0;
+    let servo_lag_s = tracking.map(|t| t.servo_lag_s);
+    let live = matches!(clock, AudioClock::Live { .. });
+    let processing_s = live.then(|| crate::live::median_p99(&timings.processing_s).0);
+    let live_margin_s = live.then_some(config.sync.live_margin_s);
+    let servo = servo_lag_s.unwrap_or(config.sync.servo_lag_s);
+    let total_s = features_window_s
+        + model_lookahead_s
+        + processing_s.unwrap_or(inference_s)
+        + live_margin_s.unwrap_or(0.0)
+        + servo;
+    // A file: everything before the control loop runs ahead of the play-out, and the commands
+    // lead by the configured lag. Live: only the lead is taken off.
+    let compensated_s = if live {
+        config.sync.servo_lag_s
+    } else {
+        total_s - servo + config.sync.servo_lag_s
+    };
+    LatencyBudget {
+        features_window_s,
+        model_lookahead_s,
+        inference_s,
+        inference_p99_s,
+        processing_s,
+        live_margin_s,
+        control_work_s,
+        servo_lag_s,
+        total_s,
+        compensated_s,
+        residual_s: total_s - compensated_s,
+    }
+}

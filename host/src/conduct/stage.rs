@@ -1,0 +1,210 @@
+//! The listening stage's thread: audio to stamped keypoint frames for the control loop.
+//!
+//! A file is read as fast as inference goes (its play-out is known, so the frames are ready
+//! before their music plays); a microphone is captured in real time through its ring.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use ringbuf::traits::{Consumer, Observer};
+
+use conductor_models::contract::{SAMPLE_RATE_HZ, mel_frames_for_samples};
+use conductor_models::{MelExtractor, Reference};
+
+use crate::audio::StreamingResampler;
+use crate::live::{KeypointStream, Listener, MicSource, PulsedGenerator, Resampled};
+
+use super::control::StageMessage;
+
+/// What the stage measured.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimings {
+    /// Inference of each 30 Hz frame, s.
+    pub inference_s: Vec<f64>,
+    /// Live input: from the last sample each frame needed being captured to the frame being
+    /// ready, s.
+    pub processing_s: Vec<f64>,
+    /// Samples the input ring could not hold (live input).
+    pub overrun_samples: u64,
+}
+
+/// The running stage.
+pub struct Stage {
+    thread: JoinHandle<StageTimings>,
+    done: Arc<AtomicBool>,
+}
+
+impl Stage {
+    /// Asks the stage to stop and waits for it.
+    pub fn finish(self) -> StageTimings {
+        self.done.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap_or_default()
+    }
+}
+
+/// Block of samples fed at a time.
+const BLOCK: usize = 4096;
+
+/// Starts the stage on a file's samples (at [`SAMPLE_RATE_HZ`]).
+pub fn start_file(
+    pulsed: PulsedGenerator,
+    audio: Arc<Vec<f32>>,
+    seed: u64,
+) -> std::io::Result<(Stage, Receiver<StageMessage>)> {
+    let (sender, receiver) = channel();
+    let done = Arc::new(AtomicBool::new(false));
+    let thread = {
+        let done = done.clone();
+        std::thread::Builder::new()
+            .name("listening".into())
+            .spawn(move || {
+                // The file's loudest band power as the dB reference: the features equal the
+                // offline ones, as `conductor listen` does by default.
+                let power = MelExtractor::new().power_spectrogram(&audio);
+                let reference = Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max));
+                let mut listener = Listener::new(pulsed, reference, Some(audio.len()), seed);
+                let keep = mel_frames_for_samples(audio.len()) / 3;
+                let mut frames = Vec::new();
+                let send = |frames: &mut Vec<_>| {
+                    for f in frames.drain(..) {
+                        let f: crate::live::StampedKeypoints = f;
+                        if f.index < keep && sender.send(StageMessage::Frame(f)).is_err() {
+                            return false;
+                        }
+                    }
+                    true
+                };
+                for block in audio.chunks(BLOCK) {
+                    if done.load(Ordering::Relaxed) {
+                        return timings(&listener, Vec::new(), 0);
+                    }
+                    if let Err(e) = listener.feed(block, &mut frames) {
+                        let _ = sender.send(StageMessage::Failed(e.to_string()));
+                        return timings(&listener, Vec::new(), 0);
+                    }
+                    if !send(&mut frames) {
+                        return timings(&listener, Vec::new(), 0);
+                    }
+                }
+                match listener.finish(&mut frames) {
+                    Ok(()) => {
+                        if send(&mut frames) {
+                            let _ = sender.send(StageMessage::Ended);
+                        }
+                    }
+                    Err(e) => {
+                        let _ = sender.send(StageMessage::Failed(e.to_string()));
+                    }
+                }
+                timings(&listener, Vec::new(), 0)
+            })?
+    };
+    Ok((Stage { thread, done }, receiver))
+}
+
+fn timings(listener: &dyn KeypointStream, processing_s: Vec<f64>, overruns: u64) -> StageTimings {
+    StageTimings {
+        inference_s: listener.inference_s().to_vec(),
+        processing_s,
+        overrun_samples: overruns,
+    }
+}
+
+/// Why the microphone stage could not start.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct MicStageError(String);
+
+/// Starts the stage on a microphone (the default input, or `device`): the device is opened on
+/// the stage's thread (audio streams stay on the thread that made them). Returns when it is
+/// capturing, with the instant of its audio time 0.
+pub fn start_mic(
+    pulsed: PulsedGenerator,
+    device: Option<String>,
+    seed: u64,
+) -> Result<(Stage, Receiver<StageMessage>, Instant, String), MicStageError> {
+    let (sender, receiver) = channel();
+    let (ready_tx, ready_rx) = channel::<Result<(Instant, String), String>>();
+    let done = Arc::new(AtomicBool::new(false));
+    let thread = {
+        let done = done.clone();
+        std::thread::Builder::new()
+            .name("listening".into())
+            .spawn(move || run_mic(pulsed, device, seed, &sender, &ready_tx, &done))
+            .map_err(|e| MicStageError(format!("cannot start the listening thread: {e}")))?
+    };
+    match ready_rx.recv() {
+        Ok(Ok((started, name))) => Ok((Stage { thread, done }, receiver, started, name)),
+        Ok(Err(message)) => {
+            let _ = thread.join();
+            Err(MicStageError(message))
+        }
+        Err(_) => Err(MicStageError("the listening thread ended at start".into())),
+    }
+}
+
+fn run_mic(
+    pulsed: PulsedGenerator,
+    device: Option<String>,
+    seed: u64,
+    sender: &Sender<StageMessage>,
+    ready: &Sender<Result<(Instant, String), String>>,
+    done: &AtomicBool,
+) -> StageTimings {
+    let (mic, mut samples) = match MicSource::open(device.as_deref(), 2.0) {
+        Ok(opened) => opened,
+        Err(e) => {
+            let _ = ready.send(Err(e.to_string()));
+            return StageTimings::default();
+        }
+    };
+    let resampler = match StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = ready.send(Err(format!("resampling {} Hz: {e}", mic.rate_hz)));
+            return StageTimings::default();
+        }
+    };
+    let started = mic.started();
+    let _ = ready.send(Ok((
+        started,
+        format!("{} ({} Hz, {} ch)", mic.device, mic.rate_hz, mic.channels),
+    )));
+    let mut listener = Resampled::new(
+        resampler,
+        Listener::new(pulsed, Reference::default(), None, seed),
+    );
+    let mut block = vec![0.0f32; BLOCK];
+    let mut frames = Vec::new();
+    let mut processing = Vec::new();
+    let stats = mic.stats();
+    while !done.load(Ordering::Relaxed) {
+        let n = samples.pop_slice(&mut block);
+        if n == 0 {
+            if stats.ended.load(Ordering::Acquire) && samples.is_empty() {
+                let _ = sender.send(StageMessage::Failed(
+                    "the input device stopped (unplugged?)".into(),
+                ));
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        }
+        if let Err(e) = listener.feed(&block[..n], &mut frames) {
+            let _ = sender.send(StageMessage::Failed(e.to_string()));
+            break;
+        }
+        for f in frames.drain(..) {
+            let heard = started + Duration::from_secs_f64(f.needed_audio_s);
+            processing.push(f.ready.saturating_duration_since(heard).as_secs_f64());
+            if sender.send(StageMessage::Frame(f)).is_err() {
+                return timings(&listener, processing, 0);
+            }
+        }
+    }
+    let overruns = stats.overrun_samples.load(Ordering::Relaxed);
+    timings(&listener, processing, overruns)
+}
