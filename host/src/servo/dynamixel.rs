@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use dynamixel2::{Bus, ReadError, TransferError, WriteError};
+use dynamixel2::{Bus, InvalidMessage, ReadError, TransferError, WriteError};
 use firmware_shared::dynamixel::{ErrorKind, Instruction, StatusError};
 
 use super::bus::{BusError, PingReply, ServoBus, check_sync_read};
@@ -66,6 +66,19 @@ fn read_error(id: u8, e: ReadError) -> BusError {
             id,
             detail: format!("answer longer than the {}-byte buffer", b.total_size),
         },
+    }
+}
+
+/// In a Sync Read the servos answer in turn: an answer from a later servo in the place of
+/// `id`'s means that `id` did not answer.
+fn sync_read_error(id: u8, ids: &[u8], e: ReadError) -> BusError {
+    match e {
+        ReadError::InvalidMessage(InvalidMessage::InvalidPacketId(p))
+            if p.expected == Some(id) && ids.contains(&p.actual) =>
+        {
+            BusError::Timeout { id }
+        }
+        e => read_error(id, e),
     }
 }
 
@@ -186,7 +199,7 @@ impl ServoBus for DynamixelBus {
                     Ok(_) => {}
                     Err(e) => {
                         if failure.is_none() {
-                            failure = Some(read_error(id, e));
+                            failure = Some(sync_read_error(id, ids, e));
                         }
                     }
                 }

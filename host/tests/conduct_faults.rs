@@ -1,0 +1,158 @@
+//! `conductor conduct` against the simulator's fault injection, over the real serial driver on
+//! its pseudo-terminal: each fault is either recovered (a dropped reply retried) or ends the
+//! run with a soft stop and a message naming the servo; nothing is ever commanded outside the
+//! limits, and the recording up to the fault is intact.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use conductor_host::{audio, robots};
+use conductor_models::npy;
+
+fn conductor() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_conductor"))
+}
+
+/// The first `seconds` of the bundled demo as a wav, with its beats beside it.
+fn demo_excerpt(dir: &Path, seconds: f64) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let decoded = audio::decode_file(&root.join("models/demo/bach-bwv101.7.flac")).expect("demo");
+    let n = (seconds * f64::from(decoded.sample_rate_hz)) as usize;
+    let path = dir.join("excerpt.wav");
+    conductor_models::wav::write_pcm16(&path, &decoded.samples[..n], 1, decoded.sample_rate_hz)
+        .expect("written");
+    let beats: Vec<f64> = (0..)
+        .map(|k| f64::from(k) * 2.0 / 3.0)
+        .take_while(|b| *b < seconds)
+        .collect();
+    std::fs::write(
+        dir.join("excerpt.beats.json"),
+        serde_json::json!({ "beats": beats }).to_string(),
+    )
+    .expect("written");
+    path
+}
+
+struct Conducted {
+    output: Output,
+    report: serde_json::Value,
+    dir: PathBuf,
+    _work: tempfile::TempDir,
+}
+
+fn conduct_with_faults(name: &str, scenario: &str) -> Conducted {
+    let work = tempfile::tempdir().expect("temp");
+    let audio = demo_excerpt(work.path(), 6.0);
+    let faults = work.path().join("faults.toml");
+    std::fs::write(&faults, scenario).expect("written");
+    let dir = work.path().join(name);
+    let output = conductor()
+        .arg("conduct")
+        .arg(&audio)
+        .arg("--faults")
+        .arg(&faults)
+        .arg("--record")
+        .arg(&dir)
+        .output()
+        .expect("runs");
+    let text = std::fs::read_to_string(dir.join("report.json")).unwrap_or_else(|e| {
+        panic!(
+            "{name}: no report ({e}); stderr:\n{}",
+            String::from_utf8_lossy(&output.stderr)
+        )
+    });
+    Conducted {
+        output,
+        report: serde_json::from_str(&text).expect("report.json is JSON"),
+        dir,
+        _work: work,
+    }
+}
+
+/// The recording is whole and every command is within the servo map's limits.
+fn assert_intact_and_within_limits(run: &Conducted) {
+    let robot = robots::find("conductor").expect("bundled");
+    let limits = robot.servos.expect("map").limits;
+    let cycles = run.report["outcome"]["counters"]["cycles"]
+        .as_u64()
+        .expect("cycles");
+    let time = npy::read_f32(&run.dir.join("time_s.npy")).expect("time_s.npy");
+    assert_eq!(time.shape, [cycles]);
+    let commanded = npy::read_f32(&run.dir.join("commanded_rad.npy")).expect("commanded");
+    assert_eq!(commanded.shape, [cycles, limits.len() as u64]);
+    for (k, row) in commanded.values.chunks_exact(limits.len()).enumerate() {
+        for (j, (c, l)) in row.iter().zip(&limits).enumerate() {
+            assert!(
+                c.is_finite() && *c >= l.min_rad - 1e-5 && *c <= l.max_rad + 1e-5,
+                "cycle {k} joint {j}: {c} outside {}..{}",
+                l.min_rad,
+                l.max_rad
+            );
+        }
+    }
+    let keypoints = npy::read_f32(&run.dir.join("keypoints.npy")).expect("keypoints");
+    assert!(keypoints.shape[0] > 0, "no keypoints recorded");
+    assert!(run.dir.join("run.mcap").metadata().expect("mcap").len() > 1000);
+    assert!(run.dir.join("view.html").exists(), "no page");
+}
+
+fn stderr(run: &Conducted) -> String {
+    String::from_utf8_lossy(&run.output.stderr).into_owned()
+}
+
+#[test]
+fn dropped_replies_are_retried_and_the_run_goes_on() {
+    let run = conduct_with_faults("drops", "seed = 3\n[wire]\ndrop_rate = 0.02\n");
+    assert!(run.output.status.success(), "{}", stderr(&run));
+    assert_eq!(run.report["outcome"]["stop"]["kind"], "end-of-music");
+    let retried = run.report["outcome"]["counters"]["retried_reads"]
+        .as_u64()
+        .expect("counter");
+    assert!(retried > 0, "no read was retried:\n{}", stderr(&run));
+    assert_intact_and_within_limits(&run);
+}
+
+#[test]
+fn an_overheating_servo_stops_the_run_softly_and_is_named() {
+    let run = conduct_with_faults(
+        "overheat",
+        "[[event]]\nat_s = 4.0\nservo = 4\nfault = \"overheat\"\n",
+    );
+    let err = stderr(&run);
+    assert!(!run.output.status.success(), "{err}");
+    assert_eq!(run.report["outcome"]["stop"]["kind"], "servo-fault", "{err}");
+    for needle in ["right_elbow", "servo 4", "overheating", "soft"] {
+        assert!(err.contains(needle), "{needle:?} missing from:\n{err}");
+    }
+    assert_eq!(run.report["outcome"]["soft_stopped"], true);
+    assert_eq!(run.report["outcome"]["torque_off"], true);
+    assert_intact_and_within_limits(&run);
+}
+
+#[test]
+fn a_servo_that_stops_answering_stops_the_run_softly_and_is_named() {
+    let run = conduct_with_faults(
+        "vanish",
+        "[[event]]\nat_s = 4.0\nservo = 2\nfault = \"vanish\"\n",
+    );
+    let err = stderr(&run);
+    assert!(!run.output.status.success(), "{err}");
+    assert_eq!(run.report["outcome"]["stop"]["kind"], "servo-fault", "{err}");
+    for needle in ["right_shoulder_roll", "servo 2", "did not answer"] {
+        assert!(err.contains(needle), "{needle:?} missing from:\n{err}");
+    }
+    assert_eq!(run.report["outcome"]["soft_stopped"], true);
+    assert_intact_and_within_limits(&run);
+}
+
+#[test]
+fn a_closed_port_stops_at_once_and_keeps_the_recording() {
+    let run = conduct_with_faults("close", "[[event]]\nat_s = 4.0\nfault = \"close-port\"\n");
+    let err = stderr(&run);
+    assert!(!run.output.status.success(), "{err}");
+    // Nothing more can be sent: no soft stop, and the torque cannot be confirmed off.
+    assert_eq!(run.report["outcome"]["stop"]["kind"], "bus-lost", "{err}");
+    assert!(err.contains("servo bus lost") && err.contains("NOT confirmed off"), "{err}");
+    assert_eq!(run.report["outcome"]["soft_stopped"], false);
+    assert_intact_and_within_limits(&run);
+}
