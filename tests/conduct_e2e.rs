@@ -1,0 +1,177 @@
+//! The README's first command, end to end: `conductor conduct` with no arguments conducts the
+//! bundled demo on the bundled robot in the simulator (the real serial driver on a
+//! pseudo-terminal), and writes a recording and a page. Checked: the run ended on the music's
+//! end with the torque off; the arm's measured motion follows the commanded one; the metrics
+//! (beat alignment, limit hits, dropped frames, latency) are in the report; the arrays, the
+//! MCAP log (its channels and JSON schemas), the beat plot; and the page, opened in headless
+//! Chromium, draws frames of both views.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use conductor_models::npy;
+use conductor_tests::conductor_binary;
+
+fn browser() -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    ["chromium-headless-shell", "chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .flat_map(|name| std::env::split_paths(&path).map(move |dir| dir.join(name)))
+        .find(|p| p.is_file())
+}
+
+/// Opens `page#selftest` in headless Chromium and returns what the page says it drew.
+fn page_selftest(browser: &Path, page: &Path) -> serde_json::Value {
+    let url = format!("file://{}#selftest", page.display());
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--autoplay-policy=no-user-gesture-required",
+            "--virtual-time-budget=8000",
+            "--dump-dom",
+            &url,
+        ])
+        .output()
+        .expect("the browser runs");
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let start = dom
+        .find("<pre id=\"selftest\">")
+        .unwrap_or_else(|| panic!("no self-test element in:\n{dom}"))
+        + "<pre id=\"selftest\">".len();
+    let end = start + dom[start..].find("</pre>").expect("closed");
+    serde_json::from_str(&dom[start..end]).unwrap_or_else(|e| {
+        panic!(
+            "the page did not finish its self-test ({e}): {:?}\n{}",
+            &dom[start..end],
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+#[test]
+fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page() {
+    let work = tempfile::tempdir().expect("temp");
+    let out = Command::new(conductor_binary())
+        .arg("conduct")
+        .current_dir(work.path())
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let dir = work.path().join("conductor-recording");
+    assert!(stderr.contains("view.html"), "{stderr}");
+
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("report.json")).expect("report.json"),
+    )
+    .expect("JSON");
+    let outcome = &report["outcome"];
+    assert_eq!(outcome["stop"]["kind"], "end-of-music", "{stderr}");
+    assert_eq!(outcome["soft_stopped"], true);
+    assert_eq!(outcome["torque_off"], true);
+    let counters = &outcome["counters"];
+    // 32 s of music at 100 Hz, plus the soft start and stop.
+    let cycles = counters["cycles"].as_u64().expect("cycles");
+    assert!((3300..3900).contains(&cycles), "{cycles} cycles");
+    assert_eq!(counters["frames"], 960);
+    for key in [
+        "rejected_not_finite",
+        "rejected_jump",
+        "position_limited_cycles",
+        "motion_limited_cycles",
+        "failed_reads",
+        "overruns",
+    ] {
+        assert!(counters[key].is_u64(), "{key} missing from the counters");
+    }
+    assert!(report["telemetry_dropped"].is_u64());
+
+    // The measured motion follows the commanded one: after the servo lag, the error is a
+    // small part of the motion.
+    let tracking = &report["tracking"];
+    let lag = tracking["servo_lag_s"].as_f64().expect("lag");
+    assert!((0.0..0.2).contains(&lag), "servo lag {lag} s");
+    let (error, motion) = (
+        tracking["rms_error_rad"].as_f64().expect("error"),
+        tracking["rms_motion_rad"].as_f64().expect("motion"),
+    );
+    assert!(motion > 0.03, "the arm hardly moved: {motion} rad RMS");
+    assert!(error < 0.35 * motion, "tracking error {error} for a motion of {motion}");
+
+    // Beat alignment of the keypoints and of the robot's measured hand, against the demo's
+    // known beats.
+    let beats = &report["beats"];
+    assert_eq!(beats["keypoints"]["beats"], 48);
+    let measured = &beats["measured"];
+    assert!(measured["ictus"].as_u64().expect("ictus") > 20, "{measured}");
+    assert!(measured["f_measure"].as_f64().expect("F") > 0.2, "{measured}");
+    // The latency budget.
+    let latency = &report["latency"];
+    assert!(latency["model_lookahead_s"].as_f64().expect("lookahead") > 0.4);
+    assert!(latency["residual_s"].as_f64().expect("residual").abs() < 0.1);
+
+    // The arrays agree with each other and with the servo map.
+    let joints: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("joints.json")).expect("joints"))
+            .expect("JSON");
+    let n = joints["joints"].as_array().expect("names").len() as u64;
+    for name in ["targets_rad.npy", "commanded_rad.npy", "measured_rad.npy"] {
+        assert_eq!(
+            npy::read_f32(&dir.join(name)).expect(name).shape,
+            [cycles, n],
+            "{name}"
+        );
+    }
+    assert_eq!(
+        npy::read_f32(&dir.join("keypoints.npy")).expect("keypoints").shape,
+        [960, 13, 2]
+    );
+
+    // The MCAP log: its channels, JSON schemas and messages.
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
+    for message in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let message = message.expect("a readable message");
+        let schema = message.channel.schema.as_ref().expect("a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(message.channel.message_encoding, "json");
+        serde_json::from_slice::<serde_json::Value>(&message.data).expect("JSON payload");
+        *per_topic.entry(message.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(per_topic["/keypoints"], 960);
+    for topic in ["/joints/commanded", "/joints/measured", "/joints/target", "/control"] {
+        assert_eq!(per_topic[topic] as u64, cycles, "{topic}");
+    }
+    assert!(per_topic["/log"] >= 3, "{per_topic:?}");
+
+    // The beat plot is a PNG as wide as the music.
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(dir.join("beats.png")).expect("beats.png"),
+    ));
+    let info = decoder.read_info().expect("a PNG");
+    assert!(info.info().width > 1500 && info.info().height > 100);
+
+    // The page, in a browser.
+    let page = dir.join("view.html");
+    match browser() {
+        None => eprintln!(
+            "SKIPPED the page check: no Chromium on PATH (CI installs chromium-headless-shell)"
+        ),
+        Some(browser) => {
+            let drawn = page_selftest(&browser, &page);
+            assert!(
+                drawn["frames_drawn"].as_u64().expect("frames") >= 20,
+                "{drawn}"
+            );
+            for view in ["figure", "robot", "timeline"] {
+                assert!(
+                    drawn["inked"][view].as_u64().expect("pixels") > 500,
+                    "the {view} view is blank: {drawn}"
+                );
+            }
+            assert_eq!(drawn["keypoint_frames"], 960);
+        }
+    }
+}
