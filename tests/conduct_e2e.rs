@@ -14,10 +14,15 @@ use conductor_tests::conductor_binary;
 
 fn browser() -> Option<PathBuf> {
     let path = std::env::var_os("PATH")?;
-    ["chromium-headless-shell", "chromium", "chromium-browser", "google-chrome"]
-        .iter()
-        .flat_map(|name| std::env::split_paths(&path).map(move |dir| dir.join(name)))
-        .find(|p| p.is_file())
+    [
+        "chromium-headless-shell",
+        "chromium",
+        "chromium-browser",
+        "google-chrome",
+    ]
+    .iter()
+    .flat_map(|name| std::env::split_paths(&path).map(move |dir| dir.join(name)))
+    .find(|p| p.is_file())
 }
 
 /// Opens `page#selftest` in headless Chromium and returns what the page says it drew.
@@ -98,15 +103,24 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         tracking["rms_motion_rad"].as_f64().expect("motion"),
     );
     assert!(motion > 0.03, "the arm hardly moved: {motion} rad RMS");
-    assert!(error < 0.35 * motion, "tracking error {error} for a motion of {motion}");
+    assert!(
+        error < 0.35 * motion,
+        "tracking error {error} for a motion of {motion}"
+    );
 
     // Beat alignment of the keypoints and of the robot's measured hand, against the demo's
     // known beats.
     let beats = &report["beats"];
     assert_eq!(beats["keypoints"]["beats"], 48);
     let measured = &beats["measured"];
-    assert!(measured["ictus"].as_u64().expect("ictus") > 20, "{measured}");
-    assert!(measured["f_measure"].as_f64().expect("F") > 0.2, "{measured}");
+    assert!(
+        measured["ictus"].as_u64().expect("ictus") > 20,
+        "{measured}"
+    );
+    assert!(
+        measured["f_measure"].as_f64().expect("F") > 0.2,
+        "{measured}"
+    );
     // The latency budget.
     let latency = &report["latency"];
     assert!(latency["model_lookahead_s"].as_f64().expect("lookahead") > 0.4);
@@ -125,7 +139,9 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         );
     }
     assert_eq!(
-        npy::read_f32(&dir.join("keypoints.npy")).expect("keypoints").shape,
+        npy::read_f32(&dir.join("keypoints.npy"))
+            .expect("keypoints")
+            .shape,
         [960, 13, 2]
     );
 
@@ -141,7 +157,12 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         *per_topic.entry(message.channel.topic.clone()).or_default() += 1;
     }
     assert_eq!(per_topic["/keypoints"], 960);
-    for topic in ["/joints/commanded", "/joints/measured", "/joints/target", "/control"] {
+    for topic in [
+        "/joints/commanded",
+        "/joints/measured",
+        "/joints/target",
+        "/control",
+    ] {
         assert_eq!(per_topic[topic] as u64, cycles, "{topic}");
     }
     assert!(per_topic["/log"] >= 3, "{per_topic:?}");

@@ -278,17 +278,6 @@ pub struct SimServeArgs {
     pub duration: Option<f64>,
 }
 
-/// A retargeting method.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum MethodArg {
-    /// Upper arm and forearm point where the conductor's do (lifted to 3D).
-    BoneDirection,
-    /// The wrist goes where the conductor's is, scaled to the robot's arm length.
-    WristPosition,
-    /// Bone directions in the frontal plane only.
-    Planar,
-}
-
 /// `conductor retarget`.
 #[derive(Debug, Args)]
 #[command(after_long_help = "\
@@ -309,7 +298,7 @@ pub struct RetargetArgs {
     pub robot: String,
     /// How keypoints become joint angles.
     #[arg(long, value_enum, default_value = "bone-direction")]
-    pub method: MethodArg,
+    pub method: conductor_host::conduct::config::MethodName,
     /// Output .npy file.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -412,6 +401,14 @@ pub struct BenchArgs {
     /// real time, instead (with --model, or the bundled streaming model).
     #[arg(long)]
     pub listen: bool,
+    /// Conduct pieces with known beats on the simulator, instead: the latency budget stage by
+    /// stage and the robot's ictus-to-beat offset (the bundled demo, or --pieces).
+    #[arg(long, conflicts_with_all = ["ik", "sim", "listen", "servos"])]
+    pub conduct: bool,
+    /// With --conduct: a folder of pieces (NAME.wav + NAME.beats.json, or folders with
+    /// audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
+    #[arg(long, requires = "conduct")]
+    pub pieces: Option<PathBuf>,
 }
 
 /// `conductor servos`.

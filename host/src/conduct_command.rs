@@ -1,12 +1,14 @@
 //! `conductor conduct`, `conductor config show` and `conductor render`.
 
+use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
 
 use conductor_host::audio::load_for_features;
+use conductor_host::conduct::control::LiveStatus;
 use conductor_host::conduct::{
     ConductConfig, ConductInput, ConductReport, ConductRun, conduct, config::ConductConfigError,
 };
@@ -158,21 +160,38 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         signal_hook::flag::register(signal, stop.clone())
             .context("installing the Ctrl-C handler")?;
     }
+    let length_s = match &input {
+        ConductInput::File { samples, .. } => {
+            Some(samples.len() as f64 / f64::from(conductor_models::contract::SAMPLE_RATE_HZ))
+        }
+        ConductInput::Mic { .. } => None,
+    };
     if let ConductInput::File { label, .. } = &input {
         eprintln!(
             "conducting {label} on {} over {} (Ctrl-C stops softly)",
             config.robot, config.bus
         );
     }
+    let status = Arc::new(LiveStatus::default());
+    let printer = std::io::stderr()
+        .is_terminal()
+        .then(|| spawn_status_line(status.clone(), length_s))
+        .flatten();
     let report = conduct(ConductRun {
         config: &config,
         config_origin: &origin,
         input,
         record: record.as_deref(),
         duration_s: args.duration,
+        status: status.clone(),
         faults,
         stop,
-    })?;
+    });
+    status.done.store(true, Ordering::Relaxed);
+    if let Some(printer) = printer {
+        let _ = printer.join();
+    }
+    let report = report?;
     summary(&report);
     if let Some(dir) = &record {
         if let Some(e) = &report.recording_error {
@@ -195,6 +214,30 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         bail!("the run stopped softly on a fault: {}", report.outcome.stop);
     }
     Ok(())
+}
+
+/// A status line on stderr, twice a second, until the loop is done.
+fn spawn_status_line(
+    status: Arc<LiveStatus>,
+    length_s: Option<f64>,
+) -> Option<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("status".into())
+        .spawn(move || {
+            while !status.done.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(500));
+                let at = status.audio_ms.load(Ordering::Relaxed) as f64 / 1e3;
+                let of = length_s.map_or_else(String::new, |l| format!(" / {l:.1} s"));
+                eprint!(
+                    "\r{at:7.1} s{of}  {} cycles  {} late  {} frames rejected   ",
+                    status.cycles.load(Ordering::Relaxed),
+                    status.overruns.load(Ordering::Relaxed),
+                    status.rejected.load(Ordering::Relaxed)
+                );
+            }
+            eprintln!();
+        })
+        .ok()
 }
 
 fn summary(report: &ConductReport) {

@@ -7,6 +7,7 @@
 //! - [`live`]: the generator streamed with tract-pulse;
 //! - [`generate`]: whole pieces of any length, in overlapping windows cross-faded without seams;
 //! - [`bench`]: the measured comparisons against the Python reference implementations;
+//! - [`bench_conduct`]: whole conducting runs: the latency budget and the beat offset;
 //! - [`bench_ik`]: inverse kinematics against ikpy, and the retargeting throughput;
 //! - [`bench_listen`]: the live pipeline's inference time and latency;
 //! - [`bench_servos`]: the servo control cycle against its wire time;
@@ -23,6 +24,7 @@
 
 pub mod audio;
 pub mod bench;
+pub mod bench_conduct;
 pub mod bench_ik;
 pub mod bench_listen;
 pub mod bench_servos;

@@ -164,6 +164,18 @@ fn run_bench(args: BenchArgs) -> Result<()> {
         say_raw!("{}", conductor_host::bench_ik::report(&bench));
         return Ok(());
     }
+    if args.conduct {
+        let pieces = match &args.pieces {
+            Some(dir) => conductor_host::bench_conduct::pieces_in(dir)?,
+            None => vec![conductor_host::bench_conduct::demo_piece()?],
+        };
+        let config = conductor_host::conduct::ConductConfig::default();
+        let results = conductor_host::bench_conduct::run(&pieces, &config, |name| {
+            eprintln!("conducting {name} …");
+        })?;
+        say_raw!("{}", conductor_host::bench_conduct::report(&results));
+        return Ok(());
+    }
     if args.listen {
         let result = conductor_host::bench_listen::run(ModelFile::from_arg(
             args.model.as_deref(),

@@ -3,12 +3,12 @@
 use anyhow::{Context, Result, bail};
 
 use conductor_host::robots;
-use conductor_kinematics::retarget::{Method, Retargeter, metrics};
+use conductor_kinematics::retarget::{Retargeter, metrics};
 use conductor_models::contract::MOTION_FRAME_HZ;
 use conductor_models::npy;
 use firmware_shared::{KEYPOINT_COUNT, KeypointFrame};
 
-use crate::cli::{MethodArg, RetargetArgs, RobotCommand};
+use crate::cli::{RetargetArgs, RobotCommand};
 
 pub fn retarget(args: RetargetArgs) -> Result<()> {
     let robot = robots::find(&args.robot)?;
@@ -22,11 +22,7 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     if frames.is_empty() {
         bail!("{}: no keypoint frames", args.motion.display());
     }
-    let method = match args.method {
-        MethodArg::BoneDirection => Method::BoneDirection,
-        MethodArg::WristPosition => Method::WristPosition,
-        MethodArg::Planar => Method::Planar,
-    };
+    let method = args.method.method();
     let model = robot.model.clone();
     let mut retargeter = Retargeter::new(robot.model, method)?;
     let (q, report) =

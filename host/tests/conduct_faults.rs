@@ -112,21 +112,30 @@ fn dropped_replies_are_retried_and_the_run_goes_on() {
     assert_intact_and_within_limits(&run);
 }
 
+/// The run stopped softly on a servo fault, with the torque off and a message holding
+/// every one of `needles`.
+fn assert_soft_stop_on_servo_fault(run: &Conducted, needles: &[&str]) {
+    let err = stderr(run);
+    assert!(!run.output.status.success(), "{err}");
+    assert_eq!(
+        run.report["outcome"]["stop"]["kind"], "servo-fault",
+        "{err}"
+    );
+    for needle in needles {
+        assert!(err.contains(needle), "{needle:?} missing from:\n{err}");
+    }
+    assert_eq!(run.report["outcome"]["soft_stopped"], true);
+    assert_eq!(run.report["outcome"]["torque_off"], true);
+    assert_intact_and_within_limits(run);
+}
+
 #[test]
 fn an_overheating_servo_stops_the_run_softly_and_is_named() {
     let run = conduct_with_faults(
         "overheat",
         "[[event]]\nat_s = 4.0\nservo = 4\nfault = \"overheat\"\n",
     );
-    let err = stderr(&run);
-    assert!(!run.output.status.success(), "{err}");
-    assert_eq!(run.report["outcome"]["stop"]["kind"], "servo-fault", "{err}");
-    for needle in ["right_elbow", "servo 4", "overheating", "soft"] {
-        assert!(err.contains(needle), "{needle:?} missing from:\n{err}");
-    }
-    assert_eq!(run.report["outcome"]["soft_stopped"], true);
-    assert_eq!(run.report["outcome"]["torque_off"], true);
-    assert_intact_and_within_limits(&run);
+    assert_soft_stop_on_servo_fault(&run, &["right_elbow", "servo 4", "overheating", "soft"]);
 }
 
 #[test]
@@ -135,14 +144,7 @@ fn a_servo_that_stops_answering_stops_the_run_softly_and_is_named() {
         "vanish",
         "[[event]]\nat_s = 4.0\nservo = 2\nfault = \"vanish\"\n",
     );
-    let err = stderr(&run);
-    assert!(!run.output.status.success(), "{err}");
-    assert_eq!(run.report["outcome"]["stop"]["kind"], "servo-fault", "{err}");
-    for needle in ["right_shoulder_roll", "servo 2", "did not answer"] {
-        assert!(err.contains(needle), "{needle:?} missing from:\n{err}");
-    }
-    assert_eq!(run.report["outcome"]["soft_stopped"], true);
-    assert_intact_and_within_limits(&run);
+    assert_soft_stop_on_servo_fault(&run, &["right_shoulder_roll", "servo 2", "did not answer"]);
 }
 
 #[test]
@@ -152,7 +154,10 @@ fn a_closed_port_stops_at_once_and_keeps_the_recording() {
     assert!(!run.output.status.success(), "{err}");
     // Nothing more can be sent: no soft stop, and the torque cannot be confirmed off.
     assert_eq!(run.report["outcome"]["stop"]["kind"], "bus-lost", "{err}");
-    assert!(err.contains("servo bus lost") && err.contains("NOT confirmed off"), "{err}");
+    assert!(
+        err.contains("servo bus lost") && err.contains("NOT confirmed off"),
+        "{err}"
+    );
     assert_eq!(run.report["outcome"]["soft_stopped"], false);
     assert_intact_and_within_limits(&run);
 }

@@ -90,9 +90,15 @@ fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
         rest_rad,
         config,
         duration_s: None,
+        status: Default::default(),
     };
     let outcome = control
-        .run(&frames, AudioClock::File, &AtomicBool::new(false), &telemetry)
+        .run(
+            &frames,
+            AudioClock::File,
+            &AtomicBool::new(false),
+            &telemetry,
+        )
         .expect("runs");
     feeder.join().expect("feeder");
     drop(telemetry);
@@ -174,7 +180,11 @@ fn nan_and_wild_frames_are_rejected_and_every_command_stays_within_the_limits() 
     assert_eq!(run.counters.rejected_not_finite, 1);
     assert_eq!(run.counters.rejected_jump, 1);
     assert!(run.soft_stopped && run.torque_off);
-    assert!(run.torque_registers.iter().all(|&t| t == 0), "{:?}", run.torque_registers);
+    assert!(
+        run.torque_registers.iter().all(|&t| t == 0),
+        "{:?}",
+        run.torque_registers
+    );
     assert_within_limits(&run.samples);
     // Soft start: the first command is the present pose (the rest pose, where the sim starts),
     // and the ramp lasts the configured half second before the music.
@@ -200,7 +210,10 @@ fn nan_and_wild_frames_are_rejected_and_every_command_stays_within_the_limits() 
         hi - lo
     };
     let ranges: Vec<f32> = (0..4).map(range).collect();
-    assert!(ranges.iter().sum::<f32>() > 0.1, "the right arm's joints moved {ranges:?} rad");
+    assert!(
+        ranges.iter().sum::<f32>() > 0.1,
+        "the right arm's joints moved {ranges:?} rad"
+    );
 }
 
 #[test]

@@ -111,6 +111,8 @@ pub struct Simulation {
     next_event: usize,
     port_closed: bool,
     recording: Option<Observation>,
+    /// The largest |torque| on each joint so far, N·m (the description's joint order).
+    peak_torques_nm: Vec<f64>,
 }
 
 impl Simulation {
@@ -182,7 +184,12 @@ impl Simulation {
     }
 
     fn with_plant(bus: VirtualBus, plant: Plant) -> Self {
+        let joints = match &plant {
+            Plant::Arm { torques_nm, .. } => torques_nm.len(),
+            Plant::Shafts(_) => 0,
+        };
         Self {
+            peak_torques_nm: vec![0.0; joints],
             bus,
             plant,
             time_s: 0.0,
@@ -233,6 +240,12 @@ impl Simulation {
             Plant::Arm { dynamics, .. } => dynamics.timestep_s(),
             Plant::Shafts(_) => FREE_SHAFT_TIMESTEP_S,
         }
+    }
+
+    /// The largest |torque| the servos have put on each joint so far, N·m, in the description's
+    /// joint order (empty for servos on free shafts): how hard a run worked the motors.
+    pub fn peak_torques_nm(&self) -> &[f64] {
+        &self.peak_torques_nm
     }
 
     /// Whether a scenario has closed the port.
@@ -304,6 +317,9 @@ impl Simulation {
                     torques_nm[m.joint] += m.direction * torque;
                 }
                 dynamics.step(torques_nm)?;
+                for (peak, t) in self.peak_torques_nm.iter_mut().zip(torques_nm.iter()) {
+                    *peak = peak.max(t.abs());
+                }
             }
             Plant::Shafts(shafts) => {
                 for (servo, shaft) in servos.iter_mut().zip(shafts.iter_mut()) {

@@ -12,7 +12,7 @@
 //! control_hz = 100.0         # the control loop (Sync Write + Sync Read each cycle)
 //!
 //! [sync]
-//! servo_lag_s = 0.045        # commands lead the music by the servos' response lag
+//! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
 //! [safety]
@@ -75,12 +75,12 @@ pub enum ConductConfigError {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum MethodName {
-    /// Both bones of each arm point as the conductor's do.
+    /// Upper arm and forearm point where the conductor's do (lifted to 3D).
     #[default]
     BoneDirection,
-    /// Only the wrist's position, scaled to the robot's reach.
+    /// The wrist goes where the conductor's is, scaled to the robot's arm length.
     WristPosition,
-    /// Bone directions in the image plane only.
+    /// Bone directions in the frontal plane only.
     Planar,
 }
 
@@ -125,7 +125,7 @@ pub struct Sync {
 impl Default for Sync {
     fn default() -> Self {
         Self {
-            servo_lag_s: 0.045,
+            servo_lag_s: 0.05,
             live_margin_s: 0.03,
         }
     }
@@ -424,7 +424,7 @@ mod tests {
             .join("\n");
         let config = ConductConfig::parse(&doc, Path::new("doc")).expect("the example parses");
         assert_eq!(config.limits.joint["right_elbow"].max_deg, 120.0);
-        assert_eq!(config.sync.servo_lag_s, 0.045);
+        assert_eq!(config.sync.servo_lag_s, 0.05);
         let again = ConductConfig::parse(&config.to_toml(), Path::new("again")).expect("parses");
         assert_eq!(again, config);
         assert_eq!(

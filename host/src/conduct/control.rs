@@ -3,7 +3,8 @@
 //! Sync Read of positions; soft start and soft stop around it, a watchdog on the inference
 //! stage, and faults turned into soft stops that name the servo.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 
@@ -129,6 +130,22 @@ pub struct ControlOutcome {
     pub music_start_s: Option<f64>,
 }
 
+/// What the loop is at, for a status line on another thread (relaxed atomics: a glance, not
+/// a record).
+#[derive(Debug, Default)]
+pub struct LiveStatus {
+    /// Audio time heard, ms.
+    pub audio_ms: AtomicI64,
+    /// Cycles run.
+    pub cycles: AtomicU64,
+    /// Cycles late.
+    pub overruns: AtomicU64,
+    /// Frames rejected.
+    pub rejected: AtomicU64,
+    /// The loop has ended.
+    pub done: AtomicBool,
+}
+
 /// A robot ready to conduct: its servos, its retargeter and the joint correspondence.
 pub struct ControlLoop<'a, B: ServoBus> {
     /// The servos.
@@ -143,6 +160,8 @@ pub struct ControlLoop<'a, B: ServoBus> {
     pub config: ConductConfig,
     /// Stop after this much music, s.
     pub duration_s: Option<f64>,
+    /// Where the loop shows how far it is.
+    pub status: Arc<LiveStatus>,
 }
 
 fn smoothstep(x: f64) -> f32 {
@@ -175,17 +194,18 @@ impl<B: ServoBus> ControlLoop<'_, B> {
         let lead_s = self.config.sync.servo_lag_s;
         let loop_start = Instant::now();
         let wall = |t: Instant| t.duration_since(loop_start).as_secs_f64();
-        let event = |text: String| {
+        let event = |text: String, warning: bool| {
             telemetry.send(Telemetry::Event {
                 wall_s: wall(Instant::now()),
                 text,
+                warning,
             });
         };
 
         // The chain is set to leave faults to us: a fault stops the run softly.
         self.chain.set_torque_off_on_fault(false);
         let start_pose = self.chain.enable_torque()?;
-        event(format!("torque on at {start_pose:?} rad"));
+        event(format!("torque on at {start_pose:?} rad"), false);
 
         let mut timeline = KeypointTimeline::with_smoothing(safety.keypoint_smoothing_s);
         let mut gate = FrameGate::new(safety.max_keypoint_step);
@@ -241,7 +261,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                     Ok(StageMessage::Ended) | Err(TryRecvError::Disconnected) => {
                         if !timeline.ended() {
                             timeline.end();
-                            event("the music has ended".into());
+                            event("the music has ended".into(), false);
                         }
                         break;
                     }
@@ -298,22 +318,23 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             if phase != Phase::Stopping
                 && let Some(reason) = &stopping
             {
-                event(format!("soft stop: {reason}"));
+                event(format!("soft stop: {reason}"), reason.is_fault());
                 phase = Phase::Stopping;
                 stop_start = Some(now);
                 stop_from.copy_from_slice(&commanded);
             }
 
             // The targets.
-            if phase != Phase::Stopping && timeline.sample(keypoints_s, &mut keypoints).is_some() {
-                if let Some(frame) = KeypointFrame::from_flat(&keypoints) {
-                    let outcome = self.retargeter.retarget(&frame, &mut q);
-                    if outcome.unreachable_arms > 0 {
-                        counters.unreachable_cycles += 1;
-                    }
-                    for (f, &h) in follow.iter_mut().zip(&self.hinge_of_servo) {
-                        *f = q[h] as f32;
-                    }
+            if phase != Phase::Stopping
+                && timeline.sample(keypoints_s, &mut keypoints).is_some()
+                && let Some(frame) = KeypointFrame::from_flat(&keypoints)
+            {
+                let outcome = self.retargeter.retarget(&frame, &mut q);
+                if outcome.unreachable_arms > 0 {
+                    counters.unreachable_cycles += 1;
+                }
+                for (f, &h) in follow.iter_mut().zip(&self.hinge_of_servo) {
+                    *f = q[h] as f32;
                 }
             }
             match phase {
@@ -332,7 +353,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                     }
                     if w >= 1.0 {
                         phase = Phase::Running;
-                        event("running".into());
+                        event("running".into(), false);
                     }
                 }
                 Phase::Running => targets.copy_from_slice(&follow),
@@ -360,7 +381,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 Ok(report) => report,
                 Err(e) => {
                     let reason = StopReason::BusLost(e.to_string());
-                    event(format!("stopped at once: {reason}"));
+                    event(format!("stopped at once: {reason}"), true);
                     let torque_off = self.chain.disable_torque().is_ok();
                     return Ok(ControlOutcome {
                         stop: stopping.filter(|s| s.is_fault()).unwrap_or(reason),
@@ -390,9 +411,10 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                         read = true;
                         if attempt > 0 {
                             counters.retried_reads += 1;
-                            event(format!(
-                                "state read retried {attempt}× after: {last_failure}"
-                            ));
+                            event(
+                                format!("state read retried {attempt}× after: {last_failure}"),
+                                true,
+                            );
                         }
                         break;
                     }
@@ -434,6 +456,18 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             }
 
             counters.cycles += 1;
+            let status = &self.status;
+            status
+                .audio_ms
+                .store((audio_s.max(-1e6) * 1e3) as i64, Ordering::Relaxed);
+            status.cycles.store(counters.cycles, Ordering::Relaxed);
+            status.overruns.store(counters.overruns, Ordering::Relaxed);
+            status.rejected.store(
+                counters.rejected_not_finite
+                    + counters.rejected_out_of_image
+                    + counters.rejected_jump,
+                Ordering::Relaxed,
+            );
             let mut sample = ControlSample {
                 audio_s,
                 keypoints_s,
@@ -463,11 +497,14 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             }
         }
         let torque_off = self.chain.disable_torque().is_ok();
-        event(if torque_off {
-            "torque off".into()
-        } else {
-            "could not switch the torque off".into()
-        });
+        event(
+            if torque_off {
+                "torque off".into()
+            } else {
+                "could not switch the torque off".into()
+            },
+            !torque_off,
+        );
         Ok(ControlOutcome {
             stop: stopping.unwrap_or(StopReason::EndOfMusic),
             soft_stopped: true,
@@ -487,6 +524,8 @@ fn music_start(
 ) -> Option<f64> {
     match clock {
         AudioClock::File => ramp_start.map(|r| wall(r) + safety.soft_start_s),
-        AudioClock::Live { started } => Some(-wall(started).max(0.0)),
+        AudioClock::Live { started } => {
+            Some(-started.elapsed().as_secs_f64() + wall(Instant::now()))
+        }
     }
 }

@@ -91,9 +91,14 @@ impl Recorder {
                         (_, None) => Ok(()),
                         (Telemetry::Control(s), Some(log)) => log.control(s),
                         (Telemetry::Keypoints(k), Some(log)) => log.keypoints(k),
-                        (Telemetry::Event { wall_s, text }, Some(log)) => {
-                            log.event(*wall_s, text, text.contains("stop"))
-                        }
+                        (
+                            Telemetry::Event {
+                                wall_s,
+                                text,
+                                warning,
+                            },
+                            Some(log),
+                        ) => log.event(*wall_s, text, *warning),
                     };
                     if let Err(e) = logged {
                         // Keep collecting for the arrays; the log is given up.
@@ -103,7 +108,9 @@ impl Recorder {
                     match message {
                         Telemetry::Control(s) => collected.control.push(s),
                         Telemetry::Keypoints(k) => collected.keypoints.push(k),
-                        Telemetry::Event { wall_s, text } => collected.events.push((wall_s, text)),
+                        Telemetry::Event { wall_s, text, .. } => {
+                            collected.events.push((wall_s, text));
+                        }
                     }
                 }
                 if let Some(log) = log

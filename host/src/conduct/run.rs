@@ -17,7 +17,7 @@ use crate::simulated::{self, SimulatedRobotError};
 
 use super::analysis::{self, Beats, LatencyBudget, Tracking};
 use super::config::{ConductConfig, ConductConfigError};
-use super::control::{AudioClock, ControlLoop, ControlOutcome};
+use super::control::{AudioClock, ControlLoop, ControlOutcome, LiveStatus};
 use super::output;
 use super::recording::{Recorder, RecordingError};
 use super::stage::{self, MicStageError, StageTimings};
@@ -54,6 +54,8 @@ pub struct ConductRun<'a> {
     pub record: Option<&'a Path>,
     /// Stop after this much music, s.
     pub duration_s: Option<f64>,
+    /// Where the control loop shows how far it is.
+    pub status: Arc<LiveStatus>,
     /// Faults for the simulator to inject (bus `sim` only).
     pub faults: Option<Scenario>,
     /// Set by Ctrl-C.
@@ -161,24 +163,16 @@ pub struct JointLoad {
     pub max_torque_nm: Option<f64>,
 }
 
-fn joint_load(observation: &conductor_sim::Observation, robot: &Robot) -> Vec<JointLoad> {
-    let n = observation.joint_names.len().max(1);
-    observation
-        .joint_names
+fn joint_load(sim: &conductor_sim::Simulation, robot: &Robot) -> Vec<JointLoad> {
+    robot
+        .model
+        .hinges
         .iter()
-        .enumerate()
-        .map(|(j, name)| JointLoad {
-            joint: name.clone(),
-            peak_torque_nm: observation
-                .torques_nm
-                .iter()
-                .skip(j)
-                .step_by(n)
-                .fold(0.0f64, |m, t| m.max(t.abs())),
-            max_torque_nm: robot
-                .model
-                .hinge_index(name)
-                .and_then(|h| robot.model.hinges[h].max_torque_nm),
+        .zip(sim.peak_torques_nm())
+        .map(|(hinge, &peak)| JointLoad {
+            joint: hinge.name.clone(),
+            peak_torque_nm: peak,
+            max_torque_nm: hinge.max_torque_nm,
         })
         .collect()
 }
@@ -201,6 +195,31 @@ fn robot_with_limits(
 /// Conducts `run.input` on the configured robot and bus; returns the report (also written
 /// to the recording).
 pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
+    // The recording's folder first: a bad path is said before anything else happens.
+    let created = match run.record {
+        Some(dir) if !dir.exists() => {
+            std::fs::create_dir_all(dir).map_err(|source| {
+                ConductError::Recording(RecordingError::Io {
+                    path: dir.to_path_buf(),
+                    source,
+                })
+            })?;
+            true
+        }
+        _ => false,
+    };
+    let result = start_and_run(&run);
+    if result.is_err()
+        && created
+        && let Some(dir) = run.record
+    {
+        // Nothing was recorded: leave no empty folder behind (only an empty one is removed).
+        let _ = std::fs::remove_dir(dir);
+    }
+    result
+}
+
+fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let config = run.config;
     let (robot, map) = robot_with_limits(config, run.config_origin)?;
     let hinge_of_servo = map
@@ -225,18 +244,12 @@ pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let joint_names: Vec<String> = map.joints().iter().map(|j| j.name.clone()).collect();
     let baud = config.baud.unwrap_or(map.config.baud);
 
-    // The recording's folder first: a bad path is said before anything moves.
-    let (telemetry, receiver) = telemetry_channel(8192);
-    let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
-
     // The bus: the simulator on a pseudo-terminal, driven through the real serial driver.
     let sim = if config.is_sim() {
         let mut sim = simulated::simulate(&robot)?;
         if let Some(scenario) = &run.faults {
             sim.set_scenario(scenario);
         }
-        // The true joint state, for the joints' load in the report.
-        sim.start_recording();
         Some(PtyServos::serve(sim, Some(baud)).map_err(ConductError::Pty)?)
     } else {
         if run.faults.is_some() {
@@ -271,6 +284,8 @@ pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
         }
     };
 
+    let (telemetry, receiver) = telemetry_channel(8192);
+    let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
     let mut control = ControlLoop {
         chain: &mut chain,
         retargeter,
@@ -278,8 +293,12 @@ pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
         rest_rad,
         config: config.clone(),
         duration_s: run.duration_s,
+        status: run.status.clone(),
     };
     let outcome = control.run(&frames, clock, &run.stop, &telemetry);
+    run.status
+        .done
+        .store(true, std::sync::atomic::Ordering::Relaxed);
     let ControlLoop {
         mut retargeter,
         hinge_of_servo,
@@ -292,8 +311,7 @@ pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
     drop(chain);
     let load = sim
         .as_ref()
-        .and_then(|s| s.with_simulation(|s| s.take_observation()))
-        .map(|o| joint_load(&o, &robot));
+        .map(|s| s.with_simulation(|s| joint_load(s, &robot)));
     drop(sim);
     let outcome = outcome?;
 

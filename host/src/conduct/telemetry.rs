@@ -78,6 +78,8 @@ pub enum Telemetry {
         wall_s: f64,
         /// What, in words.
         text: String,
+        /// Whether it is a warning (a fault, a retry) rather than information.
+        warning: bool,
     },
 }
 
@@ -128,6 +130,7 @@ mod tests {
             sender.send(Telemetry::Event {
                 wall_s: f64::from(i),
                 text: String::new(),
+                warning: false,
             });
         }
         assert_eq!(sender.dropped(), 3);
@@ -136,6 +139,7 @@ mod tests {
         sender.send(Telemetry::Event {
             wall_s: 0.0,
             text: String::new(),
+            warning: false,
         });
         assert_eq!(sender.dropped(), 4);
     }

@@ -71,6 +71,8 @@ pub struct KeypointTimeline {
 
 /// Frames kept behind the newest one asked for, s.
 const KEEP_S: f64 = 2.0;
+/// How far past the newest frame the motion is carried on before it is held, s.
+pub const MAX_EXTRAPOLATION_S: f64 = 0.1;
 
 impl KeypointTimeline {
     /// A timeline that smooths the frames with a centred Gaussian of `sigma_s` seconds (the
@@ -142,9 +144,9 @@ impl KeypointTimeline {
             .map(|(i, _)| *i as f64 / f64::from(MOTION_FRAME_HZ))
     }
 
-    /// The keypoints at `time_s`: a Catmull-Rom spline through the (smoothed) frames around it,
-    /// the first frame before it, the newest frame after it (held). Drops frames long past.
-    /// `None` before any frame.
+    /// The keypoints at `time_s`: a Catmull-Rom spline through the (smoothed) frames around it;
+    /// before the first frame, the first; past the newest, its last motion carried on for up
+    /// to [`MAX_EXTRAPOLATION_S`], then held. Drops frames long past. `None` before any frame.
     pub fn sample(&mut self, time_s: f64, out: &mut KeypointValues) -> Option<()> {
         let position = time_s * f64::from(MOTION_FRAME_HZ);
         let keep_from = position - KEEP_S * f64::from(MOTION_FRAME_HZ);
@@ -162,7 +164,20 @@ impl KeypointTimeline {
             .frames
             .partition_point(|(i, _)| (*i as f64) <= position);
         if after == self.frames.len() {
-            *out = self.smoothed(after - 1);
+            // Past the newest frame: on along its last motion for a little (live input asks
+            // for the servo lag ahead of what has come), then held.
+            let last = self.smoothed(after - 1);
+            *out = last;
+            if after >= 2 {
+                let (i_last, i_prev) = (self.frames[after - 1].0, self.frames[after - 2].0);
+                let prev = self.smoothed(after - 2);
+                let ahead = (position - i_last as f64)
+                    .min(MAX_EXTRAPOLATION_S * f64::from(MOTION_FRAME_HZ));
+                let w = (ahead / (i_last - i_prev) as f64) as f32;
+                for ((o, l), p) in out.iter_mut().zip(&last).zip(&prev) {
+                    *o = l + w * (l - p);
+                }
+            }
             return Some(());
         }
         let (a_index, b_index) = (self.frames[after - 1].0, self.frames[after].0);
@@ -226,8 +241,12 @@ mod tests {
         }
         line.sample(1.7 / 30.0, &mut out).expect("some");
         assert!((out[3] - 0.17).abs() < 1e-6, "{}", out[3]);
+        // Past the newest frame: on along the last motion (0.5 → 0.9 over two frames) for
+        // 0.1 s at most, then held.
+        timeline.sample(0.1 + 1.0 / 30.0, &mut out).expect("some");
+        assert!((out[0] - 1.1).abs() < 1e-5, "{}", out[0]);
         timeline.sample(10.0, &mut out).expect("some");
-        assert_eq!(out[0], 0.9);
+        assert!((out[0] - (0.9 + 0.2 * 3.0)).abs() < 1e-4, "{}", out[0]);
         assert_eq!(timeline.newest_s(), Some(0.1));
     }
 

@@ -42,7 +42,9 @@ pub enum ChainError {
         /// What the servo reported.
         found: String,
     },
-    /// A servo reports a hardware error; torque has been switched off everywhere.
+    /// A servo reports a hardware error; it has shut itself down, and the torque has been
+    /// switched off everywhere (unless [`ServoChain::set_torque_off_on_fault`] left that to the
+    /// caller).
     #[error(
         "joint {joint:?} (servo {id}) reports {faults}; its torque is off (`conductor servos reboot` clears it)"
     )]
