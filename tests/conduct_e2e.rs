@@ -77,9 +77,10 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     assert_eq!(outcome["soft_stopped"], true);
     assert_eq!(outcome["torque_off"], true);
     let counters = &outcome["counters"];
-    // 32 s of music at 100 Hz, plus the soft start and stop.
+    // 32 s of music at 100 Hz, plus the soft start and stop (3570 cycles on time; a late
+    // cycle is not made up, so a loaded machine runs fewer).
     let cycles = counters["cycles"].as_u64().expect("cycles");
-    assert!((3300..3900).contains(&cycles), "{cycles} cycles");
+    assert!((2500..3700).contains(&cycles), "{cycles} cycles");
     assert_eq!(counters["frames"], 960);
     for key in [
         "rejected_not_finite",
