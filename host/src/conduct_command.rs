@@ -24,39 +24,37 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         Some(path) => (ConductConfig::load(path)?, path.clone()),
         None => (ConductConfig::default(), PathBuf::from("the defaults")),
     };
-    let mut overridden = false;
-    let mut set = |changed: bool| overridden |= changed;
+    let overridden = settings.robot.is_some()
+        || settings.bus.is_some()
+        || settings.baud.is_some()
+        || settings.model.is_some()
+        || settings.method.is_some()
+        || settings.control_hz.is_some()
+        || settings.servo_lag_s.is_some()
+        || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
-        set(true);
     }
     if let Some(v) = &settings.bus {
         config.bus.clone_from(v);
-        set(true);
     }
     if let Some(v) = settings.baud {
         config.baud = Some(v);
-        set(true);
     }
     if let Some(v) = &settings.model {
         config.model = v.display().to_string();
-        set(true);
     }
     if let Some(v) = settings.method {
         config.method = v;
-        set(true);
     }
     if let Some(v) = settings.control_hz {
         config.rates.control_hz = v;
-        set(true);
     }
     if let Some(v) = settings.servo_lag_s {
         config.sync.servo_lag_s = v;
-        set(true);
     }
     if let Some(v) = settings.seed {
         config.seed = v;
-        set(true);
     }
     let origin = if overridden {
         PathBuf::from(format!(
@@ -115,10 +113,7 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         .faults
         .as_deref()
         .map(|path| -> Result<Scenario> {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading the fault scenario {}", path.display()))?;
-            let scenario: Scenario = toml::from_str(&text)
-                .with_context(|| format!("{}: not a fault scenario", path.display()))?;
+            let scenario = crate::sim_commands::read_scenario(path)?;
             scenario
                 .validate()
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

@@ -12,11 +12,11 @@ use conductor_host::audio::{StreamingResampler, load_for_features};
 use conductor_host::inference::GeneratorModel;
 use conductor_host::live::{
     BoundedListener, FileSource, KeypointStream, Listener, MicSource, PulsedGenerator, Resampled,
-    SourceStats, StampedKeypoints, latencies_s, listen_to, median_p99,
+    SourceStats, StampedKeypoints, file_reference, latencies_s, listen_to, median_p99,
 };
 use conductor_host::model_file::{Bundled, ModelFile};
 use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
-use conductor_models::{MelExtractor, Reference, npy};
+use conductor_models::{Reference, npy};
 
 use crate::cli::{ListenArgs, ReferenceArg};
 
@@ -93,10 +93,7 @@ fn listen_file(args: &ListenArgs, audio_path: &std::path::Path, stop: &AtomicBoo
     let audio = load_for_features(audio_path)?;
     let total = audio.len();
     let reference = match args.reference {
-        ReferenceArg::File => {
-            let power = MelExtractor::new().power_spectrogram(&audio);
-            Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max))
-        }
+        ReferenceArg::File => file_reference(&audio),
         ReferenceArg::Follow => Reference::default(),
     };
     match args.lookahead_s {

@@ -19,14 +19,17 @@ pub fn run(command: SimCommand) -> Result<()> {
     }
 }
 
+/// A fault scenario file, read as written (check it with [`Scenario::validate`]).
+pub fn read_scenario(path: &Path) -> Result<Scenario> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the fault scenario {}", path.display()))?;
+    toml::from_str::<Scenario>(&text)
+        .with_context(|| format!("{}: not a fault scenario", path.display()))
+}
+
 fn scenario(args: &SimServeArgs) -> Result<Scenario> {
     let mut scenario = match &args.faults {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading the fault scenario {}", path.display()))?;
-            toml::from_str::<Scenario>(&text)
-                .with_context(|| format!("{}: not a fault scenario", path.display()))?
-        }
+        Some(path) => read_scenario(path)?,
         None => Scenario::default(),
     };
     let wire = &mut scenario.wire;

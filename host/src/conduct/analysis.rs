@@ -70,7 +70,8 @@ pub fn tracking(control: &[ControlSample]) -> Option<Tracking> {
             count,
         )
     };
-    let errors: Vec<f64> = (0..=max_lag).map(|l| error_at(l).0).collect();
+    let scored: Vec<(f64, usize)> = (0..=max_lag).map(error_at).collect();
+    let errors: Vec<f64> = scored.iter().map(|e| e.0).collect();
     let best = (0..errors.len()).min_by(|&a, &b| errors[a].total_cmp(&errors[b]))?;
     if !errors[best].is_finite() {
         return None;
@@ -106,7 +107,7 @@ pub fn tracking(control: &[ControlSample]) -> Option<Tracking> {
         servo_lag_s: (best as f64 + shift) * period,
         rms_error_rad: errors[best].sqrt(),
         rms_motion_rad: (motion / count.max(1) as f64).sqrt(),
-        cycles: error_at(best).1 / n.max(1),
+        cycles: scored[best].1 / n.max(1),
     })
 }
 
@@ -170,16 +171,7 @@ pub fn hand_height(
 ) -> Option<(f64, Vec<f64>)> {
     let period = control_period_s(control)?;
     let rate = 1.0 / period;
-    let shoulders = {
-        use conductor_kinematics::retarget::Side;
-        let (r, _, _) = retargeter.arm_geometry(Side::Right);
-        let (l, _, _) = retargeter.arm_geometry(Side::Left);
-        (r - l).norm()
-    };
-    if shoulders <= 1e-6 {
-        return None;
-    }
-    let scale = 0.2 / shoulders;
+    let scale = image_units_per_m(retargeter)?;
     let mut q = retargeter.rest().to_vec();
     let mut samples: Vec<(f64, f64)> = Vec::new();
     for s in control
@@ -234,6 +226,16 @@ pub fn uniform(series: &[(f64, f64)], rate: f64) -> Vec<f64> {
         }
     }
     out
+}
+
+/// Image units per metre of the robot: the dataset's shoulders are 0.2 apart, so the robot's
+/// are scaled to that (`None` for a robot whose shoulders coincide).
+pub fn image_units_per_m(retargeter: &Retargeter) -> Option<f64> {
+    use conductor_kinematics::retarget::Side;
+    let (r, _, _) = retargeter.arm_geometry(Side::Right);
+    let (l, _, _) = retargeter.arm_geometry(Side::Left);
+    let shoulders = (r - l).norm();
+    (shoulders > 1e-6).then(|| 0.2 / shoulders)
 }
 
 /// Beat alignment of the keypoints and of the robot's hand against `beats_s`.

@@ -9,6 +9,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 
 use conductor_kinematics::retarget::Retargeter;
+use conductor_models::contract::MOTION_VALUES_PER_FRAME;
 use firmware_shared::KeypointFrame;
 
 use crate::live::StampedKeypoints;
@@ -164,8 +165,13 @@ pub struct ControlLoop<'a, B: ServoBus> {
     pub status: Arc<LiveStatus>,
 }
 
-fn smoothstep(x: f64) -> f32 {
-    let x = x.clamp(0.0, 1.0);
+/// How far a ramp of `duration_s` is after `elapsed_s`: 0 to 1 along a smoothstep (no jump
+/// in speed at either end); a ramp of no duration is done at once.
+fn ramp(elapsed_s: f64, duration_s: f64) -> f32 {
+    if duration_s <= 0.0 {
+        return 1.0;
+    }
+    let x = (elapsed_s / duration_s).clamp(0.0, 1.0);
     (x * x * (3.0 - 2.0 * x)) as f32
 }
 
@@ -177,6 +183,8 @@ fn blend(from: &[f32], to: &[f32], w: f32, out: &mut [f32]) {
 
 /// Settling time after the soft stop's ramp, before the torque goes off, s.
 const SETTLE_S: f64 = 0.2;
+/// How long the loop waits for the first keypoint frame (the model's start-up), s.
+const FIRST_FRAME_TIMEOUT_S: f64 = 30.0;
 
 impl<B: ServoBus> ControlLoop<'_, B> {
     /// Runs until the music ends, `stop` is set, the duration passes or a fault; always ends
@@ -211,7 +219,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
         let mut gate = FrameGate::new(safety.max_keypoint_step);
         let mut counters = ControlCounters::default();
         let mut q = vec![0.0f64; self.retargeter.model().dof()];
-        let mut keypoints: KeypointValues = [0.0; 26];
+        let mut keypoints: KeypointValues = [0.0; MOTION_VALUES_PER_FRAME];
         let mut follow = vec![0.0f32; n];
         let mut targets = vec![0.0f32; n];
         let mut commanded = start_pose.clone();
@@ -230,7 +238,6 @@ impl<B: ServoBus> ControlLoop<'_, B> {
 
         loop {
             let now = Instant::now();
-            let cycle_start = now;
             // Frames that arrived.
             loop {
                 match frames.try_recv() {
@@ -309,10 +316,10 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                     }
                 } else if timeline.ended() {
                     stopping = Some(StopReason::EndOfMusic);
-                } else if wall(now) > safety.watchdog_s.max(30.0) {
-                    stopping = Some(StopReason::InferenceStalled(
-                        "no keypoint frame in the first 30 s".into(),
-                    ));
+                } else if wall(now) > FIRST_FRAME_TIMEOUT_S {
+                    stopping = Some(StopReason::InferenceStalled(format!(
+                        "no keypoint frame in the first {FIRST_FRAME_TIMEOUT_S} s"
+                    )));
                 }
             }
             if phase != Phase::Stopping
@@ -339,13 +346,8 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             }
             match phase {
                 Phase::Starting => {
-                    let w = ramp_start.map_or(0.0, |r| {
-                        if safety.soft_start_s <= 0.0 {
-                            1.0
-                        } else {
-                            smoothstep((wall(now) - wall(r)) / safety.soft_start_s)
-                        }
-                    });
+                    let w =
+                        ramp_start.map_or(0.0, |r| ramp(wall(now) - wall(r), safety.soft_start_s));
                     if ramp_start.is_some() {
                         blend(&start_pose, &follow, w, &mut targets);
                     } else {
@@ -359,12 +361,12 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 Phase::Running => targets.copy_from_slice(&follow),
                 Phase::Stopping => {
                     let since = stop_start.map_or(0.0, |s| wall(now) - wall(s));
-                    let w = if safety.soft_stop_s <= 0.0 {
-                        1.0
-                    } else {
-                        smoothstep(since / safety.soft_stop_s)
-                    };
-                    blend(&stop_from, &self.rest_rad, w, &mut targets);
+                    blend(
+                        &stop_from,
+                        &self.rest_rad,
+                        ramp(since, safety.soft_stop_s),
+                        &mut targets,
+                    );
                     if since >= safety.soft_stop_s + SETTLE_S {
                         break;
                     }
@@ -479,7 +481,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 measured_rad: [f32::NAN; MAX_JOINTS],
                 position_limited: report.position_limited,
                 motion_limited: report.motion_limited,
-                work_s: cycle_start.elapsed().as_secs_f64(),
+                work_s: now.elapsed().as_secs_f64(),
             };
             sample.targets_rad[..n].copy_from_slice(&targets);
             sample.commanded_rad[..n].copy_from_slice(&commanded);

@@ -5,7 +5,7 @@ use std::path::Path;
 use conductor_models::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ};
 use conductor_models::{npy, wav};
 
-use crate::robots::Robot;
+use conductor_kinematics::retarget::Retargeter;
 
 use super::recording::{Collected, RecordingError, write_file};
 use super::run::ConductReport;
@@ -16,7 +16,7 @@ pub fn write(
     collected: &Collected,
     report: &ConductReport,
     joint_names: &[String],
-    robot: &Robot,
+    retargeter: &Retargeter,
     hinge_of_servo: &[usize],
     audio: Option<(&[f32], Option<&[f64]>)>,
 ) -> Result<(), RecordingError> {
@@ -63,7 +63,7 @@ pub fn write(
 
     // The robot's stick figure: every body's origin, then the two wrists, from the measured
     // angles (the commanded ones where a read failed).
-    let model = &robot.model;
+    let model = retargeter.model();
     let mut q = model.rest_pose_rad();
     let mut poses = Vec::new();
     let wrist_names: Vec<&str> = ["right_wrist", "left_wrist"]
@@ -111,17 +111,8 @@ pub fn write(
         .iter()
         .position(|n| *n == "right_wrist")
         .map(|i| model.bodies.len() + i);
-    // Image units per metre: the dataset's shoulders are 0.2 apart.
-    let rest = model.rest_pose_rad();
-    let shoulder = |name: &str| {
-        model
-            .point(name)
-            .map(|(body, p)| model.body_pose(&rest, body) * p)
-    };
-    let hand_scale = match (shoulder("right_shoulder"), shoulder("left_shoulder")) {
-        (Some(r), Some(l)) if (r - l).norm() > 1e-6 => Some(0.2 / (r - l).norm()),
-        _ => None,
-    };
+    // The same scale as the report's beat alignment, so that the plot's ictus are its.
+    let hand_scale = super::analysis::image_units_per_m(retargeter);
     let names = serde_json::json!({
         "robot": report.robot,
         "joints": joint_names,

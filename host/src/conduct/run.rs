@@ -369,7 +369,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             &collected,
             &report,
             &joint_names,
-            &robot,
+            &retargeter,
             &hinge_of_servo,
             audio,
         ) {

@@ -11,11 +11,14 @@ use std::time::{Duration, Instant};
 
 use ringbuf::traits::{Consumer, Observer};
 
+use conductor_models::Reference;
 use conductor_models::contract::{SAMPLE_RATE_HZ, mel_frames_for_samples};
-use conductor_models::{MelExtractor, Reference};
 
 use crate::audio::StreamingResampler;
-use crate::live::{KeypointStream, Listener, MicSource, PulsedGenerator, Resampled};
+use crate::live::{
+    KeypointStream, Listener, MicSource, PulsedGenerator, Resampled, StampedKeypoints,
+    file_reference,
+};
 
 use super::control::StageMessage;
 
@@ -60,49 +63,58 @@ pub fn start_file(
         let done = done.clone();
         std::thread::Builder::new()
             .name("listening".into())
-            .spawn(move || {
-                // The file's loudest band power as the dB reference: the features equal the
-                // offline ones, as `conductor listen` does by default.
-                let power = MelExtractor::new().power_spectrogram(&audio);
-                let reference = Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max));
-                let mut listener = Listener::new(pulsed, reference, Some(audio.len()), seed);
-                let keep = mel_frames_for_samples(audio.len()) / 3;
-                let mut frames = Vec::new();
-                let send = |frames: &mut Vec<_>| {
-                    for f in frames.drain(..) {
-                        let f: crate::live::StampedKeypoints = f;
-                        if f.index < keep && sender.send(StageMessage::Frame(f)).is_err() {
-                            return false;
-                        }
-                    }
-                    true
-                };
-                for block in audio.chunks(BLOCK) {
-                    if done.load(Ordering::Relaxed) {
-                        return timings(&listener, Vec::new(), 0);
-                    }
-                    if let Err(e) = listener.feed(block, &mut frames) {
-                        let _ = sender.send(StageMessage::Failed(e.to_string()));
-                        return timings(&listener, Vec::new(), 0);
-                    }
-                    if !send(&mut frames) {
-                        return timings(&listener, Vec::new(), 0);
-                    }
-                }
-                match listener.finish(&mut frames) {
-                    Ok(()) => {
-                        if send(&mut frames) {
-                            let _ = sender.send(StageMessage::Ended);
-                        }
-                    }
-                    Err(e) => {
-                        let _ = sender.send(StageMessage::Failed(e.to_string()));
-                    }
-                }
-                timings(&listener, Vec::new(), 0)
-            })?
+            .spawn(move || run_file(pulsed, &audio, seed, &sender, &done))?
     };
     Ok((Stage { thread, done }, receiver))
+}
+
+fn run_file(
+    pulsed: PulsedGenerator,
+    audio: &[f32],
+    seed: u64,
+    sender: &Sender<StageMessage>,
+    done: &AtomicBool,
+) -> StageTimings {
+    // The file's loudest band power as the dB reference, as `conductor listen` does by default.
+    let mut listener = Listener::new(pulsed, file_reference(audio), Some(audio.len()), seed);
+    if let Some(last) = stream_file(&mut listener, audio, sender, done) {
+        let _ = sender.send(last);
+    }
+    timings(&listener, Vec::new(), 0)
+}
+
+/// Feeds the whole file, sending its frames; returns the message that ends the stream
+/// (`Ended`, or `Failed`), or `None` when stopped or nobody listens any more.
+fn stream_file(
+    listener: &mut Listener,
+    audio: &[f32],
+    sender: &Sender<StageMessage>,
+    done: &AtomicBool,
+) -> Option<StageMessage> {
+    // The frames the flush after the end adds beyond the audio are not the music's.
+    let keep = mel_frames_for_samples(audio.len()) / 3;
+    let mut frames = Vec::new();
+    let send = |frames: &mut Vec<StampedKeypoints>| {
+        frames
+            .drain(..)
+            .filter(|f| f.index < keep)
+            .all(|f| sender.send(StageMessage::Frame(f)).is_ok())
+    };
+    for block in audio.chunks(BLOCK) {
+        if done.load(Ordering::Relaxed) {
+            return None;
+        }
+        if let Err(e) = listener.feed(block, &mut frames) {
+            return Some(StageMessage::Failed(e.to_string()));
+        }
+        if !send(&mut frames) {
+            return None;
+        }
+    }
+    if let Err(e) = listener.finish(&mut frames) {
+        return Some(StageMessage::Failed(e.to_string()));
+    }
+    send(&mut frames).then_some(StageMessage::Ended)
 }
 
 fn timings(listener: &dyn KeypointStream, processing_s: Vec<f64>, overruns: u64) -> StageTimings {

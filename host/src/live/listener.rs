@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use conductor_models::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS};
-use conductor_models::{MelFrame, Reference, StreamingMel};
+use conductor_models::{MelExtractor, MelFrame, Reference, StreamingMel};
 
 use super::pulsed::{CODES_BLOCK_S, MEL_FRAMES_PER_PULSE, NOISE_REACH_S, PulsedGenerator};
 use crate::generate::draw_noise;
@@ -178,6 +178,13 @@ impl Listener {
         });
         Ok(())
     }
+}
+
+/// The dB reference that makes streaming features equal the offline ones for a file: its
+/// loudest band power, read before it plays.
+pub fn file_reference(samples: &[f32]) -> Reference {
+    let power = MelExtractor::new().power_spectrogram(samples);
+    Reference::Fixed(power.iter().copied().fold(0.0f32, f32::max))
 }
 
 /// The median and 99th percentile of `values` (0 when empty).

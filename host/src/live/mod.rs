@@ -31,7 +31,7 @@ pub mod session;
 pub mod source;
 
 pub use bounded::BoundedListener;
-pub use listener::{KeypointStream, Listener, StampedKeypoints, median_p99};
+pub use listener::{KeypointStream, Listener, StampedKeypoints, file_reference, median_p99};
 pub use mic::{InputDevice, MicError, MicSource, input_devices};
 pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
 pub use pulsed::{CODES_BLOCK_S, NOISE_REACH_S, PulsedGenerator};

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use conductor_models::contract::MOTION_VALUES_PER_FRAME;
 use conductor_models::dataset::BeatTimes;
 use conductor_models::npy::{self, NpyError};
 
@@ -167,7 +168,7 @@ impl RecordingData {
     pub fn keypoint_hand(&self) -> Vec<(f64, f64)> {
         let y = 2 * firmware_shared::Joint::RightWrist.index() + 1;
         self.keypoints
-            .chunks_exact(26)
+            .chunks_exact(MOTION_VALUES_PER_FRAME)
             .zip(&self.keypoint_time_s)
             .zip(&self.keypoint_rejected)
             .filter(|(_, r)| **r == 0.0)
