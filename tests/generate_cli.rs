@@ -8,9 +8,10 @@ use std::process::Command;
 use burn::tensor::Device;
 
 use conductor_host::generate::generate_motion;
-use conductor_host::inference::GeneratorModel;
+use conductor_host::inference::{EncoderKernels, Fused, GeneratorModel};
 use conductor_host::live::PulsedGenerator;
 use conductor_models::generator::{self, onnx};
+use conductor_models::kernels::ResidualConv3x3;
 use conductor_models::npy;
 use conductor_tests::{conductor_binary, max_abs_diff, reference_dir, write_wav_i16};
 
@@ -60,6 +61,40 @@ fn tract_reproduces_the_official_motion_within_1e_4() {
 }
 
 /// Runs `conductor generate AUDIO --model MODEL --seed SEED -o OUTPUT` and requires success.
+#[test]
+fn the_music_encoder_on_conductors_kernels_gives_tracts_motion() {
+    let Some(dir) = reference_dir("the_music_encoder_on_conductors_kernels_gives_tracts_motion")
+    else {
+        return;
+    };
+    let path = official_onnx(&dir);
+    let mut fused = GeneratorModel::load(&path).expect("loads");
+    let mut tract = GeneratorModel::load_with(&path, EncoderKernels::Tract).expect("loads");
+    let out = dir.join("outputs");
+    let noise = npy::read_f32(&out.join("bach_bwv66_6.noise.npy")).expect("noise");
+    let seconds = noise.shape[1] as usize;
+    let mel = npy::read_f32(&out.join("bach_bwv66_6.mel.npy")).expect("mel");
+    let mel = &mel.values[..seconds * 90 * 128];
+    let expected = if ResidualConv3x3::available() {
+        // All seven residual layers and the three (separable) pools of the encoder.
+        Fused {
+            residual_layers: 7,
+            pools: 3,
+        }
+    } else {
+        eprintln!("this CPU has no AVX-512F: tract runs the whole network");
+        Fused::default()
+    };
+    assert_eq!(fused.fused(seconds).expect("plan"), expected);
+    assert_eq!(tract.fused(seconds).expect("plan"), Fused::default());
+    let a = fused.run(mel, &noise.values).expect("runs");
+    let b = tract.run(mel, &noise.values).expect("runs");
+    let worst = max_abs_diff(&a, &b);
+    eprintln!("conductor's kernels vs tract's: max |Δ| = {worst:.2e}");
+    // Both are f32 sums of the same products in different orders.
+    assert!(worst <= 1e-5, "max |Δ| = {worst}");
+}
+
 fn generate_with_seed(audio: &Path, model: &Path, seed: u64, output: &Path) {
     let run = Command::new(conductor_binary())
         .arg("generate")

@@ -3,7 +3,8 @@
 //!
 //! - mel features of 60 s of audio: [`MelExtractor`] versus librosa 0.11
 //!   (`melspectrogram` + `power_to_db`);
-//! - generation of 60 s: tract versus onnxruntime (one thread) on the same ONNX file.
+//! - generation of 60 s: tract (with conductor's music-encoder kernels where the CPU has them,
+//!   and alone) versus onnxruntime (one thread) on the same ONNX file.
 //!
 //! The Python side runs `host/bench/reference.py`; its packages are listed beside it.
 
@@ -16,7 +17,7 @@ use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, NOISE_DIM, SAMPLE_RATE_HZ
 use conductor_models::npy;
 
 use crate::generate::draw_noise;
-use crate::inference::GeneratorModel;
+use crate::inference::{EncoderKernels, Fused, GeneratorModel};
 
 /// Seconds of audio or motion each benchmark processes.
 pub const BENCH_SECONDS: usize = 60;
@@ -160,7 +161,6 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
     });
 
     if let Some(model_path) = &options.model {
-        let mut model = GeneratorModel::load(model_path)?;
         let mel = extractor
             .extract(&audio)
             .context("features of the benchmark audio")?;
@@ -175,16 +175,6 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
             &[1, BENCH_SECONDS as u64, NOISE_DIM as u64],
             &noise,
         )?;
-        // The first call specialises the plan to 60 s; time_runs' warm-up absorbs it.
-        let mut failure = None;
-        let ours = time_runs(options.runs, || {
-            if let Err(e) = model.run(mel, &noise) {
-                failure = Some(e);
-            }
-        });
-        if let Some(e) = failure {
-            return Err(e.into());
-        }
         let reference = run_reference(
             &options.script,
             &options.python,
@@ -196,12 +186,34 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
                 &runs,
             ],
         );
-        results.push(Comparison {
-            task: format!("generation of {BENCH_SECONDS} s (tract)"),
-            ours,
-            reference_name: "onnxruntime, 1 thread".into(),
-            reference,
-        });
+        for kernels in [EncoderKernels::Fused, EncoderKernels::Tract] {
+            let mut model = GeneratorModel::load_with(model_path, kernels)?;
+            let fused = model.fused(BENCH_SECONDS)?;
+            // The plan for 60 s is made above; time_runs' warm-up run absorbs the rest.
+            let mut failure = None;
+            let ours = time_runs(options.runs, || {
+                if let Err(e) = model.run(mel, &noise) {
+                    failure = Some(e);
+                }
+            });
+            if let Some(e) = failure {
+                return Err(e.into());
+            }
+            let kernels = if fused == Fused::default() {
+                "tract alone".to_string()
+            } else {
+                format!(
+                    "tract + ours: {} convs, {} pools",
+                    fused.residual_layers, fused.pools
+                )
+            };
+            results.push(Comparison {
+                task: format!("generation of {BENCH_SECONDS} s ({kernels})"),
+                ours,
+                reference_name: "onnxruntime, 1 thread".into(),
+                reference: reference.clone(),
+            });
+        }
     }
     Ok(results)
 }
@@ -214,7 +226,7 @@ fn path_str(path: &Path) -> anyhow::Result<&str> {
 /// Formats the results as a table with the ratios.
 pub fn report(results: &[Comparison]) -> String {
     let mut out = String::from(
-        "task                                   ours (best/median)      reference (best/median)             speed-up\n",
+        "task                                                 ours (best/median)      reference (best/median)             speed-up\n",
     );
     for r in results {
         let reference = match &r.reference {
@@ -230,7 +242,7 @@ pub fn report(results: &[Comparison]) -> String {
             .speedup()
             .map_or_else(|| "—".to_string(), |s| format!("{s:.2}×"));
         out.push_str(&format!(
-            "{:<38} {:>8.1}/{:<8.1} ms     {:<35} {}\n",
+            "{:<52} {:>8.1}/{:<8.1} ms     {:<35} {}\n",
             r.task,
             r.ours.best_s * 1e3,
             r.ours.median_s * 1e3,

@@ -42,6 +42,8 @@ use conductor_models::{MelExtractor, MelSpectrogram};
 use cli::{BenchArgs, Cli, Command, GenerateArgs, MelArgs};
 
 fn main() -> std::process::ExitCode {
+    // Only speed depends on it: where the allocator refuses, tensors are page-faulted afresh.
+    conductor_host::inference::heap::keep_large_allocations();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Conduct(args) => conduct_command::conduct_command(&args),

@@ -5,6 +5,8 @@
 //! - [`dataset`]: datasets in the ConductorMotion100 layout;
 //! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
 //!   code (librosa + OpenCV), which is the network's input contract;
+//! - [`kernels`]: CPU kernels for the music encoder's residual layers and pools, which the
+//!   runtime runs inside tract's plan;
 //! - [`motion`]: keypoint sequences, the network's output;
 //! - [`metrics`]: the paper's evaluation metrics and beat alignment;
 //! - [`npy`]: reading and writing the `.npy` arrays of the ConductorMotion100 layout;
@@ -24,6 +26,7 @@
 pub mod contract;
 pub mod dataset;
 pub mod features;
+pub mod kernels;
 pub mod metrics;
 pub mod motion;
 pub mod npy;

@@ -2,7 +2,12 @@
 //!
 //! The model is loaded with a symbolic length `S` (seconds) and specialised to each window
 //! length it is run on: a concrete shape lets tract choose its convolution kernels and layouts
-//! for that length, and the specialised plans are kept for reuse.
+//! for that length, and the specialised plans are kept for reuse. On CPUs with AVX-512F the
+//! music encoder's residual 3×3 layers run on conductor's own kernel inside tract's plan
+//! ([`fused_layers`]).
+
+pub mod fused_layers;
+pub mod heap;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -14,6 +19,8 @@ use crate::model_file::ModelFile;
 use conductor_models::contract::{
     MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
 };
+
+pub use fused_layers::Fused;
 
 /// Name of the symbolic length, in seconds, of the model's inputs.
 pub const SECONDS_SYMBOL: &str = "S";
@@ -67,28 +74,50 @@ pub(crate) fn chain(e: &anyhow::Error) -> String {
         .join(": ")
 }
 
+/// Which convolution kernels run the music encoder's residual layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EncoderKernels {
+    /// conductor's direct 3×3 kernel where the CPU has it ([`fused_layers`]), else tract's.
+    Fused,
+    /// tract's own convolutions (the benchmark's and tests' comparison).
+    Tract,
+}
+
 /// A loaded generator with its plans per window length.
 pub struct GeneratorModel {
     path: PathBuf,
     typed: TypedModel,
     seconds: Symbol,
-    plans: HashMap<usize, Arc<TypedRunnableModel>>,
+    kernels: EncoderKernels,
+    plans: HashMap<usize, (Arc<TypedRunnableModel>, Fused)>,
 }
 
 impl GeneratorModel {
     /// Loads an ONNX generator (a file, or the bundled one) and checks its inputs and output.
     pub fn load(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
-        Self::load_as(&model.into(), false)
+        Self::load_as(&model.into(), false, EncoderKernels::Fused)
+    }
+
+    /// Loads an ONNX generator with the music encoder on `kernels`.
+    pub fn load_with(
+        model: impl Into<ModelFile>,
+        kernels: EncoderKernels,
+    ) -> Result<Self, InferenceError> {
+        Self::load_as(&model.into(), false, kernels)
     }
 
     /// Loads an ONNX generator rewritten as the streamed one is (zero padding along time, see
     /// [`make_pulsable`](crate::live::make_pulsable)): the whole-sequence twin of
     /// [`PulsedGenerator`](crate::live::PulsedGenerator).
     pub fn load_pulsable(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
-        Self::load_as(&model.into(), true)
+        Self::load_as(&model.into(), true, EncoderKernels::Tract)
     }
 
-    fn load_as(model: &ModelFile, pulsable: bool) -> Result<Self, InferenceError> {
+    fn load_as(
+        model: &ModelFile,
+        pulsable: bool,
+        kernels: EncoderKernels,
+    ) -> Result<Self, InferenceError> {
         let bytes = model.read()?;
         let path = model.label();
         let model_error = |e: anyhow::Error| InferenceError::Model {
@@ -115,6 +144,7 @@ impl GeneratorModel {
             path,
             typed,
             seconds,
+            kernels,
             plans: HashMap::new(),
         };
         this.check_signature()?;
@@ -173,21 +203,38 @@ impl GeneratorModel {
     }
 
     fn plan(&mut self, seconds: usize) -> Result<Arc<TypedRunnableModel>, InferenceError> {
-        if let Some(plan) = self.plans.get(&seconds) {
+        if let Some((plan, _)) = self.plans.get(&seconds) {
             return Ok(plan.clone());
         }
         let values = HashMap::from([(self.seconds.clone(), TDim::from(seconds as i64))]);
+        let mut fused = Fused::default();
         let plan = self
             .typed
             .set_symbols(&values)
-            .and_then(|m| m.into_optimized())
+            .and_then(|mut m| {
+                // With every length concrete, the rewrite can check each layer's shapes.
+                if self.kernels == EncoderKernels::Fused {
+                    fused = fused_layers::fuse_music_encoder(&mut m)?;
+                }
+                m.into_optimized()
+            })
             .and_then(|m| m.into_runnable())
             .map_err(|e| InferenceError::Model {
                 path: self.path.clone(),
                 reason: chain(&e),
             })?;
-        self.plans.insert(seconds, plan.clone());
+        self.plans.insert(seconds, (plan.clone(), fused));
         Ok(plan)
+    }
+
+    /// What runs on conductor's kernels in the plan for `seconds`-long windows (made if needed).
+    pub fn fused(&mut self, seconds: usize) -> Result<Fused, InferenceError> {
+        self.plan(seconds)?;
+        Ok(self
+            .plans
+            .get(&seconds)
+            .map(|(_, f)| *f)
+            .unwrap_or_default())
     }
 
     /// Runs one window: `mel` is `(90·S, 128)` row-major and `noise` `(S, 8)`; returns

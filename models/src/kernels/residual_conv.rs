@@ -1,0 +1,543 @@
+//! The music encoder's residual layer as one direct convolution: reflect padding by one, a 3×3
+//! convolution with its folded batch norm, ReLU, and the skip connection (none, the input, or a
+//! 1×1 projection of it), in one pass over channels-first `(C, T, F)` data.
+//!
+//! tract runs these 3×3 convolutions as a matrix product over a lazily gathered im2col of the
+//! input: with 16–32 output channels, each gathered value is used only 16–32 times, and the
+//! gather costs as much as the products. Here the outputs of 4–8 channels × 16–64 frequency
+//! bins stay in AVX-512 registers while the kernel walks the inputs' channels and taps; each
+//! input vector is loaded once per tap and used for every output channel of the block.
+//!
+//! Only x86-64 with AVX-512F has the kernel ([`ResidualConv3x3::available`]); elsewhere tract
+//! keeps its own convolution.
+
+#![allow(unsafe_code)] // SIMD intrinsics behind a runtime CPU check; see `run`.
+
+/// Kernel taps of a 3×3 convolution.
+const TAPS: usize = 9;
+/// f32 lanes of an AVX-512 register.
+const LANES: usize = 16;
+
+/// The skip connection added after the ReLU.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Skip {
+    /// None: the layer's output is the ReLU's.
+    None,
+    /// The layer's input (as many channels in as out).
+    Identity,
+    /// A 1×1 convolution of the input: `weights` `(C_out, C_in)` row-major, `bias` `(C_out)`.
+    Projection {
+        /// `(C_out, C_in)` row-major.
+        weights: Vec<f32>,
+        /// `(C_out)`.
+        bias: Vec<f32>,
+    },
+}
+
+/// How many output channels × frequency vectors one block of the kernel keeps in registers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Blocking {
+    /// 4 channels × 64 bins (16 accumulators): the fastest where 64 divides the width.
+    Channels4x64,
+    /// 8 channels × 32 bins.
+    Channels8x32,
+    /// 4 channels × 16 bins: any width that is a multiple of 16.
+    Channels4x16,
+}
+
+impl Blocking {
+    const fn channels(self) -> usize {
+        match self {
+            Blocking::Channels4x64 | Blocking::Channels4x16 => 4,
+            Blocking::Channels8x32 => 8,
+        }
+    }
+}
+
+/// Why a layer cannot run on this kernel (tract's convolution then stays).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Unsupported {
+    /// The CPU lacks AVX-512F.
+    #[error("the CPU has no AVX-512F")]
+    NoAvx512,
+    /// The widths or channel counts do not fit the blocking.
+    #[error("{0}")]
+    Shape(String),
+}
+
+/// A residual 3×3 layer packed for the kernel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResidualConv3x3 {
+    channels_in: usize,
+    channels_out: usize,
+    /// Frequency bins `F` of the layer's input and output.
+    width: usize,
+    blocking: Blocking,
+    /// `(C_out / B, C_in, 9, B)`: the B output channels of a block side by side per tap.
+    kernel: Vec<f32>,
+    /// `(C_out)`.
+    bias: Vec<f32>,
+    skip: PackedSkip,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum PackedSkip {
+    None,
+    Identity,
+    /// `(C_out / B, C_in, B)` and `(C_out)`.
+    Projection {
+        weights: Vec<f32>,
+        bias: Vec<f32>,
+    },
+}
+
+impl ResidualConv3x3 {
+    /// Whether this CPU has the kernel.
+    pub fn available() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx512f")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    /// Packs a layer: `kernel` `(C_out, C_in, 3, 3)` and `bias` `(C_out)` row-major, for inputs
+    /// `width` frequency bins wide.
+    pub fn new(
+        channels_in: usize,
+        channels_out: usize,
+        width: usize,
+        kernel: &[f32],
+        bias: &[f32],
+        skip: Skip,
+    ) -> Result<Self, Unsupported> {
+        if !Self::available() {
+            return Err(Unsupported::NoAvx512);
+        }
+        let shape = |s: String| Err(Unsupported::Shape(s));
+        if kernel.len() != channels_out * channels_in * TAPS || bias.len() != channels_out {
+            return shape(format!(
+                "kernel of {} values and bias of {} for {channels_in} → {channels_out} channels",
+                kernel.len(),
+                bias.len()
+            ));
+        }
+        if !width.is_multiple_of(LANES) {
+            return shape(format!("width {width} is not a multiple of {LANES}"));
+        }
+        let blocking = if width.is_multiple_of(64) && channels_out.is_multiple_of(4) {
+            Blocking::Channels4x64
+        } else if width.is_multiple_of(32) && channels_out.is_multiple_of(8) {
+            Blocking::Channels8x32
+        } else if channels_out.is_multiple_of(4) {
+            Blocking::Channels4x16
+        } else {
+            return shape(format!(
+                "{channels_out} output channels: not a multiple of 4"
+            ));
+        };
+        let block = blocking.channels();
+        let mut packed = vec![0.0; kernel.len()];
+        for o in 0..channels_out {
+            for i in 0..channels_in {
+                for tap in 0..TAPS {
+                    packed[((o / block * channels_in + i) * TAPS + tap) * block + o % block] =
+                        kernel[(o * channels_in + i) * TAPS + tap];
+                }
+            }
+        }
+        let skip = match skip {
+            Skip::None => PackedSkip::None,
+            Skip::Identity if channels_in == channels_out => PackedSkip::Identity,
+            Skip::Identity => {
+                return shape(format!(
+                    "an identity skip needs as many channels in as out ({channels_in} → {channels_out})"
+                ));
+            }
+            Skip::Projection { weights, bias } => {
+                if weights.len() != channels_out * channels_in || bias.len() != channels_out {
+                    return shape(format!(
+                        "projection of {} values and bias of {} for {channels_in} → {channels_out} channels",
+                        weights.len(),
+                        bias.len()
+                    ));
+                }
+                let mut packed = vec![0.0; weights.len()];
+                for o in 0..channels_out {
+                    for i in 0..channels_in {
+                        packed[(o / block * channels_in + i) * block + o % block] =
+                            weights[o * channels_in + i];
+                    }
+                }
+                PackedSkip::Projection {
+                    weights: packed,
+                    bias,
+                }
+            }
+        };
+        Ok(Self {
+            channels_in,
+            channels_out,
+            width,
+            blocking,
+            kernel: packed,
+            bias: bias.to_vec(),
+            skip,
+        })
+    }
+
+    /// Input channels.
+    pub fn channels_in(&self) -> usize {
+        self.channels_in
+    }
+
+    /// Output channels.
+    pub fn channels_out(&self) -> usize {
+        self.channels_out
+    }
+
+    /// Frequency bins of the input and output.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Multiply-adds per output frame (one time step, all channels and bins).
+    pub fn macs_per_frame(&self) -> usize {
+        let projection = match self.skip {
+            PackedSkip::Projection { .. } => self.channels_in,
+            _ => 0,
+        };
+        self.channels_out * (self.channels_in * TAPS + projection) * self.width
+    }
+
+    /// Runs the layer on one `(C_in, T, F)` input into a `(C_out, T, F)` output, `T ≥ 2` frames.
+    pub fn run(&self, input: &[f32], frames: usize, output: &mut [f32]) -> Result<(), String> {
+        let (f, t) = (self.width, frames);
+        if t < 2 {
+            return Err(format!("{t} frames: reflect padding needs at least 2"));
+        }
+        if input.len() != self.channels_in * t * f || output.len() != self.channels_out * t * f {
+            return Err(format!(
+                "buffers of {} and {} values for ({}, {t}, {f}) → ({}, {t}, {f})",
+                input.len(),
+                output.len(),
+                self.channels_in,
+                self.channels_out
+            ));
+        }
+        #[cfg(target_arch = "x86_64")]
+        if Self::available() {
+            let mut rows = vec![0.0; self.channels_in * 3 * (f + 2)];
+            // SAFETY: AVX-512F was detected just above; the lengths of `input`, `output` and
+            // the packed weights were checked against (C, T, F) here and in `new`, and the kernel
+            // reads and writes only inside them (see `avx512::layer`).
+            unsafe {
+                match self.blocking {
+                    Blocking::Channels4x64 => {
+                        avx512::layer::<4, 4>(self, input, t, output, &mut rows)
+                    }
+                    Blocking::Channels8x32 => {
+                        avx512::layer::<8, 2>(self, input, t, output, &mut rows)
+                    }
+                    Blocking::Channels4x16 => {
+                        avx512::layer::<4, 1>(self, input, t, output, &mut rows)
+                    }
+                }
+            }
+            return Ok(());
+        }
+        Err("the CPU has no AVX-512F".into())
+    }
+}
+
+/// Index of frame `i` (may be −1 or `n`) after reflect padding by one.
+fn reflect(i: isize, n: usize) -> usize {
+    if i < 0 {
+        1
+    } else if i as usize >= n {
+        n - 2
+    } else {
+        i as usize
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use super::{LANES, PackedSkip, ResidualConv3x3, TAPS, reflect};
+
+    /// The whole layer, frame by frame. `rows` (`(C_in, 3, F + 2)`) is a ring of the input
+    /// rows with their reflected edge bins: frame `r` sits in slot `r mod 3`, each frame is
+    /// copied in once, and reflection at either end reads frames already there (frame −1 is
+    /// frame 1, frame T is frame T − 2). Then every block of `B` output channels × `V` vectors
+    /// of bins is accumulated over channels and taps.
+    ///
+    /// # Safety
+    /// AVX-512F must be available; `input` is `(C_in, t, F)`, `output` `(C_out, t, F)`, `t ≥ 2`,
+    /// `F` a multiple of 16 and `C_out` of `B` (checked by the caller and `new`).
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn layer<const B: usize, const V: usize>(
+        layer: &ResidualConv3x3,
+        input: &[f32],
+        t: usize,
+        output: &mut [f32],
+        rows: &mut [f32],
+    ) {
+        let (ci_n, f) = (layer.channels_in, layer.width);
+        let stride = f + 2;
+        let load = |rows: &mut [f32], frame: usize| {
+            for ci in 0..ci_n {
+                let src = &input[(ci * t + frame) * f..][..f];
+                let dst = &mut rows[(ci * 3 + frame % 3) * stride..][..stride];
+                dst[1..=f].copy_from_slice(src);
+                dst[0] = src[1];
+                dst[f + 1] = src[f - 2];
+            }
+        };
+        load(rows, 0);
+        for tt in 0..t {
+            if tt + 1 < t {
+                load(rows, tt + 1);
+            }
+            let slots = [
+                reflect(tt as isize - 1, t) % 3,
+                tt % 3,
+                reflect(tt as isize + 1, t) % 3,
+            ];
+            for block in 0..layer.channels_out / B {
+                let mut f0 = 0;
+                while f0 + V * LANES <= f {
+                    // SAFETY: f0 + 16·V ≤ F; the rest as this function's contract.
+                    unsafe { tile::<B, V>(layer, input, t, output, rows, slots, tt, block, f0) };
+                    f0 += V * LANES;
+                }
+                while f0 < f {
+                    // SAFETY: F is a multiple of 16, so f0 + 16 ≤ F.
+                    unsafe { tile::<B, 1>(layer, input, t, output, rows, slots, tt, block, f0) };
+                    f0 += LANES;
+                }
+            }
+        }
+    }
+
+    /// One block: output channels `block·B .. block·B + B`, bins `f0 .. f0 + 16·V`, frame `tt`.
+    ///
+    /// # Safety
+    /// As [`layer`], with `f0 + 16·V ≤ F` and the ring's `slots` holding frame `tt`'s rows.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn tile<const B: usize, const V: usize>(
+        layer: &ResidualConv3x3,
+        input: &[f32],
+        t: usize,
+        output: &mut [f32],
+        rows: &[f32],
+        slots: [usize; 3],
+        tt: usize,
+        block: usize,
+        f0: usize,
+    ) {
+        let (ci_n, f) = (layer.channels_in, layer.width);
+        let stride = f + 2;
+        let weights = &layer.kernel[block * ci_n * TAPS * B..][..ci_n * TAPS * B];
+        let mut acc = [[_mm512_setzero_ps(); V]; B];
+        for (j, lanes) in acc.iter_mut().enumerate() {
+            *lanes = [_mm512_set1_ps(layer.bias[block * B + j]); V];
+        }
+        for ci in 0..ci_n {
+            for (kh, slot) in slots.iter().enumerate() {
+                let row = &rows[(ci * 3 + slot) * stride + f0..][..V * LANES + 2];
+                for kw in 0..3 {
+                    let mut x = [_mm512_setzero_ps(); V];
+                    for (v, x) in x.iter_mut().enumerate() {
+                        // SAFETY: kw + 16·v + 16 ≤ 16·V + 2, the length of `row`.
+                        *x = unsafe { _mm512_loadu_ps(row.as_ptr().add(kw + v * LANES)) };
+                    }
+                    let w = &weights[(ci * TAPS + kh * 3 + kw) * B..][..B];
+                    for (lanes, &w) in acc.iter_mut().zip(w) {
+                        let w = _mm512_set1_ps(w);
+                        for (a, &x) in lanes.iter_mut().zip(&x) {
+                            *a = _mm512_fmadd_ps(w, x, *a);
+                        }
+                    }
+                }
+            }
+        }
+        let zero = _mm512_setzero_ps();
+        for lanes in acc.iter_mut() {
+            for a in lanes.iter_mut() {
+                *a = _mm512_max_ps(*a, zero);
+            }
+        }
+        // The input's own bins `f0 ..` at frame `tt` of channel `c`.
+        let at = |c: usize| (c * t + tt) * f + f0;
+        match &layer.skip {
+            PackedSkip::None => {}
+            PackedSkip::Identity => {
+                for (j, lanes) in acc.iter_mut().enumerate() {
+                    let x = &input[at(block * B + j)..][..V * LANES];
+                    for (v, a) in lanes.iter_mut().enumerate() {
+                        // SAFETY: 16·v + 16 ≤ 16·V, the length of `x`.
+                        let x = unsafe { _mm512_loadu_ps(x.as_ptr().add(v * LANES)) };
+                        *a = _mm512_add_ps(*a, x);
+                    }
+                }
+            }
+            PackedSkip::Projection { weights, bias } => {
+                for (j, lanes) in acc.iter_mut().enumerate() {
+                    let b = _mm512_set1_ps(bias[block * B + j]);
+                    for a in lanes.iter_mut() {
+                        *a = _mm512_add_ps(*a, b);
+                    }
+                }
+                let weights = &weights[block * ci_n * B..][..ci_n * B];
+                for ci in 0..ci_n {
+                    let x = &input[at(ci)..][..V * LANES];
+                    let mut xs = [_mm512_setzero_ps(); V];
+                    for (v, xv) in xs.iter_mut().enumerate() {
+                        // SAFETY: as above.
+                        *xv = unsafe { _mm512_loadu_ps(x.as_ptr().add(v * LANES)) };
+                    }
+                    for (lanes, &w) in acc.iter_mut().zip(&weights[ci * B..][..B]) {
+                        let w = _mm512_set1_ps(w);
+                        for (a, &x) in lanes.iter_mut().zip(&xs) {
+                            *a = _mm512_fmadd_ps(w, x, *a);
+                        }
+                    }
+                }
+            }
+        }
+        for (j, lanes) in acc.iter().enumerate() {
+            let out = &mut output[((block * B + j) * t + tt) * f + f0..][..V * LANES];
+            for (v, a) in lanes.iter().enumerate() {
+                // SAFETY: 16·v + 16 ≤ 16·V, the length of `out`.
+                unsafe { _mm512_storeu_ps(out.as_mut_ptr().add(v * LANES), *a) };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The layer in f64, straight from its definition.
+    fn reference(
+        input: &[f32],
+        (ci_n, co_n, t, f): (usize, usize, usize, usize),
+        kernel: &[f32],
+        bias: &[f32],
+        skip: &Skip,
+    ) -> Vec<f32> {
+        let mut out = vec![0.0; co_n * t * f];
+        for o in 0..co_n {
+            for tt in 0..t {
+                for ff in 0..f {
+                    let mut sum = bias[o] as f64;
+                    for i in 0..ci_n {
+                        for kh in 0..3 {
+                            for kw in 0..3 {
+                                let r = reflect(tt as isize + kh as isize - 1, t);
+                                let q = reflect(ff as isize + kw as isize - 1, f);
+                                sum += kernel[(o * ci_n + i) * 9 + kh * 3 + kw] as f64
+                                    * input[(i * t + r) * f + q] as f64;
+                            }
+                        }
+                    }
+                    let x = |c: usize| input[(c * t + tt) * f + ff] as f64;
+                    let skip = match skip {
+                        Skip::None => 0.0,
+                        Skip::Identity => x(o),
+                        Skip::Projection { weights, bias } => {
+                            bias[o] as f64
+                                + (0..ci_n)
+                                    .map(|i| weights[o * ci_n + i] as f64 * x(i))
+                                    .sum::<f64>()
+                        }
+                    };
+                    out[(o * t + tt) * f + ff] = (sum.max(0.0) + skip) as f32;
+                }
+            }
+        }
+        out
+    }
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut state = seed;
+        (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_blocking_and_skip_matches_the_definition() {
+        if !ResidualConv3x3::available() {
+            eprintln!("skipped: this CPU has no AVX-512F, so tract's convolution runs instead");
+            return;
+        }
+        // Widths 128/64/32/48 select 4×64, 4×64, 8×32 and 4×16; channels as the encoder's.
+        let cases = [
+            (1, 16, 7, 128, 0),
+            (16, 16, 5, 64, 1),
+            (16, 32, 4, 32, 2),
+            (32, 32, 2, 48, 1),
+            (8, 12, 3, 32, 2),
+        ];
+        for (ci_n, co_n, t, f, skip) in cases {
+            let input = values(ci_n * t * f, 1);
+            let kernel = values(co_n * ci_n * 9, 2);
+            let bias = values(co_n, 3);
+            let skip = match skip {
+                0 => Skip::None,
+                1 if ci_n == co_n => Skip::Identity,
+                _ => Skip::Projection {
+                    weights: values(co_n * ci_n, 4),
+                    bias: values(co_n, 5),
+                },
+            };
+            let layer = ResidualConv3x3::new(ci_n, co_n, f, &kernel, &bias, skip.clone())
+                .expect("supported layer");
+            let mut output = vec![f32::NAN; co_n * t * f];
+            layer.run(&input, t, &mut output).expect("runs");
+            let want = reference(&input, (ci_n, co_n, t, f), &kernel, &bias, &skip);
+            let worst = output
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            // f32 sums of up to 300 products of values ≤ 0.25: rounding stays far below 1e-5.
+            assert!(
+                worst < 1e-5,
+                "{ci_n}→{co_n} ({t}×{f}) {skip:?}: off by {worst}"
+            );
+        }
+    }
+
+    #[test]
+    fn unsupported_shapes_and_buffers_are_refused() {
+        if !ResidualConv3x3::available() {
+            eprintln!("skipped: this CPU has no AVX-512F");
+            return;
+        }
+        let kernel = values(4 * 4 * 9, 1);
+        let bias = values(4, 2);
+        let narrow = ResidualConv3x3::new(4, 4, 20, &kernel, &bias, Skip::None);
+        assert!(matches!(narrow, Err(Unsupported::Shape(_))));
+        let odd = ResidualConv3x3::new(4, 3, 32, &kernel[..3 * 36], &bias[..3], Skip::None);
+        assert!(matches!(odd, Err(Unsupported::Shape(_))));
+        let identity = ResidualConv3x3::new(2, 4, 32, &kernel[..72], &bias, Skip::Identity);
+        assert!(matches!(identity, Err(Unsupported::Shape(_))));
+        let layer = ResidualConv3x3::new(4, 4, 32, &kernel, &bias, Skip::None).expect("supported");
+        let mut out = vec![0.0; 4 * 32];
+        assert!(layer.run(&values(4 * 32, 3), 1, &mut out).is_err());
+        assert!(layer.run(&values(4 * 64, 3), 2, &mut out).is_err());
+    }
+}
