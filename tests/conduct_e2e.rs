@@ -25,32 +25,48 @@ fn browser() -> Option<PathBuf> {
     .find(|p| p.is_file())
 }
 
-/// Opens `page#selftest` in headless Chromium and returns what the page says it drew.
+/// Opens `page#selftest` in headless Chromium and returns what the page says it drew. A browser
+/// that exits without a page (it happens to headless Chromium on a loaded machine) is given a
+/// second try; a page that ran and reported nothing, or garbage, fails at once.
 fn page_selftest(browser: &Path, page: &Path) -> serde_json::Value {
     let url = format!("file://{}#selftest", page.display());
-    let out = Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--autoplay-policy=no-user-gesture-required",
-            "--virtual-time-budget=8000",
-            "--dump-dom",
-            &url,
-        ])
-        .output()
-        .expect("the browser runs");
-    let dom = String::from_utf8_lossy(&out.stdout);
-    let start = dom
-        .find("<pre id=\"selftest\">")
-        .unwrap_or_else(|| panic!("no self-test element in:\n{dom}"))
-        + "<pre id=\"selftest\">".len();
+    let marker = "<pre id=\"selftest\">";
+    let mut attempts = 0;
+    let (dom, stderr) = loop {
+        attempts += 1;
+        let out = Command::new(browser)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--autoplay-policy=no-user-gesture-required",
+                "--virtual-time-budget=8000",
+                "--dump-dom",
+                &url,
+            ])
+            .output()
+            .expect("the browser runs");
+        let dom = String::from_utf8_lossy(&out.stdout).into_owned();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        if dom.contains(marker) {
+            break (dom, stderr);
+        }
+        assert!(
+            attempts < 2 && dom.trim().is_empty(),
+            "no self-test element in:\n{dom}\nthe browser said ({}):\n{stderr}",
+            out.status
+        );
+        eprintln!(
+            "the browser gave no page ({}), trying again:\n{stderr}",
+            out.status
+        );
+    };
+    let start = dom.find(marker).expect("checked above") + marker.len();
     let end = start + dom[start..].find("</pre>").expect("closed");
     serde_json::from_str(&dom[start..end]).unwrap_or_else(|e| {
         panic!(
-            "the page did not finish its self-test ({e}): {:?}\n{}",
-            &dom[start..end],
-            String::from_utf8_lossy(&out.stderr)
+            "the page did not finish its self-test ({e}): {:?}\n{stderr}",
+            &dom[start..end]
         )
     })
 }

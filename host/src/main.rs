@@ -36,7 +36,7 @@ use conductor_host::inference::GeneratorModel;
 use conductor_host::model_file::{Bundled, ModelFile};
 use conductor_host::{audio, bench};
 use conductor_models::contract::{N_MELS, NOISE_DIM};
-use conductor_models::npy::{self, NpyError};
+use conductor_models::npy;
 use conductor_models::{MelExtractor, MelSpectrogram};
 
 use cli::{BenchArgs, Cli, Command, GenerateArgs, MelArgs};
@@ -103,15 +103,26 @@ fn mel(args: MelArgs) -> Result<()> {
     Ok(())
 }
 
-/// Reads a `(T, C)` or `(1, T, C)` array.
-fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>, NpyError> {
+/// Reads a `(T, C)` or `(1, T, C)` array of finite values.
+fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>> {
     let array = npy::read_f32(path)?;
     let shape = if array.shape.len() == 3 {
         [Some(1), None, Some(columns)].to_vec()
     } else {
         vec![None, Some(columns)]
     };
-    Ok(array.expect_shape(path, &shape)?.values)
+    let values = array.expect_shape(path, &shape)?.values;
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        let columns = columns as usize;
+        bail!(
+            "{}: row {}, column {} is {} (the network needs finite values)",
+            path.display(),
+            i / columns,
+            i % columns,
+            values[i]
+        );
+    }
+    Ok(values)
 }
 
 fn generate(args: GenerateArgs) -> Result<()> {

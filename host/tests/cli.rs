@@ -117,6 +117,31 @@ fn a_model_that_is_not_onnx_is_a_clear_error() {
 }
 
 #[test]
+fn a_mel_file_with_a_nan_is_named_with_its_row_and_column() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mel_path = dir.path().join("mel.npy");
+    let mut mel = vec![0.5f32; 360 * 128];
+    mel[200 * 128 + 7] = f32::NAN;
+    conductor_models::npy::write_f32(&mel_path, &[360, 128], &mel).expect("write");
+    let out = dir.path().join("motion.npy");
+    let run = conductor()
+        .arg("generate")
+        .arg("--mel")
+        .arg(&mel_path)
+        .args(["--seed", "1", "-o"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("mel.npy") && stderr.contains("row 200, column 7 is NaN"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "no motion written");
+}
+
+#[test]
 fn generate_help_explains_the_noise() {
     let run = conductor()
         .args(["generate", "--help"])

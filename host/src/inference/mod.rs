@@ -250,6 +250,16 @@ impl GeneratorModel {
                 noise.len()
             )));
         }
+        for (name, values, width) in [("mel", mel, N_MELS), ("noise", noise, NOISE_DIM)] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(InferenceError::Input(format!(
+                    "{name} value {} at row {}, column {} of the window is not finite",
+                    values[i],
+                    i / width,
+                    i % width
+                )));
+            }
+        }
         let plan = self.plan(seconds)?;
         let run = |e: anyhow::Error| InferenceError::Run(chain(&e));
         let mel =

@@ -45,6 +45,9 @@ impl MaxPool2d {
                 self.kernel, self.pad_before, self.pad_after
             ));
         };
+        if height == 0 || width == 0 {
+            return Err(format!("an empty {height}×{width} plane"));
+        }
         if input.len() != planes * height * width || output.len() != planes * out_h * out_w {
             return Err(format!(
                 "buffers of {} and {} values for {planes} planes {height}×{width} → {out_h}×{out_w}",
@@ -52,8 +55,11 @@ impl MaxPool2d {
                 output.len()
             ));
         }
-        let mut rows_max = vec![f32::NEG_INFINITY; width];
-        let mut phases = Vec::new();
+        // The window's rows maxed together at full width (contiguous, read-only input), then
+        // that row pooled along the width: a time-striding pool pools only the rows it keeps.
+        let mut rows_max = vec![0.0; width];
+        let padded_width = self.pad_before[1] + width + self.pad_after[1];
+        let (mut a, mut b) = (vec![0.0; padded_width], vec![0.0; padded_width]);
         for (plane, out) in input
             .chunks_exact(height * width)
             .zip(output.chunks_exact_mut(out_h * out_w))
@@ -61,44 +67,46 @@ impl MaxPool2d {
             for (i, out_row) in out.chunks_exact_mut(out_w).enumerate() {
                 let (first, last) = self.window(0, i, height);
                 rows_max.copy_from_slice(&plane[first * width..][..width]);
-                for row in first + 1..last {
-                    for (m, &x) in rows_max.iter_mut().zip(&plane[row * width..][..width]) {
-                        *m = if x > *m { x } else { *m };
+                for row in plane[(first + 1) * width..last * width].chunks_exact(width) {
+                    for (m, &x) in rows_max.iter_mut().zip(row) {
+                        *m = max(*m, x);
                     }
                 }
-                self.pool_row(&rows_max, &mut phases, out_row);
+                self.pool_row(&rows_max, &mut a, &mut b, out_row);
             }
         }
         Ok(())
     }
 
-    /// Pools one row along the width. The padded row is split into its `s` phases (every
-    /// `s`-th value from `p`), so that offset `k = q·s + p` of every window is phase `p` shifted
-    /// by `q`: each offset is then one contiguous, vectorised pass. `phases` is scratch.
-    fn pool_row(&self, row: &[f32], phases: &mut Vec<f32>, out: &mut [f32]) {
-        let (s, k, before) = (self.stride[1], self.kernel[1], self.pad_before[1]);
-        let phase_len = out.len() + (k - 1) / s;
-        phases.clear();
-        phases.resize(s * phase_len, f32::NEG_INFINITY);
-        for (p, phase) in phases.chunks_exact_mut(phase_len).enumerate() {
-            // Positions i of phase p are padded index i·s + p, row index i·s + p − before.
-            let first = before.saturating_sub(p).div_ceil(s);
-            let start = first * s + p - before;
-            if first < phase_len && start < row.len() {
-                for (slot, &v) in phase[first..]
-                    .iter_mut()
-                    .zip(row[start..].iter().step_by(s))
-                {
-                    *slot = v;
-                }
+    /// Pools one row along the width. The row is laid between −∞ pads in `a`; passes of
+    /// `b[x] = max(a[x], a[x + d])` (from one buffer into the other, so each is contiguous and
+    /// vectorises) widen what each position covers from 1 to `k` values in about log₂ k
+    /// passes; the outputs are then every `s`-th position. `a` and `b` are the padded width.
+    fn pool_row<'a>(
+        &self,
+        row: &[f32],
+        mut a: &'a mut [f32],
+        mut b: &'a mut [f32],
+        out: &mut [f32],
+    ) {
+        let (k, s, before) = (self.kernel[1], self.stride[1], self.pad_before[1]);
+        let (pad, rest) = a.split_at_mut(before);
+        pad.fill(f32::NEG_INFINITY);
+        let (values, pad) = rest.split_at_mut(row.len());
+        values.copy_from_slice(row);
+        pad.fill(f32::NEG_INFINITY);
+        let (mut len, mut covered) = (a.len(), 1);
+        while covered < k {
+            let d = covered.min(k - covered);
+            for ((m, &x), &y) in b[..len - d].iter_mut().zip(&a[..len - d]).zip(&a[d..len]) {
+                *m = max(x, y);
             }
+            std::mem::swap(&mut a, &mut b);
+            len -= d;
+            covered += d;
         }
-        out.fill(f32::NEG_INFINITY);
-        for offset in 0..k {
-            let phase = &phases[(offset % s) * phase_len + offset / s..][..out.len()];
-            for (o, &x) in out.iter_mut().zip(phase) {
-                *o = if x > *o { x } else { *o };
-            }
+        for (o, &m) in out.iter_mut().zip(a.iter().step_by(s)) {
+            *o = m;
         }
     }
 
@@ -129,6 +137,12 @@ impl MaxPool2d {
             pad_after: [next.pad_after[0], self.pad_after[1]],
         })
     }
+}
+
+/// `x` if it is larger than `m`, else `m`: NaN never replaces a maximum, as in tract's pool.
+#[inline(always)]
+fn max(m: f32, x: f32) -> f32 {
+    if x > m { x } else { m }
 }
 
 #[cfg(test)]

@@ -118,6 +118,9 @@ impl ResidualConv3x3 {
             return Err(Unsupported::NoAvx512);
         }
         let shape = |s: String| Err(Unsupported::Shape(s));
+        if channels_in == 0 || channels_out == 0 {
+            return shape(format!("{channels_in} → {channels_out} channels"));
+        }
         if kernel.len() != channels_out * channels_in * TAPS || bias.len() != channels_out {
             return shape(format!(
                 "kernel of {} values and bias of {} for {channels_in} → {channels_out} channels",
@@ -368,10 +371,11 @@ mod avx512 {
                 }
             }
         }
+        // ReLU. MAXPS returns its second operand when either is NaN: NaN passes, as in tract.
         let zero = _mm512_setzero_ps();
         for lanes in acc.iter_mut() {
             for a in lanes.iter_mut() {
-                *a = _mm512_max_ps(*a, zero);
+                *a = _mm512_max_ps(zero, *a);
             }
         }
         // The input's own bins `f0 ..` at frame `tt` of channel `c`.
@@ -517,6 +521,31 @@ mod tests {
             assert!(
                 worst < 1e-5,
                 "{ci_n}→{co_n} ({t}×{f}) {skip:?}: off by {worst}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_nan_input_reaches_the_outputs_it_touches() {
+        if !ResidualConv3x3::available() {
+            eprintln!("skipped: this CPU has no AVX-512F");
+            return;
+        }
+        let (t, f) = (6, 32);
+        let layer = ResidualConv3x3::new(1, 8, f, &values(8 * 9, 1), &values(8, 2), Skip::None)
+            .expect("supported");
+        let mut input = values(t * f, 3);
+        input[2 * f + 5] = f32::NAN;
+        let mut output = vec![0.0; 8 * t * f];
+        layer.run(&input, t, &mut output).expect("runs");
+        for (i, v) in output.iter().enumerate() {
+            let (frame, bin) = ((i / f) % t, i % f);
+            let touched = (1..=3).contains(&frame) && (4..=6).contains(&bin);
+            assert_eq!(
+                v.is_nan(),
+                touched,
+                "channel {}, frame {frame}, bin {bin}",
+                i / (t * f)
             );
         }
     }
