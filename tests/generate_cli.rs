@@ -75,15 +75,16 @@ fn the_music_encoder_on_conductors_kernels_gives_tracts_motion() {
     let seconds = noise.shape[1] as usize;
     let mel = npy::read_f32(&out.join("bach_bwv66_6.mel.npy")).expect("mel");
     let mel = &mel.values[..seconds * 90 * 128];
-    let expected = if ResidualConv3x3::available() {
-        // All seven residual layers and the three (separable) pools of the encoder.
-        Fused {
-            residual_layers: 7,
-            pools: 3,
-        }
+    // All seven residual layers (where the CPU has the kernel) and the three separable pools.
+    let residual_layers = if ResidualConv3x3::available() {
+        7
     } else {
-        eprintln!("this CPU has no AVX-512F: tract runs the whole network");
-        Fused::default()
+        eprintln!("this CPU has no AVX-512F: tract runs the convolutions");
+        0
+    };
+    let expected = Fused {
+        residual_layers,
+        pools: 3,
     };
     assert_eq!(fused.fused(seconds).expect("plan"), expected);
     assert_eq!(tract.fused(seconds).expect("plan"), Fused::default());

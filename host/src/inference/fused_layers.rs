@@ -7,8 +7,9 @@
 //! by a k×1 one. [`fuse_music_encoder`] replaces each layer chain by one [`ResidualLayerOp`]
 //! running [`ResidualConv3x3`] and each pool (or separable pair) by one [`MaxPoolOp`]; the noise
 //! branch, the TCN and the head stay tract's. A chain that does not match exactly (another
-//! padding, strides, a kernel size, a width the kernel does not take, a CPU without AVX-512F)
-//! is left alone, so the rewrite changes speed, never results beyond rounding.
+//! padding, strides, a kernel size, a width the kernel does not take; for the convolutions, a
+//! CPU without AVX-512F) is left alone, so the rewrite changes speed, never results beyond
+//! rounding.
 
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -65,9 +66,9 @@ impl EvalOp for ResidualLayerOp {
             bail!("expected (N, C, T, F), got {:?}", input.shape());
         };
         let layer = &self.layer;
-        if c != layer.channels_in() || f != layer.width() {
+        if c != layer.channels_in() || f != layer.width() || t < 2 {
             bail!(
-                "input ({n}, {c}, {t}, {f}) does not fit a {} → {} layer of width {}",
+                "input ({n}, {c}, {t}, {f}) does not fit a {} → {} layer of width {} (T ≥ 2)",
                 layer.channels_in(),
                 layer.channels_out(),
                 layer.width()
@@ -165,15 +166,20 @@ pub fn fuse_music_encoder(model: &mut TypedModel) -> TractResult<Fused> {
             continue;
         };
         let out = OutletId::new(node, 0);
-        let mut last = (pool, out);
-        if let Some(next) = sole_successor(model, out)
-            && let Some(second) = match_pool(model, next)?
-            && let Some(pair) = pool.then(&second)
-        {
-            last = (pair, OutletId::new(next, 0));
-            merged.insert(next);
-        }
-        let (pool, last) = last;
+        // A 1×k pool followed by a k×1 one runs as one k×k pool.
+        let pair = match sole_successor(model, out) {
+            Some(next) => match_pool(model, next)?
+                .and_then(|second| pool.then(&second))
+                .map(|pair| (pair, next)),
+            None => None,
+        };
+        let (pool, last) = match pair {
+            Some((pair, next)) => {
+                merged.insert(next);
+                (pair, OutletId::new(next, 0))
+            }
+            None => (pool, out),
+        };
         let name = format!("{}.max_pool", model.node(node).name);
         replace(
             model,
@@ -231,7 +237,11 @@ fn match_pool(model: &TypedModel, node: usize) -> TractResult<Option<MaxPool2d>>
         return Ok(None);
     };
     let kernel = [spec.kernel_shape[0], spec.kernel_shape[1]];
-    let stride = spec.strides.as_ref().map_or([1, 1], |s| [s[0], s[1]]);
+    let stride = match spec.strides.as_deref() {
+        None => [1, 1],
+        Some(&[h, w]) => [h, w],
+        Some(_) => return Ok(None),
+    };
     let padded = spec
         .padding
         .compute(&[height, width], &kernel, &[1, 1], &stride);

@@ -2,9 +2,9 @@
 //!
 //! The model is loaded with a symbolic length `S` (seconds) and specialised to each window
 //! length it is run on: a concrete shape lets tract choose its convolution kernels and layouts
-//! for that length, and the specialised plans are kept for reuse. On CPUs with AVX-512F the
-//! music encoder's residual 3×3 layers run on conductor's own kernel inside tract's plan
-//! ([`fused_layers`]).
+//! for that length, and the specialised plans are kept for reuse. The music encoder's max pools
+//! and, on CPUs with AVX-512F, its residual 3×3 layers run on conductor's own kernels inside
+//! tract's plan ([`fused_layers`]).
 
 pub mod fused_layers;
 pub mod heap;
@@ -74,10 +74,11 @@ pub(crate) fn chain(e: &anyhow::Error) -> String {
         .join(": ")
 }
 
-/// Which convolution kernels run the music encoder's residual layers.
+/// Which kernels run the music encoder's residual layers and pools.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EncoderKernels {
-    /// conductor's direct 3×3 kernel where the CPU has it ([`fused_layers`]), else tract's.
+    /// conductor's pools, and its direct 3×3 convolution where the CPU has AVX-512F
+    /// ([`fused_layers`]); the rest is tract's.
     Fused,
     /// tract's own convolutions (the benchmark's and tests' comparison).
     Tract,
