@@ -74,21 +74,16 @@ impl EvalOp for ResidualLayerOp {
                 layer.width()
             );
         }
-        let input = input.try_as_plain_ram()?;
-        let input = input.as_slice::<f32>()?;
-        let mut output = output_tensor(&[n, layer.channels_out(), t, f])?;
-        {
-            let mut view = output.try_as_plain_ram_mut()?;
-            let out = view.as_slice_mut::<f32>()?;
-            let (in_len, out_len) = (c * t * f, layer.channels_out() * t * f);
+        let (in_len, out_len) = (c * t * f, layer.channels_out() * t * f);
+        run_kernel(&input, &[n, layer.channels_out(), t, f], |input, output| {
             for (x, y) in input
                 .chunks_exact(in_len)
-                .zip(out.chunks_exact_mut(out_len))
+                .zip(output.chunks_exact_mut(out_len))
             {
-                layer.run(x, t, y).map_err(|e| format_err!("{e}"))?;
+                layer.run(x, t, y)?;
             }
-        }
-        Ok(tvec!(output.into_tvalue()))
+            Ok(())
+        })
     }
 }
 
@@ -124,6 +119,22 @@ fn output_tensor(shape: &[usize]) -> TractResult<Tensor> {
     // SAFETY: f32 has no invalid bit patterns, and the kernels overwrite every element before
     // the tensor is read (see above).
     unsafe { Tensor::uninitialized::<f32>(shape) }
+}
+
+/// Runs `kernel` from `input`'s values into a new f32 tensor of `shape`, which it must fill.
+fn run_kernel(
+    input: &TValue,
+    shape: &[usize],
+    kernel: impl FnOnce(&[f32], &mut [f32]) -> Result<(), String>,
+) -> TractResult<TVec<TValue>> {
+    let input = input.try_as_plain_ram()?;
+    let mut output = output_tensor(shape)?;
+    {
+        let mut view = output.try_as_plain_ram_mut()?;
+        kernel(input.as_slice::<f32>()?, view.as_slice_mut::<f32>()?)
+            .map_err(|e| format_err!("{e}"))?;
+    }
+    Ok(tvec!(output.into_tvalue()))
 }
 
 /// What [`fuse_music_encoder`] replaced.
@@ -296,20 +307,9 @@ impl EvalOp for MaxPoolOp {
             bail!("expected (N, C, H, W), got {:?}", input.shape());
         };
         let [oh, ow] = self.output_plane(h, w)?;
-        let input = input.try_as_plain_ram()?;
-        let mut output = output_tensor(&[n, c, oh, ow])?;
-        {
-            let mut view = output.try_as_plain_ram_mut()?;
-            self.pool
-                .run(
-                    input.as_slice::<f32>()?,
-                    n * c,
-                    [h, w],
-                    view.as_slice_mut::<f32>()?,
-                )
-                .map_err(|e| format_err!("{e}"))?;
-        }
-        Ok(tvec!(output.into_tvalue()))
+        run_kernel(&input, &[n, c, oh, ow], |input, output| {
+            self.pool.run(input, n * c, [h, w], output)
+        })
     }
 }
 
