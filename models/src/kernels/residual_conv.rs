@@ -128,8 +128,10 @@ impl ResidualConv3x3 {
                 bias.len()
             ));
         }
-        if !width.is_multiple_of(LANES) {
-            return shape(format!("width {width} is not a multiple of {LANES}"));
+        if width == 0 || !width.is_multiple_of(LANES) {
+            return shape(format!(
+                "width {width} is not a positive multiple of {LANES}"
+            ));
         }
         let blocking = if width.is_multiple_of(64) && channels_out.is_multiple_of(4) {
             Blocking::Channels4x64
@@ -560,6 +562,8 @@ mod tests {
         let bias = values(4, 2);
         let narrow = ResidualConv3x3::new(4, 4, 20, &kernel, &bias, Skip::None);
         assert!(matches!(narrow, Err(Unsupported::Shape(_))));
+        let empty = ResidualConv3x3::new(4, 4, 0, &kernel, &bias, Skip::None);
+        assert!(matches!(empty, Err(Unsupported::Shape(_))));
         let odd = ResidualConv3x3::new(4, 3, 32, &kernel[..3 * 36], &bias[..3], Skip::None);
         assert!(matches!(odd, Err(Unsupported::Shape(_))));
         let identity = ResidualConv3x3::new(2, 4, 32, &kernel[..72], &bias, Skip::Identity);
