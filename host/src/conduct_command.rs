@@ -256,7 +256,7 @@ fn summary(report: &ConductReport) {
         c.cycles,
         c.overruns,
         c.frames,
-        c.rejected_not_finite + c.rejected_out_of_image + c.rejected_jump,
+        c.rejected(),
         c.retried_reads,
         c.failed_reads,
         report.telemetry_dropped,

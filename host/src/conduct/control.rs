@@ -114,6 +114,13 @@ pub struct ControlCounters {
     pub unreachable_cycles: u64,
 }
 
+impl ControlCounters {
+    /// Frames rejected for any reason.
+    pub fn rejected(&self) -> u64 {
+        self.rejected_not_finite + self.rejected_out_of_image + self.rejected_jump
+    }
+}
+
 /// How the loop ended.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ControlOutcome {
@@ -464,12 +471,9 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 .store((audio_s.max(-1e6) * 1e3) as i64, Ordering::Relaxed);
             status.cycles.store(counters.cycles, Ordering::Relaxed);
             status.overruns.store(counters.overruns, Ordering::Relaxed);
-            status.rejected.store(
-                counters.rejected_not_finite
-                    + counters.rejected_out_of_image
-                    + counters.rejected_jump,
-                Ordering::Relaxed,
-            );
+            status
+                .rejected
+                .store(counters.rejected(), Ordering::Relaxed);
             let mut sample = ControlSample {
                 audio_s,
                 keypoints_s,

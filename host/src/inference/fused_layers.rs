@@ -26,15 +26,9 @@ use tract_onnx::tract_core::{as_op, op_as_typed_op, op_out_of_plan};
 use conductor_models::kernels::{MaxPool2d, ResidualConv3x3, Skip};
 
 /// One residual layer `(N, C_in, T, F)` → `(N, C_out, T, F)` as a tract op.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ResidualLayerOp {
     layer: Arc<ResidualConv3x3>,
-}
-
-impl PartialEq for ResidualLayerOp {
-    fn eq(&self, other: &Self) -> bool {
-        Arc::ptr_eq(&self.layer, &other.layer) || self.layer == other.layer
-    }
 }
 
 // The weights are finite (NaN kernels are not fused), so equality is an equivalence.
