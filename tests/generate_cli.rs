@@ -96,12 +96,14 @@ fn the_music_encoder_on_conductors_kernels_gives_tracts_motion() {
     assert!(worst <= 1e-5, "max |Δ| = {worst}");
 }
 
+/// The network's own motion (`--sync none`: no beat lock), as the official code makes it.
 fn generate_with_seed(audio: &Path, model: &Path, seed: u64, output: &Path) {
     let run = Command::new(conductor_binary())
         .arg("generate")
         .arg(audio)
         .arg("--model")
         .arg(model)
+        .args(["--sync", "none"])
         .arg("--seed")
         .arg(seed.to_string())
         .arg("-o")

@@ -28,6 +28,8 @@ pub enum Command {
     Mel(MelArgs),
     /// Generate a conductor's motion for a whole piece: (T30, 13, 2) float32 .npy at 30 Hz.
     Generate(GenerateArgs),
+    /// Track the beats of an audio file: beats, downbeats, tempo curve (JSON).
+    Beats(BeatsArgs),
     /// Measure the runtime against the Python references (librosa, onnxruntime), one thread each.
     Bench(BenchArgs),
     /// Find, inspect and move Dynamixel servos.
@@ -75,6 +77,10 @@ pub struct ConfigOverrides {
     /// The servos' response lag the commands lead by, s.
     #[arg(long)]
     pub servo_lag_s: Option<f64>,
+    /// `beats`: every stroke locked to a beat of the music, tracked over the whole file (the
+    /// default); `none`: the network's own timing.
+    #[arg(long, value_enum)]
+    pub sync: Option<conductor_host::conduct::config::SyncMode>,
     /// The generator's noise seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -368,9 +374,27 @@ pub struct GenerateArgs {
     /// models/README.md). `conductor-train import-official` makes one of the official weights.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// `beats`: the right hand's strokes moved onto the music's beats, tracked over the whole
+    /// piece from its features; `none`: the network's own timing.
+    #[arg(long, value_enum, default_value = "beats")]
+    pub sync: conductor_host::conduct::config::SyncMode,
     /// Output .npy file.
     #[arg(short, long)]
     pub output: PathBuf,
+}
+
+/// `conductor beats`.
+#[derive(Debug, Args)]
+pub struct BeatsArgs {
+    /// Audio file (wav, flac, mp3, ogg/vorbis).
+    pub audio: PathBuf,
+    /// The causal tracker, frame by frame as the music is heard (what the live path uses),
+    /// instead of the offline pass over the whole piece.
+    #[arg(long)]
+    pub online: bool,
+    /// Write the beats as JSON (beats, downbeats, beats_in_bar, tempo_curve, confidence).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
 }
 
 /// `conductor bench`.
@@ -405,9 +429,15 @@ pub struct BenchArgs {
     /// stage and the robot's ictus-to-beat offset (the bundled demo, or --pieces).
     #[arg(long, conflicts_with_all = ["ik", "sim", "listen", "servos"])]
     pub conduct: bool,
-    /// With --conduct: a folder of pieces (NAME.wav + NAME.beats.json, or folders with
-    /// audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
-    #[arg(long, requires = "conduct")]
+    /// Track the beats of pieces with known beats, instead: conductor's causal and offline
+    /// trackers beside aubio's causal and librosa's offline one, all scored by mir_eval (pip
+    /// `aubio librosa mir_eval`), and the causal tracker's CPU time (the bundled demo, or
+    /// --pieces).
+    #[arg(long, conflicts_with_all = ["ik", "sim", "listen", "servos", "conduct"])]
+    pub beats: bool,
+    /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
+    /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
+    #[arg(long)]
     pub pieces: Option<PathBuf>,
 }
 

@@ -31,6 +31,7 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         || settings.method.is_some()
         || settings.control_hz.is_some()
         || settings.servo_lag_s.is_some()
+        || settings.sync.is_some()
         || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
@@ -52,6 +53,9 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
     }
     if let Some(v) = settings.servo_lag_s {
         config.sync.servo_lag_s = v;
+    }
+    if let Some(v) = settings.sync {
+        config.sync.mode = v;
     }
     if let Some(v) = settings.seed {
         config.seed = v;

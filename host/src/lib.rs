@@ -24,6 +24,7 @@
 
 pub mod audio;
 pub mod bench;
+pub mod bench_beats;
 pub mod bench_conduct;
 pub mod bench_ik;
 pub mod bench_listen;

@@ -17,6 +17,7 @@ macro_rules! say_raw {
     }};
 }
 
+mod beats_command;
 mod cli;
 mod conduct_command;
 mod eval_command;
@@ -31,10 +32,12 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 
 use conductor_host::audio::load_for_features;
+use conductor_host::conduct::config::SyncMode;
 use conductor_host::generate::{draw_noise, generate_motion, noise_seconds_for};
 use conductor_host::inference::GeneratorModel;
 use conductor_host::model_file::{Bundled, ModelFile};
 use conductor_host::{audio, bench};
+use conductor_models::beats::{lock_to_beats, track_offline};
 use conductor_models::contract::{N_MELS, NOISE_DIM};
 use conductor_models::npy;
 use conductor_models::{MelExtractor, MelSpectrogram};
@@ -51,6 +54,7 @@ fn main() -> std::process::ExitCode {
         Command::Render(args) => conduct_command::render_command(&args),
         Command::Mel(args) => mel(args),
         Command::Generate(args) => generate(args),
+        Command::Beats(args) => beats_command::beats(&args),
         Command::Bench(args) => run_bench(args),
         Command::Servos(args) => servo_commands::run(args.command),
         Command::Retarget(args) => robot_commands::retarget(args),
@@ -132,6 +136,10 @@ fn generate(args: GenerateArgs) -> Result<()> {
         (None, Some(path)) => features_of(path)?.into_flat(),
         (None, None) => bail!("give an audio file or --mel"),
     };
+    let track = match args.sync {
+        SyncMode::None => None,
+        SyncMode::Beats => MelSpectrogram::from_flat(mel.clone()).map(|m| track_offline(&m)),
+    };
     let frames = mel.len() / N_MELS;
     let noise = match &args.noise {
         Some(path) => read_sequence(path, NOISE_DIM as u64)?,
@@ -154,6 +162,20 @@ fn generate(args: GenerateArgs) -> Result<()> {
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
+    let motion = match &track {
+        Some(track) => {
+            eprintln!(
+                "{} beats tracked{}: strokes locked to them (--sync none keeps the network's timing)",
+                track.beats.len(),
+                track
+                    .median_bpm()
+                    .map(|bpm| format!(" at {bpm:.0} BPM"))
+                    .unwrap_or_default()
+            );
+            lock_to_beats(&motion, &track.beats, &track.beats_in_bar)
+        }
+        None => motion,
+    };
     let shape = motion.shape().map(|d| d as u64);
     npy::write_f32(&args.output, &shape, motion.as_flat())?;
     eprintln!(
@@ -175,6 +197,23 @@ fn run_bench(args: BenchArgs) -> Result<()> {
             args.runs,
         )?;
         say_raw!("{}", conductor_host::bench_ik::report(&bench));
+        return Ok(());
+    }
+    if args.pieces.is_some() && !(args.conduct || args.beats) {
+        bail!("--pieces goes with --conduct or --beats");
+    }
+    if args.beats {
+        let pieces = match &args.pieces {
+            Some(dir) => conductor_host::bench_conduct::pieces_in(dir)?,
+            None => vec![conductor_host::bench_conduct::demo_piece()?],
+        };
+        let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
+        let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("bench")
+            .join("beats_reference.py");
+        let bench =
+            conductor_host::bench_beats::run(&pieces, &args.python, &script, work_dir.path())?;
+        say_raw!("{}", conductor_host::bench_beats::report(&bench));
         return Ok(());
     }
     if args.conduct {

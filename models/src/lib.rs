@@ -1,6 +1,8 @@
 //! The model contract of conductor and the companion training crate.
 //!
 //! Always built (the runtime links it):
+//! - [`beats`]: beat tracking (activations, the causal and offline bar-pointer trackers, the
+//!   metre) and the lock of a motion's strokes onto the beats;
 //! - [`contract`]: rates and shapes the network expects and produces;
 //! - [`dataset`]: datasets in the ConductorMotion100 layout;
 //! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
@@ -23,6 +25,7 @@
 //! - [`train`]: the two training stages, their runs and checkpoints.
 #![warn(missing_docs)]
 
+pub mod beats;
 pub mod contract;
 pub mod dataset;
 pub mod features;

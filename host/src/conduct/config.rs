@@ -12,6 +12,7 @@
 //! control_hz = 100.0         # the control loop (Sync Write + Sync Read each cycle)
 //!
 //! [sync]
+//! mode = "beats"             # strokes locked to the tracked beats (files), or "none"
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -114,6 +115,8 @@ impl Default for Rates {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Sync {
+    /// Whether the strokes are locked to the music's tracked beats.
+    pub mode: SyncMode,
     /// The servos' response lag, s: commands lead the music by it (measured on the bundled
     /// robot in the simulator by `conductor bench --conduct`; each run reports its own).
     pub servo_lag_s: f64,
@@ -125,10 +128,24 @@ pub struct Sync {
 impl Default for Sync {
     fn default() -> Self {
         Self {
+            mode: SyncMode::Beats,
             servo_lag_s: 0.05,
             live_margin_s: 0.03,
         }
     }
+}
+
+/// How the strokes are timed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum SyncMode {
+    /// Each stroke of the right hand moved onto a beat of the music, tracked over the whole
+    /// file (`conductor_models::beats`); the network's shape and size kept. Microphone input
+    /// keeps the network's timing (the live lock is not built yet).
+    #[default]
+    Beats,
+    /// The network's own timing.
+    None,
 }
 
 /// `[safety]`.

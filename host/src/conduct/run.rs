@@ -273,8 +273,9 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
 
     let (stage, frames, clock, input_label) = match &run.input {
         ConductInput::File { samples, label, .. } => {
-            let (stage, frames) = stage::start_file(pulsed, samples.clone(), config.seed)
-                .map_err(ConductError::Thread)?;
+            let (stage, frames) =
+                stage::start_file(pulsed, samples.clone(), config.seed, config.sync.mode)
+                    .map_err(ConductError::Thread)?;
             (stage, frames, AudioClock::File, label.clone())
         }
         ConductInput::Mic { device } => {

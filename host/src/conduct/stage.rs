@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 
 use ringbuf::traits::{Consumer, Observer};
 
-use conductor_models::Reference;
-use conductor_models::contract::{SAMPLE_RATE_HZ, mel_frames_for_samples};
+use conductor_models::beats::{BeatTrack, lock_to_beats, track_offline};
+use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
+use conductor_models::{MelExtractor, Motion, Reference};
 
 use crate::audio::StreamingResampler;
 use crate::live::{
@@ -20,6 +21,7 @@ use crate::live::{
     file_reference,
 };
 
+use super::config::SyncMode;
 use super::control::StageMessage;
 
 /// What the stage measured.
@@ -51,11 +53,14 @@ impl Stage {
 /// Block of samples fed at a time.
 const BLOCK: usize = 4096;
 
-/// Starts the stage on a file's samples (at [`SAMPLE_RATE_HZ`]).
+/// Starts the stage on a file's samples (at [`SAMPLE_RATE_HZ`]). With [`SyncMode::Beats`] the
+/// file's beats are tracked first and the whole piece's frames are locked to them before the
+/// first is sent (the lock moves strokes by up to a beat, so it needs the frames around each).
 pub fn start_file(
     pulsed: PulsedGenerator,
     audio: Arc<Vec<f32>>,
     seed: u64,
+    sync: SyncMode,
 ) -> std::io::Result<(Stage, Receiver<StageMessage>)> {
     let (sender, receiver) = channel();
     let done = Arc::new(AtomicBool::new(false));
@@ -63,7 +68,7 @@ pub fn start_file(
         let done = done.clone();
         std::thread::Builder::new()
             .name("listening".into())
-            .spawn(move || run_file(pulsed, &audio, seed, &sender, &done))?
+            .spawn(move || run_file(pulsed, &audio, seed, sync, &sender, &done))?
     };
     Ok((Stage { thread, done }, receiver))
 }
@@ -72,15 +77,41 @@ fn run_file(
     pulsed: PulsedGenerator,
     audio: &[f32],
     seed: u64,
+    sync: SyncMode,
     sender: &Sender<StageMessage>,
     done: &AtomicBool,
 ) -> StageTimings {
     // The file's loudest band power as the dB reference, as `conductor listen` does by default.
     let mut listener = Listener::new(pulsed, file_reference(audio), Some(audio.len()), seed);
-    if let Some(last) = stream_file(&mut listener, audio, sender, done) {
+    let track = match sync {
+        SyncMode::None => None,
+        SyncMode::Beats => match MelExtractor::new().extract(audio) {
+            Ok(mel) => Some(track_offline(&mel)),
+            Err(e) => {
+                let _ = sender.send(StageMessage::Failed(format!("beat tracking: {e}")));
+                return timings(&listener, Vec::new(), 0);
+            }
+        },
+    };
+    if let Some(last) = stream_file(&mut listener, audio, track.as_ref(), sender, done) {
         let _ = sender.send(last);
     }
     timings(&listener, Vec::new(), 0)
+}
+
+/// The frames' keypoints with their strokes moved onto the tracked beats.
+fn lock_frames(frames: &mut [StampedKeypoints], track: &BeatTrack) {
+    let values: Vec<f32> = frames.iter().flat_map(|f| f.values).collect();
+    let Some(motion) = Motion::from_flat(values) else {
+        return;
+    };
+    let locked = lock_to_beats(&motion, &track.beats, &track.beats_in_bar);
+    for (frame, values) in frames
+        .iter_mut()
+        .zip(locked.as_flat().chunks_exact(MOTION_VALUES_PER_FRAME))
+    {
+        frame.values.copy_from_slice(values);
+    }
 }
 
 /// Feeds the whole file, sending its frames; returns the message that ends the stream
@@ -88,17 +119,30 @@ fn run_file(
 fn stream_file(
     listener: &mut Listener,
     audio: &[f32],
+    track: Option<&BeatTrack>,
     sender: &Sender<StageMessage>,
     done: &AtomicBool,
 ) -> Option<StageMessage> {
     // The frames the flush after the end adds beyond the audio are not the music's.
     let keep = mel_frames_for_samples(audio.len()) / 3;
     let mut frames = Vec::new();
-    let send = |frames: &mut Vec<StampedKeypoints>| {
-        frames
-            .drain(..)
-            .filter(|f| f.index < keep)
-            .all(|f| sender.send(StageMessage::Frame(f)).is_ok())
+    // Locked to the beats, the frames are sent once the whole piece's are known.
+    let mut held = Vec::new();
+    let mut send = |frames: &mut Vec<StampedKeypoints>, last: bool| {
+        let mut ready = frames.drain(..).filter(|f| f.index < keep);
+        match track {
+            None => ready.all(|f| sender.send(StageMessage::Frame(f)).is_ok()),
+            Some(track) => {
+                held.extend(ready);
+                if last {
+                    lock_frames(&mut held, track);
+                    held.drain(..)
+                        .all(|f| sender.send(StageMessage::Frame(f)).is_ok())
+                } else {
+                    true
+                }
+            }
+        }
     };
     for block in audio.chunks(BLOCK) {
         if done.load(Ordering::Relaxed) {
@@ -107,14 +151,14 @@ fn stream_file(
         if let Err(e) = listener.feed(block, &mut frames) {
             return Some(StageMessage::Failed(e.to_string()));
         }
-        if !send(&mut frames) {
+        if !send(&mut frames, false) {
             return None;
         }
     }
     if let Err(e) = listener.finish(&mut frames) {
         return Some(StageMessage::Failed(e.to_string()));
     }
-    send(&mut frames).then_some(StageMessage::Ended)
+    send(&mut frames, true).then_some(StageMessage::Ended)
 }
 
 fn timings(listener: &dyn KeypointStream, processing_s: Vec<f64>, overruns: u64) -> StageTimings {

@@ -1,0 +1,219 @@
+//! Beat tracking: where the beats of the music fall, its tempo and its bar, from the same mel
+//! frames the generator hears.
+//!
+//! Three stages, each a file:
+//! - [`activation`]: each 90 Hz frame's beat activation (log-band spectral flux with SuperFlux's
+//!   maximum filter, normalised by a decaying peak), its bass accent, and whether it is silent;
+//! - [`online`] and [`offline`]: the bar pointer of Krebs, Böck & Widmer (2015) — tempo and the
+//!   position in the beat as one hidden state — filtered forward frame by frame (causal: the
+//!   tempo, the next beat predicted ahead and a confidence at every frame; "no beat" when not
+//!   confident or silent), or decoded whole by Viterbi for files;
+//! - [`metre`]: which beat of the bar each beat is, from the accents.
+//!
+//! What it does not do: the activations are a signal-processing onset function, not a trained
+//! network, so music whose beats are not marked by onsets (a legato line, rubato) gives weak
+//! evidence, which the confidence says.
+
+pub mod activation;
+pub mod lock;
+pub mod metre;
+pub mod offline;
+pub mod online;
+mod rendered;
+pub mod state_space;
+
+use serde::{Deserialize, Serialize};
+
+use crate::MelSpectrogram;
+use crate::contract::{MEL_FRAME_HZ, N_MELS};
+
+pub use activation::{Activation, OnsetActivation};
+pub use lock::lock_to_beats;
+pub use online::{BeatEstimate, OnlineTracker};
+pub use rendered::render_beats;
+pub use state_space::StateSpace;
+
+/// How far past a beat the online confidence is looked at by the offline pass, s: the causal
+/// confidence needs a few beats of music to rise.
+const CONFIDENCE_LOOKAHEAD_S: f64 = 3.0;
+
+/// A piece's tracked beats.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BeatTrack {
+    /// Every beat, s from the start, ascending.
+    pub beats: Vec<f64>,
+    /// The first beat of every bar, s (a subset of `beats`; empty when the bar is not known).
+    pub downbeats: Vec<f64>,
+    /// Each beat's place in its bar (0: the downbeat); empty when the bar is not known.
+    pub beats_in_bar: Vec<usize>,
+    /// Beats per bar, when known.
+    pub beats_per_bar: Option<usize>,
+    /// `(time_s, bpm)`: the tempo at each beat, from the interval to the next (the last beat
+    /// repeats the one before).
+    pub tempo_curve: Vec<(f64, f64)>,
+    /// Each beat's confidence, in [0, 1].
+    pub confidence: Vec<f64>,
+    /// `"offline"` (Viterbi over the whole piece) or `"online"` (causal, as heard).
+    pub mode: String,
+}
+
+impl BeatTrack {
+    fn from_beats(
+        beats: Vec<f64>,
+        confidence: Vec<f64>,
+        accents: &[f64],
+        mode: &str,
+        in_bar: Option<(Vec<usize>, usize)>,
+    ) -> Self {
+        let mut tempo_curve: Vec<(f64, f64)> = beats
+            .windows(2)
+            .map(|w| (w[0], 60.0 / (w[1] - w[0])))
+            .collect();
+        if let (Some(&last), Some(&(_, bpm))) = (beats.last(), tempo_curve.last()) {
+            tempo_curve.push((last, bpm));
+        }
+        let in_bar = in_bar.or_else(|| metre::beats_in_bar(accents));
+        let (beats_in_bar, beats_per_bar) = match in_bar {
+            Some((in_bar, n)) => (in_bar, Some(n)),
+            None => (Vec::new(), None),
+        };
+        let downbeats = beats
+            .iter()
+            .zip(&beats_in_bar)
+            .filter(|(_, k)| **k == 0)
+            .map(|(b, _)| *b)
+            .collect();
+        Self {
+            beats,
+            downbeats,
+            beats_in_bar,
+            beats_per_bar,
+            tempo_curve,
+            confidence,
+            mode: mode.into(),
+        }
+    }
+
+    /// The median tempo, beats per minute (`None` with fewer than two beats).
+    pub fn median_bpm(&self) -> Option<f64> {
+        let mut bpm: Vec<f64> = self.tempo_curve.iter().map(|(_, b)| *b).collect();
+        if self.beats.len() < 2 {
+            return None;
+        }
+        bpm.sort_by(f64::total_cmp);
+        Some(bpm[bpm.len() / 2])
+    }
+}
+
+/// Beat tracking of a stream, frame by frame: activations and the causal tracker together.
+#[derive(Clone, Debug, Default)]
+pub struct BeatStream {
+    activation: OnsetActivation,
+    tracker: OnlineTracker,
+}
+
+impl BeatStream {
+    /// A stream that has heard nothing.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The next 90 Hz frame's bands ([`N_MELS`], highest first): the activation of the frame
+    /// and what the tracker knows after it.
+    pub fn push(&mut self, bands: &[f32; N_MELS]) -> (Activation, BeatEstimate) {
+        let activation = self.activation.push(bands);
+        (activation, self.tracker.push(activation))
+    }
+}
+
+/// Runs the causal tracker over a whole spectrogram: the beats as it reported them, frame by
+/// frame, and its estimate after every frame.
+pub fn track_online(mel: &MelSpectrogram) -> (BeatTrack, Vec<BeatEstimate>) {
+    let mut stream = BeatStream::new();
+    let mut estimates = Vec::with_capacity(mel.frames());
+    let mut beats = Vec::new();
+    let mut confidence = Vec::new();
+    let mut in_bar = Vec::new();
+    let mut accents = Vec::new();
+    let mut bar_length = None;
+    let mut last_next_in_bar = None;
+    for t in 0..mel.frames() {
+        let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
+        let (activation, estimate) = stream.push(bands);
+        if estimate.beat {
+            beats.push(estimate.time_s);
+            confidence.push(estimate.confidence);
+            accents.push(f64::from(activation.accent));
+            // The bar as predicted before this beat.
+            if let Some((k, n)) = last_next_in_bar {
+                in_bar.push(k);
+                bar_length = Some(n);
+            } else {
+                in_bar.push(usize::MAX);
+            }
+        }
+        if estimate.next_beat_s.is_some() {
+            last_next_in_bar = estimate.next_beat_in_bar;
+        }
+        estimates.push(estimate);
+    }
+    // Beats before the bar was known take their places counting back from the first known.
+    let known = in_bar.iter().position(|&k| k != usize::MAX);
+    let bar = match (known, bar_length) {
+        (Some(first), Some(n)) => {
+            let start = in_bar[first];
+            for (j, place) in in_bar.iter_mut().enumerate().take(first) {
+                *place = (start + n * (first + 1) - (first - j)) % n;
+            }
+            Some((in_bar, n))
+        }
+        _ => None,
+    };
+    let track = BeatTrack::from_beats(beats, confidence, &accents, "online", bar);
+    (track, estimates)
+}
+
+/// Tracks a whole piece offline: the Viterbi path of the bar pointer, kept where the causal
+/// tracker is confident (its median confidence over [`CONFIDENCE_LOOKAHEAD_S`] after each beat)
+/// and the music is not silent, and the bar from the accents of the whole piece.
+pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
+    let mut activation = OnsetActivation::new();
+    let activations: Vec<Activation> = (0..mel.frames())
+        .map(|t| {
+            let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
+            activation.push(bands)
+        })
+        .collect();
+    let (_, estimates) = track_online(mel);
+    let space = StateSpace::new();
+    let beat_activations: Vec<f32> = activations.iter().map(|a| a.beat).collect();
+    let fps = f64::from(MEL_FRAME_HZ);
+    let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;
+    let mut beats = Vec::new();
+    let mut confidence = Vec::new();
+    let mut accents = Vec::new();
+    for (frame, _) in offline::viterbi_beats(&space, &beat_activations) {
+        let mut reach: Vec<f64> = estimates[frame..(frame + lookahead).min(estimates.len())]
+            .iter()
+            .map(|e| e.confidence)
+            .collect();
+        reach.sort_by(f64::total_cmp);
+        let sure = reach.get(reach.len() / 2).copied().unwrap_or(0.0);
+        let silent = activations[frame.saturating_sub(45)..(frame + 45).min(activations.len())]
+            .iter()
+            .all(|a| a.silent);
+        if sure >= online::CONFIDENT && !silent {
+            beats.push(frame as f64 / fps);
+            confidence.push(sure);
+            let from = frame.saturating_sub(2);
+            let to = (frame + 3).min(activations.len());
+            accents.push(
+                activations[from..to]
+                    .iter()
+                    .map(|a| f64::from(a.accent))
+                    .fold(0.0, f64::max),
+            );
+        }
+    }
+    BeatTrack::from_beats(beats, confidence, &accents, "offline", None)
+}

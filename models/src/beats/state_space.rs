@@ -1,0 +1,178 @@
+//! The bar pointer's state space (Krebs, Böck & Widmer 2015, as madmom's `DBNBeatTracker` lays
+//! it out): a state is a beat interval τ (whole 90 Hz frames) and a position 0 ≤ p < τ within the
+//! beat; each frame the position moves on by one, and where it wraps to 0 — a beat — the
+//! interval may change, by a ratio whose probability falls off exponentially.
+
+use crate::contract::MEL_FRAME_HZ;
+
+/// The slowest tempo tracked, beats per minute.
+pub const MIN_BPM: f64 = 40.0;
+/// The fastest tempo tracked, beats per minute.
+pub const MAX_BPM: f64 = 220.0;
+/// How sharply the interval may change at a beat: `exp(−λ·|τ/τ′ − 1|)` (madmom's default 100: a
+/// 1 % change costs a factor e).
+const TRANSITION_LAMBDA: f64 = 100.0;
+/// The probability, at each beat, of leaving the present tempo for any other (uniformly): a new
+/// section may start at another tempo without a ritardando to lead there.
+const RESTART_PROBABILITY: f64 = 1e-2;
+/// The share of a beat around its position 0 that counts as "at the beat" for the observation
+/// model (madmom's observation λ = 16).
+const BEAT_REGION_SHARE: f64 = 1.0 / 16.0;
+/// Tempi near this are preferred when the music allows two (double or half), beats per minute:
+/// the centre of conductors' usual range.
+const PREFERRED_BPM: f64 = 105.0;
+/// Spread of that preference, octaves (one standard deviation).
+const PREFERENCE_OCTAVES: f64 = 1.0;
+
+/// The intervals and the transitions between them at a beat.
+#[derive(Clone, Debug)]
+pub struct StateSpace {
+    /// Beat intervals, frames, ascending.
+    pub intervals: Vec<usize>,
+    /// Where each interval's positions start in the flat state vector.
+    pub offsets: Vec<usize>,
+    /// `log_transition[from * n + to]`: log probability of interval `to` after a beat that ends
+    /// one of `from`, the preference for usual tempi included.
+    pub log_transition: Vec<f64>,
+    /// The same as probabilities.
+    pub transition: Vec<f64>,
+    /// The log of the initial distribution over intervals (uniform over states, weighted by
+    /// the preference), per interval, before spreading over its positions.
+    pub log_prior: Vec<f64>,
+    /// Total number of states.
+    pub states: usize,
+}
+
+impl Default for StateSpace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StateSpace {
+    /// The tracker's state space: every whole-frame interval from [`MAX_BPM`] to [`MIN_BPM`].
+    pub fn new() -> Self {
+        let fps = f64::from(MEL_FRAME_HZ);
+        let shortest = (60.0 * fps / MAX_BPM).ceil() as usize;
+        let longest = (60.0 * fps / MIN_BPM).floor() as usize;
+        let intervals: Vec<usize> = (shortest..=longest).collect();
+        let mut offsets = Vec::with_capacity(intervals.len());
+        let mut states = 0;
+        for &tau in &intervals {
+            offsets.push(states);
+            states += tau;
+        }
+        let n = intervals.len();
+        let preference: Vec<f64> = intervals
+            .iter()
+            .map(|&tau| {
+                let octaves = (60.0 * fps / tau as f64 / PREFERRED_BPM).log2();
+                -0.5 * (octaves / PREFERENCE_OCTAVES).powi(2)
+            })
+            .collect();
+        let mut log_transition = vec![f64::NEG_INFINITY; n * n];
+        for (from, &tau_from) in intervals.iter().enumerate() {
+            let row: Vec<f64> = intervals
+                .iter()
+                .zip(&preference)
+                .map(|(&tau_to, pref)| {
+                    -TRANSITION_LAMBDA * (tau_to as f64 / tau_from as f64 - 1.0).abs() + pref
+                })
+                .collect();
+            let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let log_sum = max + row.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
+            for (to, v) in row.iter().enumerate() {
+                let p = (1.0 - RESTART_PROBABILITY) * (v - log_sum).exp()
+                    + RESTART_PROBABILITY / n as f64;
+                log_transition[from * n + to] = p.ln();
+            }
+        }
+        let transition = log_transition.iter().map(|v| v.exp()).collect();
+        let weights: Vec<f64> = intervals
+            .iter()
+            .zip(&preference)
+            .map(|(&tau, pref)| tau as f64 * pref.exp())
+            .collect();
+        let total: f64 = weights.iter().sum();
+        let log_prior = weights.iter().map(|w| (w / total).ln()).collect();
+        Self {
+            intervals,
+            offsets,
+            log_transition,
+            transition,
+            log_prior,
+            states,
+        }
+    }
+
+    /// How many positions either side of a beat's position 0 count as at the beat, for
+    /// interval `tau` (at least one frame either side).
+    pub fn beat_reach(tau: usize) -> usize {
+        ((tau as f64 * BEAT_REGION_SHARE / 2.0).round() as usize).max(1)
+    }
+
+    /// Whether position `p` of interval `tau` is at the beat.
+    pub fn at_beat(tau: usize, p: usize) -> bool {
+        let reach = Self::beat_reach(tau);
+        p <= reach || tau - p <= reach
+    }
+
+    /// The share of all states that are at the beat.
+    pub fn beat_share(&self) -> f64 {
+        let at: usize = self
+            .intervals
+            .iter()
+            .map(|&tau| (0..tau).filter(|&p| Self::at_beat(tau, p)).count())
+            .sum();
+        at as f64 / self.states as f64
+    }
+
+    /// Tempo of interval index `i`, beats per minute.
+    pub fn bpm(&self, i: usize) -> f64 {
+        60.0 * f64::from(MEL_FRAME_HZ) / self.intervals[i] as f64
+    }
+}
+
+/// How strongly an activation at the beat counts for it (the log-likelihood ratio's slope).
+const EVIDENCE_SLOPE: f64 = 4.0;
+/// The activation that says nothing either way at the beat.
+const NEUTRAL_ACTIVATION: f64 = 0.5;
+
+/// The observation model: the likelihood of a frame's beat activation `a` (in [0, 1]) at the
+/// beat and away from it, up to a common factor. At the beat, `exp(4·(a − 0.5))`: a strong onset
+/// is evidence for the beat (×7 at `a` = 1), a middling one says nothing, none is evidence
+/// against (×0.14). Away from the beat, 1: onsets between beats (the eighth notes of a melody)
+/// are music too, and count against nothing. (madmom's model, `a` against `(1 − a)/15`, suits a
+/// network trained to fire on beats only; on an onset function it would take every eighth note
+/// for a beat.)
+pub fn observation(a: f32) -> (f64, f64) {
+    let a = f64::from(a).clamp(0.0, 1.0);
+    ((EVIDENCE_SLOPE * (a - NEUTRAL_ACTIVATION)).exp(), 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_space_spans_the_tempi_and_its_transitions_are_distributions() {
+        let space = StateSpace::new();
+        assert_eq!(space.intervals.first(), Some(&25));
+        assert_eq!(space.intervals.last(), Some(&135));
+        assert_eq!(space.states, (25..=135).sum::<usize>());
+        let n = space.intervals.len();
+        for from in 0..n {
+            let row = &space.transition[from * n..(from + 1) * n];
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+            // Keeping the tempo is the likeliest next interval.
+            let best = (0..n).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+            assert!(best.abs_diff(from) <= 1, "{from} → {best}");
+        }
+        let prior: f64 = space.log_prior.iter().map(|v| v.exp()).sum();
+        assert!((prior - 1.0).abs() < 1e-9);
+        assert!(StateSpace::at_beat(45, 0) && StateSpace::at_beat(45, 1));
+        assert!(StateSpace::at_beat(45, 44) && !StateSpace::at_beat(45, 22));
+        let share = space.beat_share();
+        assert!((0.05..0.12).contains(&share), "{share}");
+    }
+}
