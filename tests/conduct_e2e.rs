@@ -71,6 +71,13 @@ fn page_selftest(browser: &Path, page: &Path) -> serde_json::Value {
     })
 }
 
+/// The robot's ictus lands within 40 ms of the beat, median (the servo lag is led by 50 ms).
+fn measured_offset_ok(measured: &serde_json::Value) -> bool {
+    measured["median_offset_s"]
+        .as_f64()
+        .is_some_and(|o| o.abs() <= 0.04)
+}
+
 #[test]
 fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page() {
     let work = tempfile::tempdir().expect("temp");
@@ -93,10 +100,11 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     assert_eq!(outcome["soft_stopped"], true);
     assert_eq!(outcome["torque_off"], true);
     let counters = &outcome["counters"];
-    // 32 s of music at 100 Hz, plus the soft start and stop (3570 cycles on time; a late
-    // cycle is not made up, so a loaded machine runs fewer).
+    // 32 s of music at 100 Hz, plus the soft start and stop (3570 cycles on time), plus the
+    // wait for the first frame locked to the beats (the demo's beats tracked and 16 s of motion
+    // generated: 0.7–1 s here); a late cycle is not made up, so a loaded machine runs fewer.
     let cycles = counters["cycles"].as_u64().expect("cycles");
-    assert!((2500..3700).contains(&cycles), "{cycles} cycles");
+    assert!((2500..3900).contains(&cycles), "{cycles} cycles");
     assert_eq!(counters["frames"], 960);
     for key in [
         "rejected_not_finite",
@@ -126,17 +134,28 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     );
 
     // Beat alignment of the keypoints and of the robot's measured hand, against the demo's
-    // known beats.
+    // known beats: the strokes are locked to the tracked beats, one per beat (the network
+    // alone struck about twice per beat here, F 0.5), and every stage keeps the ictus.
     let beats = &report["beats"];
     assert_eq!(beats["keypoints"]["beats"], 48);
-    let measured = &beats["measured"];
+    let f = |stage: &str| beats[stage]["f_measure"].as_f64().expect("F");
+    for stage in ["keypoints", "targets", "commanded", "measured"] {
+        let ratio = beats[stage]["tempo_ratio"].as_f64().expect("tempo ratio");
+        assert!((0.95..=1.05).contains(&ratio), "{stage}: {}", beats[stage]);
+    }
+    assert!(f("keypoints") >= 0.9, "{}", beats["keypoints"]);
+    for (before, after) in [
+        ("keypoints", "targets"),
+        ("targets", "commanded"),
+        ("commanded", "measured"),
+    ] {
+        assert!(f(after) >= f(before) - 0.05, "{before} → {after}: {beats}");
+    }
+    assert!(f("measured") >= 0.9, "{}", beats["measured"]);
     assert!(
-        measured["ictus"].as_u64().expect("ictus") > 20,
-        "{measured}"
-    );
-    assert!(
-        measured["f_measure"].as_f64().expect("F") > 0.2,
-        "{measured}"
+        measured_offset_ok(&beats["measured"]),
+        "the robot's hand is off the beat: {}",
+        beats["measured"]
     );
     // The latency budget.
     let latency = &report["latency"];

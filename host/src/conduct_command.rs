@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result, bail};
 
 use conductor_host::audio::load_for_features;
+use conductor_host::conduct::config::SyncMode;
 use conductor_host::conduct::control::LiveStatus;
 use conductor_host::conduct::{
     ConductConfig, ConductInput, ConductReport, ConductRun, conduct, config::ConductConfigError,
@@ -165,6 +166,12 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         }
         ConductInput::Mic { .. } => None,
     };
+    if matches!(input, ConductInput::Mic { .. }) && config.sync.mode == SyncMode::Beats {
+        eprintln!(
+            "note: from a microphone the strokes keep the network's timing: the live beat lock \
+             is not built yet (`conductor beats --online` shows what the causal tracker hears)"
+        );
+    }
     if let ConductInput::File { label, .. } = &input {
         eprintln!(
             "conducting {label} on {} over {} (Ctrl-C stops softly)",

@@ -11,8 +11,10 @@ use std::time::{Duration, Instant};
 
 use ringbuf::traits::{Consumer, Observer};
 
-use conductor_models::beats::{BeatTrack, lock_to_beats, track_offline};
-use conductor_models::contract::{MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples};
+use conductor_models::beats::{BeatTrack, LOCK_HORIZON_S, lock_to_beats, track_offline};
+use conductor_models::contract::{
+    MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples,
+};
 use conductor_models::{MelExtractor, Motion, Reference};
 
 use crate::audio::StreamingResampler;
@@ -54,8 +56,8 @@ impl Stage {
 const BLOCK: usize = 4096;
 
 /// Starts the stage on a file's samples (at [`SAMPLE_RATE_HZ`]). With [`SyncMode::Beats`] the
-/// file's beats are tracked first and the whole piece's frames are locked to them before the
-/// first is sent (the lock moves strokes by up to a beat, so it needs the frames around each).
+/// file's beats are tracked first (offline, over the whole file) and each frame is locked to them
+/// once the network's motion [`LOCK_HORIZON_S`] past it is known.
 pub fn start_file(
     pulsed: PulsedGenerator,
     audio: Arc<Vec<f32>>,
@@ -99,18 +101,68 @@ fn run_file(
     timings(&listener, Vec::new(), 0)
 }
 
-/// The frames' keypoints with their strokes moved onto the tracked beats.
-fn lock_frames(frames: &mut [StampedKeypoints], track: &BeatTrack) {
-    let values: Vec<f32> = frames.iter().flat_map(|f| f.values).collect();
-    let Some(motion) = Motion::from_flat(values) else {
-        return;
-    };
-    let locked = lock_to_beats(&motion, &track.beats, &track.beats_in_bar);
-    for (frame, values) in frames
-        .iter_mut()
-        .zip(locked.as_flat().chunks_exact(MOTION_VALUES_PER_FRAME))
-    {
-        frame.values.copy_from_slice(values);
+/// The network's frames of a file, held so that their strokes can be moved onto the tracked
+/// beats: a frame is locked and sent once the motion [`LOCK_HORIZON_S`] past it is known, when
+/// the lock gives it what it would give with the whole piece known.
+struct BeatLock<'a> {
+    track: &'a BeatTrack,
+    /// Every frame so far, as the network made it.
+    held: Vec<StampedKeypoints>,
+    /// Frames sent.
+    sent: usize,
+    /// The motion's length at the last lock, frames.
+    locked_at: usize,
+}
+
+/// How much new motion triggers the next lock, frames (5 s at 30 Hz).
+const LOCK_EVERY_FRAMES: usize = 150;
+
+impl<'a> BeatLock<'a> {
+    fn new(track: &'a BeatTrack) -> Self {
+        Self {
+            track,
+            held: Vec::new(),
+            sent: 0,
+            locked_at: 0,
+        }
+    }
+
+    /// Takes new frames; sends those that are settled (all of them at the end). Returns false
+    /// when nobody listens any more.
+    fn push(
+        &mut self,
+        frames: impl Iterator<Item = StampedKeypoints>,
+        last: bool,
+        sender: &Sender<StageMessage>,
+    ) -> bool {
+        self.held.extend(frames);
+        let horizon = (LOCK_HORIZON_S * f64::from(MOTION_FRAME_HZ)).ceil() as usize;
+        let settled = if last {
+            self.held.len()
+        } else if self.held.len() >= self.locked_at + LOCK_EVERY_FRAMES {
+            self.held.len().saturating_sub(horizon)
+        } else {
+            return true;
+        };
+        if settled <= self.sent {
+            return true;
+        }
+        self.locked_at = self.held.len();
+        let values: Vec<f32> = self.held.iter().flat_map(|f| f.values).collect();
+        let Some(motion) = Motion::from_flat(values) else {
+            return false;
+        };
+        let locked = lock_to_beats(&motion, &self.track.beats, &self.track.beats_in_bar);
+        let rows = locked.as_flat().chunks_exact(MOTION_VALUES_PER_FRAME);
+        for (frame, values) in self.held.iter().zip(rows).take(settled).skip(self.sent) {
+            let mut frame = frame.clone();
+            frame.values.copy_from_slice(values);
+            if sender.send(StageMessage::Frame(frame)).is_err() {
+                return false;
+            }
+        }
+        self.sent = settled;
+        true
     }
 }
 
@@ -126,22 +178,12 @@ fn stream_file(
     // The frames the flush after the end adds beyond the audio are not the music's.
     let keep = mel_frames_for_samples(audio.len()) / 3;
     let mut frames = Vec::new();
-    // Locked to the beats, the frames are sent once the whole piece's are known.
-    let mut held = Vec::new();
+    let mut lock = track.map(BeatLock::new);
     let mut send = |frames: &mut Vec<StampedKeypoints>, last: bool| {
         let mut ready = frames.drain(..).filter(|f| f.index < keep);
-        match track {
+        match &mut lock {
             None => ready.all(|f| sender.send(StageMessage::Frame(f)).is_ok()),
-            Some(track) => {
-                held.extend(ready);
-                if last {
-                    lock_frames(&mut held, track);
-                    held.drain(..)
-                        .all(|f| sender.send(StageMessage::Frame(f)).is_ok())
-                } else {
-                    true
-                }
-            }
+            Some(lock) => lock.push(ready, last, sender),
         }
     };
     for block in audio.chunks(BLOCK) {

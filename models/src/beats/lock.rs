@@ -26,7 +26,18 @@ pub const MAX_SOURCE_DISTANCE_S: f64 = 2.0;
 pub const SUPPLIED_DEPTH: f32 = 0.04;
 /// How much larger the stroke arriving on a downbeat is than the others.
 pub const DOWNBEAT_GAIN: f32 = 1.2;
-/// A cycle whose rise is less than this share of the network's median one is not played.
+/// How far a lone beat's lead-in and lead-out lie from it, s (a beat at 100 BPM).
+const LONE_BEAT_LEAD_S: f64 = 0.6;
+/// Over how much of the network's motion either side a cycle's rise is compared, s.
+const LOCAL_WINDOW_S: f64 = 5.0;
+/// How far past a time the locked motion there depends on the network's, s: a frame's cycle ends
+/// within `2·MAX_SOURCE_DISTANCE_S` of its beat interval (of at most [`MAX_CYCLE_S`]), the next
+/// interval's likewise, each compared with the cycles [`LOCAL_WINDOW_S`] around it, and each
+/// ictus found from half a second of motion past it. Frames this far behind the newest frame of
+/// a growing motion are locked exactly as they will be once the whole motion is known.
+pub const LOCK_HORIZON_S: f64 =
+    2.0 * MAX_CYCLE_S + 2.0 * MAX_SOURCE_DISTANCE_S + LOCAL_WINDOW_S + MAX_CYCLE_S + 1.0;
+/// A cycle whose rise is less than this share of the median one around it is not played.
 const WEAK_STROKE_SHARE: f64 = 0.5;
 /// The longest network cycle that counts as one stroke, s (a beat at 30 BPM).
 const MAX_CYCLE_S: f64 = 2.0;
@@ -212,9 +223,9 @@ pub fn lock_to_beats(motion: &Motion, beats_s: &[f64], beats_in_bar: &[usize]) -
 }
 
 /// The network's strokes as cycles from one ictus to the next (none inside), each at least
-/// [`WEAK_STROKE_SHARE`] as high as the median cycle: the hand's rise between its two ictus. A
-/// shallow dip between two strokes is a wiggle of the hand, not a beat; stretched over a whole
-/// beat it would give no ictus at all.
+/// [`WEAK_STROKE_SHARE`] as high as the median cycle within [`LOCAL_WINDOW_S`] of it: the hand's
+/// rise between its two ictus. A shallow dip between two strokes is a wiggle of the hand, not a
+/// beat; stretched over a whole beat it would give no ictus at all.
 fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
     let fps = f64::from(MOTION_FRAME_HZ);
     let ictus = ictus_times_in(y, fps);
@@ -228,16 +239,23 @@ fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
             (w[0], w[1], y[a].min(y[b]) - top)
         })
         .collect();
-    let mut rises: Vec<f64> = cycles.iter().map(|c| c.2).collect();
-    rises.sort_by(f64::total_cmp);
-    let Some(&median) = rises.get(rises.len() / 2) else {
-        return Vec::new();
-    };
-    cycles
-        .into_iter()
-        .filter(|c| c.2 >= WEAK_STROKE_SHARE * median)
-        .map(|(a, b, _)| (a, b))
-        .collect()
+    // Cycles are in time order: the neighbours of each lie in a window that slides along.
+    let (mut from, mut to) = (0, 0);
+    let mut kept = Vec::new();
+    for &(a, b, rise) in &cycles {
+        while cycles[from].0 < a - LOCAL_WINDOW_S {
+            from += 1;
+        }
+        while to < cycles.len() && cycles[to].0 <= a + LOCAL_WINDOW_S {
+            to += 1;
+        }
+        let mut rises: Vec<f64> = cycles[from..to].iter().map(|c| c.2).collect();
+        rises.sort_by(f64::total_cmp);
+        if rise >= WEAK_STROKE_SHARE * rises[rises.len() / 2] {
+            kept.push((a, b));
+        }
+    }
+    kept
 }
 
 /// The beats in runs (each point with its run's number), each run led in and out by one beat
@@ -250,24 +268,17 @@ fn beat_grid(beats: &[f64], span_s: f64) -> Vec<(f64, usize)> {
             _ => runs.push(vec![b]),
         }
     }
-    let mut intervals: Vec<f64> = beats
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d <= MAX_CYCLE_S)
-        .collect();
-    intervals.sort_by(f64::total_cmp);
-    let typical = intervals.get(intervals.len() / 2).copied().unwrap_or(0.6);
     let mut grid = Vec::new();
     for (r, run) in runs.iter().enumerate() {
         let first_interval = if run.len() > 1 {
             run[1] - run[0]
         } else {
-            typical
+            LONE_BEAT_LEAD_S
         };
         let last_interval = if run.len() > 1 {
             run[run.len() - 1] - run[run.len() - 2]
         } else {
-            typical
+            LONE_BEAT_LEAD_S
         };
         // Not before the motion or the middle of the gap to the run before.
         let earliest = match r.checked_sub(1) {
@@ -476,6 +487,35 @@ mod tests {
         for d in depths(&locked, &beats) {
             assert!((d - SUPPLIED_DEPTH).abs() < 0.005, "depth {d}");
         }
+    }
+
+    #[test]
+    fn a_growing_motion_is_locked_as_the_whole_one_behind_the_horizon() {
+        // Uneven strokes, so that cycles differ and some are skipped.
+        let frames = (SECONDS * f64::from(MOTION_FRAME_HZ)) as usize;
+        let mut values = Vec::new();
+        for f in 0..frames {
+            let t = f as f64 / f64::from(MOTION_FRAME_HZ);
+            let mut pose = [0.5f32; MOTION_VALUES_PER_FRAME];
+            let bounce = 1.0 - (std::f64::consts::PI * t / 0.45).sin().abs();
+            pose[wrist_y()] = 0.6 + (0.03 + 0.02 * (0.7 * t).sin()) as f32 * bounce as f32;
+            pose[0] = 0.5 + 0.05 * (0.3 * t).sin() as f32;
+            values.extend_from_slice(&pose);
+        }
+        let whole = Motion::from_flat(values).unwrap();
+        let beats = beats(80.0, 0.4);
+        let in_bar: Vec<usize> = (0..beats.len()).map(|j| j % 4).collect();
+        let locked = lock_to_beats(&whole, &beats, &in_bar);
+        assert!(LOCK_HORIZON_S < SECONDS - 3.0);
+        let prefix_frames = frames - 30;
+        let prefix =
+            Motion::from_flat(whole.as_flat()[..prefix_frames * MOTION_VALUES_PER_FRAME].to_vec())
+                .unwrap();
+        let early = lock_to_beats(&prefix, &beats, &in_bar);
+        let settled = ((prefix_frames as f64 / 30.0 - LOCK_HORIZON_S) * 30.0) as usize;
+        assert!(settled > 0);
+        let n = settled * MOTION_VALUES_PER_FRAME;
+        assert_eq!(early.as_flat()[..n], locked.as_flat()[..n]);
     }
 
     #[test]

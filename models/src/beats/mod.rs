@@ -28,7 +28,7 @@ use crate::MelSpectrogram;
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
 
 pub use activation::{Activation, OnsetActivation};
-pub use lock::lock_to_beats;
+pub use lock::{LOCK_HORIZON_S, lock_to_beats};
 pub use online::{BeatEstimate, OnlineTracker};
 pub use rendered::render_beats;
 pub use state_space::StateSpace;
