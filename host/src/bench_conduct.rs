@@ -137,7 +137,7 @@ fn ms(v: Option<f64>) -> String {
 /// The figures as text: one row a piece, then the latency budget of the first.
 pub fn report(results: &[(String, ConductReport)]) -> String {
     let mut s = String::new();
-    s += "piece                          servo lag  beat F (keypoints / robot)  median ictus − beat, ms (keypoints / commanded / robot)\n";
+    s += "piece                          servo lag  beat F (keypoints / robot)  robot tempo ratio  median ictus − beat, ms (keypoints / commanded / robot)\n";
     let mut robot_offsets = Vec::new();
     for (name, r) in results {
         let b = r.beats.as_ref();
@@ -152,13 +152,16 @@ pub fn report(results: &[(String, ConductReport)]) -> String {
             robot_offsets.push(o.abs());
         }
         s += &format!(
-            "{:<30} {:>6} ms  {:>10} / {:<13}  {:>6} / {:>6} / {:>6}\n",
+            "{:<30} {:>6} ms  {:>10} / {:<13}  {:>17}  {:>6} / {:>6} / {:>6}\n",
             name.chars().take(30).collect::<String>(),
             r.tracking
                 .as_ref()
                 .map_or_else(|| "—".into(), |t| format!("{:.0}", t.servo_lag_s * 1e3)),
             f(b.map(|b| &b.keypoints)),
             f(measured),
+            measured
+                .and_then(|m| m.tempo_ratio)
+                .map_or_else(|| "—".into(), |r| format!("{r:.2}")),
             offset(b.map(|b| &b.keypoints)),
             offset(b.and_then(|b| b.commanded.as_ref())),
             offset(measured),

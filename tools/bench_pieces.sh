@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# The pieces of README's "Keeping time" tables: music21 scores of composers the bundled models
+# never heard, rendered by fluidsynth with the FluidR3 SoundFont (not the dataset's TimGM6mb),
+# cut where their exported beats end (music21 writes repeats into the MIDI, not into the beats),
+# plus Mozart K. 156 made 1.2x faster from 30 s (a tempo change). Then:
+#   conductor bench --beats --pieces DIR      conductor bench --conduct --pieces DIR
+# Needs: pip music21==10.5.1; apt fluidsynth fluid-soundfont-gm sox.
+# usage: tools/bench_pieces.sh DIR
+set -euo pipefail
+out=${1:?usage: tools/bench_pieces.sh DIR}
+here="$(cd "$(dirname "$0")" && pwd)"
+scores="$(mktemp -d)"
+trap 'rm -rf "$scores"' EXIT
+mkdir -p "$out"
+for composer in haydn mozart monteverdi; do
+  python3 "$here/music21_scores.py" "$scores" --composer "$composer" --count 2 --max-seconds 90
+done
+python3 "$here/music21_scores.py" "$scores" --composer joplin --count 1 --max-seconds 400
+for mid in "$scores"/*.mid; do
+  name=$(basename "$mid" .mid)
+  end=$(python3 -c "import json,sys; b=json.load(open(sys.argv[1]))['beats']; print(b[-1] + b[-1] - b[-2])" "$scores/$name.beats.json")
+  fluidsynth -ni -g 0.8 -F "$scores/$name.wav" -r 44100 /usr/share/sounds/sf2/FluidR3_GM.sf2 "$mid" >/dev/null
+  sox "$scores/$name.wav" -c 1 -r 22050 "$out/$name.wav" trim 0 "$end" norm -1
+  cp "$scores/$name.beats.json" "$out/"
+done
+python3 - "$out" <<'PY'
+import json, subprocess, sys
+out = sys.argv[1]
+src = f"{out}/mozart_k156_movement4_mxl"
+beats = json.load(open(src + ".beats.json"))
+change = next(b for b in beats["beats"] if b >= 30.0)
+subprocess.run(["sox", src + ".wav", f"{out}/.a.wav", "trim", "0", str(change)], check=True)
+subprocess.run(["sox", src + ".wav", f"{out}/.b.wav", "trim", str(change), "tempo", "-m", "1.2"], check=True)
+subprocess.run(["sox", f"{out}/.a.wav", f"{out}/.b.wav", f"{out}/mozart_k156_tempo_change.wav"], check=True)
+subprocess.run(["rm", f"{out}/.a.wav", f"{out}/.b.wav"], check=True)
+faster = lambda t: t if t < change else change + (t - change) / 1.2
+beats["beats"] = [faster(b) for b in beats["beats"]]
+beats["downbeats"] = [faster(b) for b in beats["downbeats"]]
+beats["tempo_changes"] = [[0.0, 90.0], [change, 108.0]]
+beats["source"] += f" (1.2x faster from {change:.2f} s, sox tempo)"
+json.dump(beats, open(f"{out}/mozart_k156_tempo_change.beats.json", "w"), indent=1)
+PY
+cp "$here/../models/demo/bach-bwv101.7.flac" "$here/../models/demo/bach-bwv101.7.beats.json" "$out/"
+echo "pieces in $out"
