@@ -399,6 +399,7 @@ pub struct BeatsArgs {
 
 /// `conductor bench`.
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("piece_benches").args(["conduct", "beats"])))]
 pub struct BenchArgs {
     /// ONNX generator model; without it only the features are measured.
     #[arg(long)]
@@ -437,7 +438,7 @@ pub struct BenchArgs {
     pub beats: bool,
     /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
-    #[arg(long)]
+    #[arg(long, requires = "piece_benches")]
     pub pieces: Option<PathBuf>,
 }
 

@@ -199,9 +199,6 @@ fn run_bench(args: BenchArgs) -> Result<()> {
         say_raw!("{}", conductor_host::bench_ik::report(&bench));
         return Ok(());
     }
-    if args.pieces.is_some() && !(args.conduct || args.beats) {
-        bail!("--pieces goes with --conduct or --beats");
-    }
     if args.beats {
         let pieces = match &args.pieces {
             Some(dir) => conductor_host::bench_conduct::pieces_in(dir)?,

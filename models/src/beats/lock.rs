@@ -492,7 +492,8 @@ mod tests {
     #[test]
     fn a_growing_motion_is_locked_as_the_whole_one_behind_the_horizon() {
         // Uneven strokes, so that cycles differ and some are skipped.
-        let frames = (SECONDS * f64::from(MOTION_FRAME_HZ)) as usize;
+        // Twice as long as the other motions, so that a good part of it is settled.
+        let frames = (2.0 * SECONDS * f64::from(MOTION_FRAME_HZ)) as usize;
         let mut values = Vec::new();
         for f in 0..frames {
             let t = f as f64 / f64::from(MOTION_FRAME_HZ);
@@ -503,17 +504,16 @@ mod tests {
             values.extend_from_slice(&pose);
         }
         let whole = Motion::from_flat(values).unwrap();
-        let beats = beats(80.0, 0.4);
+        let beats: Vec<f64> = (0..50).map(|k| 0.4 + 0.75 * f64::from(k)).collect();
         let in_bar: Vec<usize> = (0..beats.len()).map(|j| j % 4).collect();
         let locked = lock_to_beats(&whole, &beats, &in_bar);
-        assert!(LOCK_HORIZON_S < SECONDS - 3.0);
         let prefix_frames = frames - 30;
         let prefix =
             Motion::from_flat(whole.as_flat()[..prefix_frames * MOTION_VALUES_PER_FRAME].to_vec())
                 .unwrap();
         let early = lock_to_beats(&prefix, &beats, &in_bar);
         let settled = ((prefix_frames as f64 / 30.0 - LOCK_HORIZON_S) * 30.0) as usize;
-        assert!(settled > 0);
+        assert!(settled >= 600, "{settled} frames settled");
         let n = settled * MOTION_VALUES_PER_FRAME;
         assert_eq!(early.as_flat()[..n], locked.as_flat()[..n]);
     }
