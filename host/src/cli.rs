@@ -399,6 +399,8 @@ pub struct BeatsArgs {
 
 /// `conductor bench`.
 #[derive(Debug, Args)]
+// One benchmark at a time (exit 2 for two); --pieces only for those that take pieces.
+#[command(group(clap::ArgGroup::new("mode").args(["servos", "ik", "sim", "listen", "conduct", "beats"])))]
 #[command(group(clap::ArgGroup::new("piece_benches").args(["conduct", "beats"])))]
 pub struct BenchArgs {
     /// ONNX generator model; without it only the features are measured.
@@ -412,15 +414,15 @@ pub struct BenchArgs {
     pub runs: usize,
     /// Measure the servo control cycle (10 servos, sync write + sync read) against its wire
     /// time instead, through the driver and the simulator's servos on a pseudo-terminal.
-    #[arg(long, conflicts_with_all = ["ik", "sim"])]
+    #[arg(long)]
     pub servos: bool,
     /// Measure inverse kinematics against ikpy (see host/bench/requirements.txt) on the same
     /// chain and targets, and the retargeting throughput, instead.
-    #[arg(long, conflicts_with = "sim")]
+    #[arg(long)]
     pub ik: bool,
     /// Measure the simulator (simulated seconds per wall second of the default robot at 1 kHz)
     /// against MuJoCo stepping the same MJCF, instead (`pip install mujoco==3.17.0`).
-    #[arg(long, conflicts_with = "listen")]
+    #[arg(long)]
     pub sim: bool,
     /// Measure the live pipeline (per-frame inference, latency) on 20 s of music played in
     /// real time, instead (with --model, or the bundled streaming model).
@@ -428,13 +430,13 @@ pub struct BenchArgs {
     pub listen: bool,
     /// Conduct pieces with known beats on the simulator, instead: the latency budget stage by
     /// stage and the robot's ictus-to-beat offset (the bundled demo, or --pieces).
-    #[arg(long, conflicts_with_all = ["ik", "sim", "listen", "servos"])]
+    #[arg(long)]
     pub conduct: bool,
     /// Track the beats of pieces with known beats, instead: conductor's causal and offline
     /// trackers beside aubio's causal and librosa's offline one, all scored by mir_eval (pip
     /// `aubio librosa mir_eval`), and the causal tracker's CPU time (the bundled demo, or
     /// --pieces).
-    #[arg(long, conflicts_with_all = ["ik", "sim", "listen", "servos", "conduct"])]
+    #[arg(long)]
     pub beats: bool,
     /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).

@@ -274,3 +274,16 @@ fn listen_without_a_model_streams_the_bundled_streaming_one() {
     let motion = conductor_models::npy::read_motion(&out).expect("a (T, 13, 2) motion");
     assert_eq!(motion.frames(), 120, "4 s at 30 Hz");
 }
+
+#[test]
+fn contradictory_benchmarks_are_refused_by_the_parser() {
+    for args in [
+        &["bench", "--ik", "--listen"][..],
+        &["bench", "--beats", "--conduct"],
+        &["bench", "--pieces", "/tmp"],
+    ] {
+        let run = conductor().args(args).output().expect("run");
+        assert_eq!(run.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&run.stderr).contains("error:"), "{args:?}");
+    }
+}
