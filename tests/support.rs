@@ -12,13 +12,19 @@ pub fn workspace_root() -> PathBuf {
 }
 
 /// `../shared/reference/virtualconductor` beside the workspace (or `$CONDUCTOR_REFERENCE_DIR`),
-/// when present. When it is absent, says so on stderr, so that a skipped parity test is visible.
+/// when present. When it is absent, says so on stderr, so that a skipped parity test is visible;
+/// under `CI=true` (CI always has it) its absence fails the test instead.
 pub fn reference_dir(test: &str) -> Option<PathBuf> {
     let dir = std::env::var_os("CONDUCTOR_REFERENCE_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| workspace_root().join("../shared/reference/virtualconductor"));
     if dir.join("M2SGAN_official_pretrained.pt").is_file() {
         Some(dir)
+    } else if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "{test}: the official reference data is not at {} and CI=true (CI must have it)",
+            dir.display()
+        );
     } else {
         eprintln!(
             "SKIPPED {test}: the official reference data is not at {} (it is in CI; set CONDUCTOR_REFERENCE_DIR to run this locally)",

@@ -18,6 +18,12 @@ fn reference_dir(test: &str) -> Option<PathBuf> {
         });
     if dir.join("M2SGAN_official_pretrained.pt").is_file() {
         Some(dir)
+    } else if std::env::var("CI").is_ok_and(|v| v == "true") {
+        // CI always has it: there its absence is a failure, not a skip.
+        panic!(
+            "{test}: no official reference data at {} and CI=true",
+            dir.display()
+        );
     } else {
         eprintln!(
             "SKIPPED {test}: no official reference data at {} (CI has it)",
