@@ -1,29 +1,57 @@
-//! `conductor beats`: the beat tracker on a file, offline or as the live path hears it.
+//! `conductor beats`: the beat tracker on a file (offline, or as the live path hears it) or on a
+//! microphone.
+
+use std::io::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use ringbuf::traits::{Consumer, Observer};
 
-use conductor_models::beats::{track_offline, track_online};
+use conductor_host::audio::StreamingResampler;
+use conductor_host::live::MicSource;
+use conductor_models::beats::{BeatStream, BeatTrack, track_offline, track_online};
+use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
+use conductor_models::{MelSpectrogram, Reference, StreamingMel};
 
 use crate::cli::BeatsArgs;
 use crate::features_of;
 
-/// Tracks the file's beats, prints a summary and writes the JSON.
+/// Tracks the beats, prints a summary and writes the JSON.
 pub fn beats(args: &BeatsArgs) -> Result<()> {
-    let mel = features_of(&args.audio)?;
-    let track = if args.online {
+    let (mel, what) = match (&args.audio, &args.mic) {
+        (_, Some(device)) => (
+            listen(device.as_deref(), args.duration)?,
+            "the microphone".into(),
+        ),
+        (Some(path), None) => (features_of(path)?, path.display().to_string()),
+        (None, None) => bail!("give an audio file or --mic [DEVICE]"),
+    };
+    let track = if args.online || args.mic.is_some() {
         track_online(&mel).0
     } else {
         track_offline(&mel)
     };
-    let duration_s = mel.frames() as f64 / f64::from(conductor_models::contract::MEL_FRAME_HZ);
+    let duration_s = mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
     if track.beats.is_empty() {
         bail!(
-            "{}: no beat found in {duration_s:.1} s ({} tracker): silence, noise, or music without \
-             a beat the onsets show",
-            args.audio.display(),
+            "{what}: no beat found in {duration_s:.1} s ({} tracker): silence, noise, or music \
+             without a beat the onsets show",
             track.mode
         );
     }
+    summarise(&what, &track, duration_s);
+    let json = serde_json::to_string_pretty(&track).context("beats as JSON")?;
+    match &args.output {
+        Some(path) => write(path, &json)?,
+        None => say!("{json}"),
+    }
+    Ok(())
+}
+
+fn summarise(what: &str, track: &BeatTrack, duration_s: f64) {
     let bar = track
         .beats_per_bar
         .map(|n| {
@@ -34,18 +62,71 @@ pub fn beats(args: &BeatsArgs) -> Result<()> {
         })
         .unwrap_or_else(|| ", bar not found".into());
     eprintln!(
-        "{}: {} beats over {duration_s:.1} s ({} tracker), median tempo {:.1} BPM{bar}",
-        args.audio.display(),
+        "{what}: {} beats over {duration_s:.1} s ({} tracker), median tempo {:.1} BPM{bar}",
         track.beats.len(),
         track.mode,
         track.median_bpm().unwrap_or(0.0),
     );
-    let json = serde_json::to_string_pretty(&track).context("beats as JSON")?;
-    match &args.output {
-        Some(path) => {
-            std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?
-        }
-        None => say!("{json}"),
+}
+
+fn write(path: &Path, json: &str) -> Result<()> {
+    std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Captures the microphone (the default input, or `device`) until Ctrl-C or `duration_s`,
+/// printing each beat as the causal tracker hears it; returns the features heard (the beats
+/// tracked again from them are the same: the tracker is causal and deterministic).
+fn listen(device: Option<&str>, duration_s: Option<f64>) -> Result<MelSpectrogram> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone()).context("Ctrl-C handler")?;
     }
-    Ok(())
+    let (mic, mut samples) = MicSource::open(device, 2.0)?;
+    eprintln!(
+        "listening to {} ({} Hz, {} ch); Ctrl-C stops",
+        mic.device, mic.rate_hz, mic.channels
+    );
+    let mut resampler = StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ)
+        .map_err(|e| anyhow::anyhow!("resampling {} Hz: {e}", mic.rate_hz))?;
+    let mut features = StreamingMel::new(Reference::default());
+    let mut stream = BeatStream::new();
+    let (mut block, mut resampled, mut frames) = (vec![0.0f32; 4096], Vec::new(), Vec::new());
+    let mut heard: Vec<f32> = Vec::new();
+    let started = Instant::now();
+    while !stop.load(Ordering::Relaxed)
+        && duration_s.is_none_or(|d| started.elapsed().as_secs_f64() < d)
+    {
+        let n = samples.pop_slice(&mut block);
+        if n == 0 {
+            if mic.stats().ended.load(Ordering::Acquire) && samples.is_empty() {
+                bail!("{}: the input device stopped (unplugged?)", mic.device);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+            continue;
+        }
+        resampled.clear();
+        resampler
+            .push(&block[..n], &mut resampled)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", mic.device))?;
+        features.push(&resampled, &mut frames);
+        for frame in frames.drain(..) {
+            heard.extend_from_slice(&frame.bands);
+            let (_, estimate) = stream.push(&frame.bands);
+            if estimate.beat {
+                let place = estimate
+                    .next_beat_in_bar
+                    .map(|(k, n)| format!(", next {}/{n}", k + 1))
+                    .unwrap_or_default();
+                eprint!(
+                    "\rbeat at {:7.2} s  {:5.1} BPM  confidence {:.2}{place}    ",
+                    estimate.time_s, estimate.tempo_bpm, estimate.confidence
+                );
+                let _ = std::io::stderr().flush();
+            }
+        }
+    }
+    eprintln!();
+    MelSpectrogram::from_flat(heard)
+        .filter(|m| m.frames() > 0)
+        .with_context(|| format!("{}: nothing was heard", mic.device))
 }

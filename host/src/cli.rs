@@ -387,7 +387,15 @@ pub struct GenerateArgs {
 #[derive(Debug, Args)]
 pub struct BeatsArgs {
     /// Audio file (wav, flac, mp3, ogg/vorbis).
-    pub audio: PathBuf,
+    #[arg(required_unless_present = "mic", conflicts_with = "mic")]
+    pub audio: Option<PathBuf>,
+    /// Listen to a microphone instead (the causal tracker, each beat printed as it is heard):
+    /// the default input, or the one named (`conductor devices`); until Ctrl-C or --duration.
+    #[arg(long, num_args = 0..=1)]
+    pub mic: Option<Option<String>>,
+    /// With --mic: stop after this many seconds.
+    #[arg(long, requires = "mic")]
+    pub duration: Option<f64>,
     /// The causal tracker, frame by frame as the music is heard (what the live path uses),
     /// instead of the offline pass over the whole piece.
     #[arg(long)]

@@ -128,3 +128,19 @@ fn generate_locks_the_strokes_to_the_beats_unless_told_not_to() {
     assert!(head_moved < 0.05, "the nose moved {head_moved}");
     assert!(locked.as_flat().iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn beats_from_a_missing_microphone_name_it_and_neither_source_is_refused() {
+    let out = conductor()
+        .args(["beats", "--mic", "no-such-microphone", "--duration", "1"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("no input device named \"no-such-microphone\""),
+        "{stderr}"
+    );
+    let out = conductor().arg("beats").output().expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -284,6 +284,9 @@ fn contradictory_benchmarks_are_refused_by_the_parser() {
     ] {
         let run = conductor().args(args).output().expect("run");
         assert_eq!(run.status.code(), Some(2), "{args:?}");
-        assert!(String::from_utf8_lossy(&run.stderr).contains("error:"), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&run.stderr).contains("error:"),
+            "{args:?}"
+        );
     }
 }

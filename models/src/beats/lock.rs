@@ -9,9 +9,9 @@
 //! in and out over the cycle (smoothstep: no jump, and the ictus stays at the seam). Where the
 //! network has no stroke within [`MAX_SOURCE_DISTANCE_S`] of a beat, a soft stroke of
 //! [`SUPPLIED_DEPTH`] is added to its motion on that beat. Downbeats are given
-//! [`DOWNBEAT_GAIN`] times the stroke around them. Only the right hand's timing changes where
-//! the body keeps the network's: the other keypoints follow their own motion, offset at the
-//! seams.
+//! [`DOWNBEAT_GAIN`] times the stroke around them. The whole pose is taken from the chosen
+//! cycle, so the body moves with its hand as the network made them together; outside the runs
+//! of beats the body keeps the network's own timing and the right hand waits.
 
 use firmware_shared::Joint;
 
@@ -459,7 +459,7 @@ mod tests {
         for d in depths(&locked, &beats) {
             assert!((d / own - 1.0).abs() < 0.05, "depth {d} against {own}");
         }
-        // The rest of the body is untouched.
+        // The rest of the body (still here) keeps its pose: only the seams offset it.
         assert!(
             locked
                 .as_flat()

@@ -118,8 +118,9 @@ impl OnlineTracker {
         } else {
             0
         };
-        if self.silent_frames as f64 >= SILENCE_RESET_S * fps {
-            if self.silent_frames as f64 == (SILENCE_RESET_S * fps).ceil() {
+        let reset_after = (SILENCE_RESET_S * fps).ceil() as usize;
+        if self.silent_frames >= reset_after {
+            if self.silent_frames == reset_after {
                 self.reset();
                 self.metre.reset();
             }
