@@ -193,3 +193,37 @@ fn offline_peak(audio: &[f32]) -> f32 {
     let power = MelExtractor::new().power_spectrogram(audio);
     power.iter().copied().fold(0.0, f32::max)
 }
+
+/// Clicks (5 ms of a 2 kHz tone) every `interval_s` for `seconds`.
+fn clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
+    let rate = f64::from(SAMPLE_RATE_HZ);
+    let mut audio = vec![0.0f32; (seconds * rate) as usize];
+    let mut t = 0.25;
+    while t < seconds {
+        let start = (t * rate) as usize;
+        for (k, s) in audio.iter_mut().skip(start).take((0.005 * rate) as usize).enumerate() {
+            *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
+        }
+        t += interval_s;
+    }
+    audio
+}
+
+#[test]
+fn clicks_at_absurd_tempi_give_no_beat_or_a_beat_a_conductor_could_give() {
+    // 400 BPM: too fast to conduct; every beat reported is a whole number of clicks apart and
+    // no faster than the fastest tempo tracked.
+    let fast = clicks(0.15, 12.0);
+    for track in [track_offline(&mel(&fast)), track_online(&mel(&fast)).0] {
+        for w in track.beats.windows(2) {
+            let gap = w[1] - w[0];
+            assert!(gap >= 60.0 / 220.0 - 0.02, "{}: beats {gap} s apart", track.mode);
+            let clicks_apart = gap / 0.15;
+            assert!((clicks_apart - clicks_apart.round()).abs() < 0.15, "{}: {gap}", track.mode);
+        }
+    }
+    // 30 BPM: two seconds of silence between clicks, slower than any beat tracked.
+    let slow = clicks(2.0, 16.0);
+    assert!(track_offline(&mel(&slow)).beats.is_empty());
+    assert!(track_online(&mel(&slow)).0.beats.is_empty());
+}
