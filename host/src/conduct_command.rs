@@ -295,7 +295,25 @@ fn summary(report: &ConductReport) {
             worst.0.peak_torque_nm
         );
     }
+    if let Some(track) = &report.tracked_beats {
+        eprintln!(
+            "beats tracked: {}{}{}; strokes locked to them",
+            track.beats.len(),
+            track
+                .median_bpm()
+                .map(|bpm| format!(" at {bpm:.0} BPM"))
+                .unwrap_or_default(),
+            track
+                .beats_per_bar
+                .map(|n| format!(", {n} to the bar"))
+                .unwrap_or_default(),
+        );
+    }
     if let Some(b) = &report.beats {
+        let against = match report.beats_reference.as_deref() {
+            Some("tracked") => " (against the tracked beats: no beats.json beside the file)",
+            _ => "",
+        };
         let offset = |a: &conductor_models::metrics::BeatAlignment| {
             a.median_offset_s
                 .map_or_else(|| "—".into(), |o| format!("{:+.0} ms", o * 1e3))
@@ -312,7 +330,7 @@ fn summary(report: &ConductReport) {
                 offset(m)
             );
         }
-        eprintln!();
+        eprintln!("{against}");
     }
     let l = &report.latency;
     eprintln!(

@@ -144,3 +144,43 @@ fn beats_from_a_missing_microphone_name_it_and_neither_source_is_refused() {
     let out = conductor().arg("beats").output().expect("runs");
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn a_file_without_beats_is_conducted_on_its_tracked_beats_and_measured_against_them() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("piece.wav");
+    // 12 s of the three-four piece; no beats.json beside it.
+    let truth: Vec<f64> = write_piece(&wav)
+        .into_iter()
+        .filter(|b| *b < 12.0)
+        .collect();
+    let record = dir.path().join("run");
+    let run = conductor()
+        .arg("conduct")
+        .arg(&wav)
+        .args(["--duration", "12", "--record"])
+        .arg(&record)
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("against the tracked beats"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(record.join("report.json")).expect("read"))
+            .expect("json");
+    assert_eq!(report["beats_reference"], "tracked");
+    let tracked: Vec<f64> = report["tracked_beats"]["beats"]
+        .as_array()
+        .expect("tracked beats")
+        .iter()
+        .filter_map(serde_json::Value::as_f64)
+        .filter(|b| *b < 12.0)
+        .collect();
+    let found = align_ictus(&tracked, 12.0, &truth);
+    assert!(found.f_measure >= 0.95, "tracked: {found:?}");
+    let measured = &report["beats"]["measured"];
+    assert!(
+        measured["f_measure"].as_f64().expect("F") >= 0.8,
+        "{measured}"
+    );
+}

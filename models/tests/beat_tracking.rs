@@ -201,7 +201,12 @@ fn clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
     let mut t = 0.25;
     while t < seconds {
         let start = (t * rate) as usize;
-        for (k, s) in audio.iter_mut().skip(start).take((0.005 * rate) as usize).enumerate() {
+        for (k, s) in audio
+            .iter_mut()
+            .skip(start)
+            .take((0.005 * rate) as usize)
+            .enumerate()
+        {
             *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
         }
         t += interval_s;
@@ -217,9 +222,17 @@ fn clicks_at_absurd_tempi_give_no_beat_or_a_beat_a_conductor_could_give() {
     for track in [track_offline(&mel(&fast)), track_online(&mel(&fast)).0] {
         for w in track.beats.windows(2) {
             let gap = w[1] - w[0];
-            assert!(gap >= 60.0 / 220.0 - 0.02, "{}: beats {gap} s apart", track.mode);
+            assert!(
+                gap >= 60.0 / 220.0 - 0.02,
+                "{}: beats {gap} s apart",
+                track.mode
+            );
             let clicks_apart = gap / 0.15;
-            assert!((clicks_apart - clicks_apart.round()).abs() < 0.15, "{}: {gap}", track.mode);
+            assert!(
+                (clicks_apart - clicks_apart.round()).abs() < 0.15,
+                "{}: {gap}",
+                track.mode
+            );
         }
     }
     // 30 BPM: two seconds of silence between clicks, slower than any beat tracked.

@@ -138,8 +138,12 @@ pub struct ConductReport {
     pub control_period_s: Option<f64>,
     /// The servos' lag and tracking error.
     pub tracking: Option<Tracking>,
-    /// Beat alignment (when the beats are known).
+    /// Beat alignment against the file's beats, or (without them) against the tracked ones.
     pub beats: Option<Beats>,
+    /// What `beats` is measured against: `"known"` (the file's beats.json) or `"tracked"`.
+    pub beats_reference: Option<String>,
+    /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
+    pub tracked_beats: Option<conductor_models::beats::BeatTrack>,
     /// The latency budget.
     pub latency: LatencyBudget,
     /// Why the recording is incomplete, if it is.
@@ -317,18 +321,33 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let outcome = outcome?;
 
     let tracking = analysis::tracking(&collected.control);
-    let beats = match &run.input {
-        ConductInput::File {
-            beats: Some(beats), ..
-        } => analysis::beats(
+    // The file's own beats when it has them; otherwise the tracker's, which is what a user's
+    // own music has.
+    let reference = match (&run.input, &timings.tracked_beats) {
+        (
+            ConductInput::File {
+                beats: Some(beats), ..
+            },
+            _,
+        ) => Some((beats.as_slice(), "known")),
+        (ConductInput::File { beats: None, .. }, Some(track)) => {
+            Some((track.beats.as_slice(), "tracked"))
+        }
+        _ => None,
+    };
+    let beats = reference.and_then(|(beats, _)| {
+        analysis::beats(
             &collected.keypoints,
             &collected.control,
             beats,
             &mut retargeter,
             &hinge_of_servo,
-        ),
-        _ => None,
-    };
+        )
+    });
+    let beats_reference = beats
+        .as_ref()
+        .and(reference)
+        .map(|(_, what)| what.to_string());
     let control_period_s = analysis::control_period_s(&collected.control);
     let latency = latency_budget(
         config,
@@ -352,6 +371,8 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         control_period_s,
         tracking,
         beats,
+        beats_reference,
+        tracked_beats: timings.tracked_beats.clone(),
         latency,
         recording_error: recording_error.map(|e| e.to_string()),
         simulated_load: load,
@@ -360,8 +381,9 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     };
     if let Some(dir) = run.record {
         let audio = match &run.input {
-            ConductInput::File { samples, beats, .. } => {
-                Some((samples.as_slice(), beats.as_deref()))
+            // The page and the plot draw the file's beats, or the tracked ones without them.
+            ConductInput::File { samples, .. } => {
+                Some((samples.as_slice(), reference.map(|(beats, _)| beats)))
             }
             ConductInput::Mic { .. } => None,
         };

@@ -36,6 +36,8 @@ pub struct StageTimings {
     pub processing_s: Vec<f64>,
     /// Samples the input ring could not hold (live input).
     pub overrun_samples: u64,
+    /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
+    pub tracked_beats: Option<BeatTrack>,
 }
 
 /// The running stage.
@@ -98,7 +100,10 @@ fn run_file(
     if let Some(last) = stream_file(&mut listener, audio, track.as_ref(), sender, done) {
         let _ = sender.send(last);
     }
-    timings(&listener, Vec::new(), 0)
+    StageTimings {
+        tracked_beats: track,
+        ..timings(&listener, Vec::new(), 0)
+    }
 }
 
 /// The network's frames of a file, held so that their strokes can be moved onto the tracked
@@ -208,6 +213,7 @@ fn timings(listener: &dyn KeypointStream, processing_s: Vec<f64>, overruns: u64)
         inference_s: listener.inference_s().to_vec(),
         processing_s,
         overrun_samples: overruns,
+        tracked_beats: None,
     }
 }
 
