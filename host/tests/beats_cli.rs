@@ -11,6 +11,14 @@ fn conductor() -> Command {
     Command::new(env!("CARGO_BIN_EXE_conductor"))
 }
 
+/// Runs the command, which must succeed; returns its stderr.
+fn succeeds(command: &mut Command) -> String {
+    let run = command.output().expect("run");
+    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "{stderr}");
+    stderr
+}
+
 /// A 20 s piece in three-four at 96 BPM from 0.5 s; its beats.
 fn write_piece(path: &Path) -> Vec<f64> {
     let beats: Vec<f64> = (0..31).map(|k| 0.5 + f64::from(k) * 0.625).collect();
@@ -33,12 +41,7 @@ fn beats_are_found_offline_and_online_and_junk_is_a_clear_error() {
         if online {
             command.arg("--online");
         }
-        let run = command.output().expect("run");
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
+        succeeds(&mut command);
         let track: BeatTrack =
             serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
         // Online, the first beats go by while the tracker locks (about two seconds).
@@ -91,17 +94,12 @@ fn generate_locks_the_strokes_to_the_beats_unless_told_not_to() {
     let truth = write_piece(&wav);
     let generate = |sync: &str| {
         let out = dir.path().join(format!("motion-{sync}.npy"));
-        let run = conductor()
-            .arg("generate")
-            .arg(&wav)
-            .args(["--seed", "5", "--sync", sync, "-o"])
-            .arg(&out)
-            .output()
-            .expect("run");
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
+        succeeds(
+            conductor()
+                .arg("generate")
+                .arg(&wav)
+                .args(["--seed", "5", "--sync", sync, "-o"])
+                .arg(&out),
         );
         conductor_models::npy::read_motion(&out).expect("motion")
     };
@@ -155,15 +153,13 @@ fn a_file_without_beats_is_conducted_on_its_tracked_beats_and_measured_against_t
         .filter(|b| *b < 12.0)
         .collect();
     let record = dir.path().join("run");
-    let run = conductor()
-        .arg("conduct")
-        .arg(&wav)
-        .args(["--duration", "12", "--record"])
-        .arg(&record)
-        .output()
-        .expect("run");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "{stderr}");
+    let stderr = succeeds(
+        conductor()
+            .arg("conduct")
+            .arg(&wav)
+            .args(["--duration", "12", "--record"])
+            .arg(&record),
+    );
     assert!(stderr.contains("against the tracked beats"), "{stderr}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(record.join("report.json")).expect("read"))
