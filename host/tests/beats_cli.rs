@@ -174,9 +174,13 @@ fn a_file_without_beats_is_conducted_on_its_tracked_beats_and_measured_against_t
         .collect();
     let found = align_ictus(&tracked, 12.0, &truth);
     assert!(found.f_measure >= 0.95, "tracked: {found:?}");
+    // The robot's ictus land on the tracked beats, one stroke per beat. (Recall is not held:
+    // the recording runs on through the soft stop after --duration, whose beats have no stroke.)
     let measured = &report["beats"]["measured"];
     assert!(
-        measured["f_measure"].as_f64().expect("F") >= 0.8,
+        measured["precision"].as_f64().expect("precision") >= 0.8,
         "{measured}"
     );
+    let ratio = measured["tempo_ratio"].as_f64().expect("tempo ratio");
+    assert!((0.9..=1.1).contains(&ratio), "{measured}");
 }
