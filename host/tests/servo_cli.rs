@@ -103,8 +103,20 @@ fn scan_info_and_move_through_the_limiter() {
         let forty_deg = Ticks::from_rad(40f32.to_radians()).0;
         assert!((at(address::PRESENT_POSITION) - forty_deg).abs() <= 12);
         assert!(at(address::GOAL_POSITION) <= forty_deg);
-        assert_eq!(elbow.table()[usize::from(address::TORQUE_ENABLE)], 0);
     });
+    // Torque off on exit is a broadcast write, which no servo answers: the command may exit
+    // before the simulator has taken it in.
+    let torque_off = (0..100).any(|_| {
+        let off = pty.with_bus(|b| b.servos()[0].table()[usize::from(address::TORQUE_ENABLE)] == 0);
+        if !off {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        off
+    });
+    assert!(
+        torque_off,
+        "the elbow's torque is still on a second after the command"
+    );
 }
 
 #[test]
