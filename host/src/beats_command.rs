@@ -52,20 +52,11 @@ pub fn beats(args: &BeatsArgs) -> Result<()> {
 }
 
 fn summarise(what: &str, track: &BeatTrack, duration_s: f64) {
-    let bar = track
-        .beats_per_bar
-        .map(|n| {
-            format!(
-                ", {n} beats to the bar ({} downbeats)",
-                track.downbeats.len()
-            )
-        })
-        .unwrap_or_else(|| ", bar not found".into());
     eprintln!(
-        "{what}: {} beats over {duration_s:.1} s ({} tracker), median tempo {:.1} BPM{bar}",
-        track.beats.len(),
+        "{what}: {} ({} downbeats) over {duration_s:.1} s ({} tracker)",
+        track.summary(),
+        track.downbeats.len(),
         track.mode,
-        track.median_bpm().unwrap_or(0.0),
     );
 }
 

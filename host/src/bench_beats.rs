@@ -5,10 +5,10 @@
 use std::path::Path;
 use std::time::Instant;
 
-use conductor_models::beats::{BeatStream, track_offline};
-use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
+use conductor_models::MelExtractor;
+use conductor_models::beats::{track_offline, track_online};
+use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
-use conductor_models::{MelExtractor, MelSpectrogram};
 
 use crate::bench_conduct::BenchPiece;
 
@@ -115,7 +115,8 @@ pub fn run(
                 source,
             })?;
         let started = Instant::now();
-        let online = online_beats(&mel);
+        // The causal tracker frame by frame, as the live path runs it.
+        let online = track_online(&mel).0.beats;
         online_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
         let offline = track_offline(&mel).beats;
@@ -178,18 +179,6 @@ pub fn run(
             0.0
         },
     })
-}
-
-/// The causal tracker's beats, frame by frame as the live path runs it.
-fn online_beats(mel: &MelSpectrogram) -> Vec<f64> {
-    let mut stream = BeatStream::new();
-    (0..mel.frames())
-        .filter_map(|t| {
-            let bands: &[f32; N_MELS] = mel.frame(t).try_into().ok()?;
-            let (_, estimate) = stream.push(bands);
-            estimate.beat.then_some(estimate.time_s)
-        })
-        .collect()
 }
 
 /// The table: per piece and tracker F, CMLt, AMLt, tempo ratio and median offset; then the

@@ -296,18 +296,7 @@ fn summary(report: &ConductReport) {
         );
     }
     if let Some(track) = &report.tracked_beats {
-        eprintln!(
-            "beats tracked: {}{}{}; strokes locked to them",
-            track.beats.len(),
-            track
-                .median_bpm()
-                .map(|bpm| format!(" at {bpm:.0} BPM"))
-                .unwrap_or_default(),
-            track
-                .beats_per_bar
-                .map(|n| format!(", {n} to the bar"))
-                .unwrap_or_default(),
-        );
+        eprintln!("beats tracked: {}; strokes locked to them", track.summary());
     }
     if let Some(b) = &report.beats {
         let against = match report.beats_reference.as_deref() {

@@ -132,15 +132,14 @@ fn read_sequence(path: &Path, columns: u64) -> Result<Vec<f32>> {
 fn generate(args: GenerateArgs) -> Result<()> {
     let model_file = ModelFile::from_arg(args.model.as_deref(), Bundled::Offline);
     let mel = match (&args.mel, &args.audio) {
-        (Some(path), _) => read_sequence(path, N_MELS as u64)?,
-        (None, Some(path)) => features_of(path)?.into_flat(),
+        // read_sequence checked the 128 columns.
+        (Some(path), _) => MelSpectrogram::from_flat(read_sequence(path, N_MELS as u64)?)
+            .context("mel features of 128 bands")?,
+        (None, Some(path)) => features_of(path)?,
         (None, None) => bail!("give an audio file or --mel"),
     };
-    let track = match args.sync {
-        SyncMode::None => None,
-        SyncMode::Beats => MelSpectrogram::from_flat(mel.clone()).map(|m| track_offline(&m)),
-    };
-    let frames = mel.len() / N_MELS;
+    let track = (args.sync == SyncMode::Beats).then(|| track_offline(&mel));
+    let frames = mel.frames();
     let noise = match &args.noise {
         Some(path) => read_sequence(path, NOISE_DIM as u64)?,
         None => {
@@ -157,7 +156,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
             .context("progress bar template")?,
     );
     bar.set_message("generating");
-    let motion = generate_motion(&mut model, &mel, &noise, |done, total| {
+    let motion = generate_motion(&mut model, mel.as_flat(), &noise, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
@@ -165,12 +164,8 @@ fn generate(args: GenerateArgs) -> Result<()> {
     let motion = match &track {
         Some(track) => {
             eprintln!(
-                "{} beats tracked{}: strokes locked to them (--sync none keeps the network's timing)",
-                track.beats.len(),
-                track
-                    .median_bpm()
-                    .map(|bpm| format!(" at {bpm:.0} BPM"))
-                    .unwrap_or_default()
+                "beats tracked: {}; strokes locked to them (--sync none keeps the network's timing)",
+                track.summary()
             );
             lock_to_beats(&motion, &track.beats, &track.beats_in_bar)
         }

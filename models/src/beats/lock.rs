@@ -150,7 +150,7 @@ pub fn lock_to_beats(motion: &Motion, beats_s: &[f64], beats_in_bar: &[usize]) -
         .map(|v| f64::from(*v))
         .collect();
     let cycles = stroke_cycles(&y);
-    let grid = beat_grid(&beats, span);
+    let (grid, grid_in_bar) = beat_grid(&beats, &in_bar, span);
     // Segments between neighbouring grid points of a run; `None` across a gap between runs.
     let segments: Vec<Option<Segment>> = grid
         .windows(2)
@@ -208,10 +208,6 @@ pub fn lock_to_beats(motion: &Motion, beats_s: &[f64], beats_in_bar: &[usize]) -
         };
         out.extend_from_slice(&pose);
     }
-    let grid_in_bar: Vec<usize> = grid
-        .iter()
-        .map(|(t, _)| beats.iter().position(|b| b == t).map_or(1, |j| in_bar[j]))
-        .collect();
     if known_bar {
         emphasise_downbeats(
             &mut out,
@@ -259,16 +255,24 @@ fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
 }
 
 /// The beats in runs (each point with its run's number), each run led in and out by one beat
-/// of its own interval, kept within the motion and clear of the neighbouring runs.
-fn beat_grid(beats: &[f64], span_s: f64) -> Vec<(f64, usize)> {
+/// of its own interval, kept within the motion and clear of the neighbouring runs; beside them,
+/// each point's place in its bar (`in_bar`'s for the beats, 1 — no downbeat — for the leads).
+fn beat_grid(beats: &[f64], in_bar: &[usize], span_s: f64) -> (Vec<(f64, usize)>, Vec<usize>) {
     let mut runs: Vec<Vec<f64>> = Vec::new();
-    for &b in beats {
-        match runs.last_mut() {
-            Some(run) if b - run[run.len() - 1] <= MAX_CYCLE_S => run.push(b),
-            _ => runs.push(vec![b]),
+    let mut run_places: Vec<Vec<usize>> = Vec::new();
+    for (&b, &place) in beats.iter().zip(in_bar) {
+        match (runs.last_mut(), run_places.last_mut()) {
+            (Some(run), Some(places)) if b - run[run.len() - 1] <= MAX_CYCLE_S => {
+                run.push(b);
+                places.push(place);
+            }
+            _ => {
+                runs.push(vec![b]);
+                run_places.push(vec![place]);
+            }
         }
     }
-    let mut grid = Vec::new();
+    let (mut grid, mut places) = (Vec::new(), Vec::new());
     for (r, run) in runs.iter().enumerate() {
         let first_interval = if run.len() > 1 {
             run[1] - run[0]
@@ -292,14 +296,17 @@ fn beat_grid(beats: &[f64], span_s: f64) -> Vec<(f64, usize)> {
         let lead_in = run[0] - first_interval;
         if lead_in >= earliest {
             grid.push((lead_in, r));
+            places.push(1);
         }
         grid.extend(run.iter().map(|b| (*b, r)));
+        places.extend_from_slice(&run_places[r]);
         let lead_out = run[run.len() - 1] + last_interval;
         if lead_out < latest {
             grid.push((lead_out, r));
+            places.push(1);
         }
     }
-    grid
+    (grid, places)
 }
 
 /// The segment for the beat interval `[start_s, end_s)`: the network's cycle whose ends lie

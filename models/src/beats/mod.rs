@@ -103,6 +103,19 @@ impl BeatTrack {
         bpm.sort_by(f64::total_cmp);
         Some(bpm[bpm.len() / 2])
     }
+
+    /// One line for people: `"156 beats at 120 BPM, 4 to the bar"` (tempo and bar when known).
+    pub fn summary(&self) -> String {
+        let tempo = self
+            .median_bpm()
+            .map(|bpm| format!(" at {bpm:.0} BPM"))
+            .unwrap_or_default();
+        let bar = self
+            .beats_per_bar
+            .map(|n| format!(", {n} to the bar"))
+            .unwrap_or_default();
+        format!("{} beats{tempo}{bar}", self.beats.len())
+    }
 }
 
 /// Beat tracking of a stream, frame by frame: activations and the causal tracker together.
@@ -129,17 +142,32 @@ impl BeatStream {
 /// Runs the causal tracker over a whole spectrogram: the beats as it reported them, frame by
 /// frame, and its estimate after every frame.
 pub fn track_online(mel: &MelSpectrogram) -> (BeatTrack, Vec<BeatEstimate>) {
-    let mut stream = BeatStream::new();
-    let mut estimates = Vec::with_capacity(mel.frames());
+    follow(&activations(mel))
+}
+
+/// Every frame's activation.
+fn activations(mel: &MelSpectrogram) -> Vec<Activation> {
+    let mut activation = OnsetActivation::new();
+    (0..mel.frames())
+        .map(|t| {
+            let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
+            activation.push(bands)
+        })
+        .collect()
+}
+
+/// The causal tracker over given activations (what [`BeatStream`] does frame by frame).
+fn follow(activations: &[Activation]) -> (BeatTrack, Vec<BeatEstimate>) {
+    let mut tracker = OnlineTracker::new();
+    let mut estimates = Vec::with_capacity(activations.len());
     let mut beats = Vec::new();
     let mut confidence = Vec::new();
     let mut in_bar = Vec::new();
     let mut accents = Vec::new();
     let mut bar_length = None;
     let mut last_next_in_bar = None;
-    for t in 0..mel.frames() {
-        let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
-        let (activation, estimate) = stream.push(bands);
+    for &activation in activations {
+        let estimate = tracker.push(activation);
         if estimate.beat {
             beats.push(estimate.time_s);
             confidence.push(estimate.confidence);
@@ -177,14 +205,8 @@ pub fn track_online(mel: &MelSpectrogram) -> (BeatTrack, Vec<BeatEstimate>) {
 /// tracker is confident (its median confidence over [`CONFIDENCE_LOOKAHEAD_S`] after each beat)
 /// and the music is not silent, and the bar from the accents of the whole piece.
 pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
-    let mut activation = OnsetActivation::new();
-    let activations: Vec<Activation> = (0..mel.frames())
-        .map(|t| {
-            let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
-            activation.push(bands)
-        })
-        .collect();
-    let (_, estimates) = track_online(mel);
+    let activations = activations(mel);
+    let (_, estimates) = follow(&activations);
     let space = StateSpace::new();
     let beat_activations: Vec<f32> = activations.iter().map(|a| a.beat).collect();
     let fps = f64::from(MEL_FRAME_HZ);
