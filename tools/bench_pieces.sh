@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The pieces of README's "Keeping time" tables: music21 scores of composers the bundled models
 # never heard, rendered by fluidsynth with the FluidR3 SoundFont (not the dataset's TimGM6mb),
-# cut where their exported beats end (music21 writes repeats into the MIDI, not into the beats),
+# cut where their exported beats end (exported --unexpanded: the beats of the first pass only),
 # plus Mozart K. 156 made 1.2x faster from 30 s (a tempo change). Then:
 #   conductor bench --beats --pieces DIR      conductor bench --conduct --pieces DIR
 # Needs: pip music21==10.5.1; apt fluidsynth fluid-soundfont-gm sox.
@@ -13,9 +13,9 @@ scores="$(mktemp -d)"
 trap 'rm -rf "$scores"' EXIT
 mkdir -p "$out"
 for composer in haydn mozart monteverdi; do
-  python3 "$here/music21_scores.py" "$scores" --composer "$composer" --count 2 --max-seconds 90
+  python3 "$here/music21_scores.py" "$scores" --composer "$composer" --count 2 --max-seconds 90 --unexpanded
 done
-python3 "$here/music21_scores.py" "$scores" --composer joplin --count 1 --max-seconds 400
+python3 "$here/music21_scores.py" "$scores" --composer joplin --count 1 --max-seconds 400 --unexpanded
 for mid in "$scores"/*.mid; do
   name=$(basename "$mid" .mid)
   end=$(python3 -c "import json,sys; b=json.load(open(sys.argv[1]))['beats']; print(b[-1] + b[-1] - b[-2])" "$scores/$name.beats.json")

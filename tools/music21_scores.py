@@ -4,15 +4,20 @@
 For each piece: NAME.mid (one tempo throughout, the piece's first metronome mark or --bpm) and
 NAME.beats.json (the beats, downbeats, time signatures and tempo, in seconds, in the layout of
 the reference data's NAME.beats.json). Compound metres (6/8, 9/8, 12/8) are beaten in dotted
-quarters, the others in their denominator's notes.
+quarters, the others in their denominator's notes. Repeats are written out in both (music21's
+MIDI writer plays them), so the beats last as long as the music; with --unexpanded they are
+not, the beats end where the score's first pass does, and the audio must be cut there
+(tools/bench_pieces.sh does).
 
 usage: music21_scores.py OUT_DIR [--composer bach] [--count 20] [--bpm 90] [--max-seconds 75]
+                         [--random-bpm LOW HIGH --seed N] [--unexpanded]
 """
 import argparse
 import json
 import os
+import random
 
-from music21 import corpus, meter, tempo
+from music21 import corpus, meter, stream, tempo
 
 
 def beat_unit_quarters(ts):
@@ -22,10 +27,12 @@ def beat_unit_quarters(ts):
     return 4.0 / ts.denominator
 
 
-def export(path, out_dir, default_bpm, max_seconds):
-    score = corpus.parse(path)
+def export(score, path, out_dir, default_bpm, max_seconds, forced_bpm=None, expand=True):
+    if expand:
+        score = score.expandRepeats()
     marks = score.recurse().getElementsByClass(tempo.MetronomeMark)
     bpm = marks[0].getQuarterBPM() if marks and marks[0].getQuarterBPM() else default_bpm
+    bpm = forced_bpm or bpm
     for m in list(marks):
         m.activeSite.remove(m)
     for part in score.parts:
@@ -33,7 +40,8 @@ def export(path, out_dir, default_bpm, max_seconds):
     seconds_per_quarter = 60.0 / bpm
     measures = list(score.parts[0].getElementsByClass("Measure"))
     ts = (measures[0].timeSignature if measures else None) or meter.TimeSignature("4/4")
-    if len(score.recurse().getElementsByClass(meter.TimeSignature)) > len(score.parts):
+    signatures = {t.ratioString for t in score.recurse().getElementsByClass(meter.TimeSignature)}
+    if len(signatures) > 1:
         raise ValueError("changes metre: only single-metre pieces are exported")
     unit = beat_unit_quarters(ts)
     full = ts.barDuration.quarterLength
@@ -74,23 +82,47 @@ def main():
     p.add_argument("--count", type=int, default=20)
     p.add_argument("--bpm", type=float, default=90.0)
     p.add_argument("--max-seconds", type=float, default=75.0)
+    p.add_argument("--random-bpm", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   help="each piece at a tempo drawn log-uniformly (quarter notes per minute)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--unexpanded", action="store_true",
+                   help="leave repeats out of the beats (the MIDI still plays them)")
     a = p.parse_args()
     os.makedirs(a.out_dir, exist_ok=True)
+    rng = random.Random(a.seed)
     done = 0
     for path in sorted(str(x) for x in corpus.getComposer(a.composer)):
         if done >= a.count:
             break
-        if not path.endswith((".mxl", ".xml", ".krn")):
+        if not path.endswith((".mxl", ".xml", ".krn", ".abc")):
             continue
         rel = path.split("/corpus/")[-1]
         try:
-            result = export(rel, a.out_dir, a.bpm, a.max_seconds)
-        except Exception as e:  # a corpus file music21 cannot read or write is skipped
+            parsed = corpus.parse(rel)
+        except Exception as e:  # a corpus file music21 cannot read is skipped
             print(f"skipped {rel}: {e}")
             continue
-        if result:
-            done += 1
-            print(f"{result[0]}: {result[1]:.1f} s")
+        # A collection of tunes (an ABC book) is an Opus: each of its scores is a piece.
+        if isinstance(parsed, stream.Opus):
+            scores = [(s, f"{rel}/{k}") for k, s in enumerate(parsed.scores)]
+        else:
+            scores = [(parsed, rel)]
+        for score, name in scores:
+            if done >= a.count:
+                break
+            forced = None
+            if a.random_bpm:
+                low, high = a.random_bpm
+                forced = low * (high / low) ** rng.random()
+            try:
+                result = export(score, name, a.out_dir, a.bpm, a.max_seconds, forced,
+                                not a.unexpanded)
+            except Exception as e:  # a score music21 cannot expand or write is skipped
+                print(f"skipped {name}: {e}")
+                continue
+            if result:
+                done += 1
+                print(f"{result[0]}: {result[1]:.1f} s")
 
 
 if __name__ == "__main__":

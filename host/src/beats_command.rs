@@ -11,8 +11,9 @@ use anyhow::{Context, Result, bail};
 use ringbuf::traits::{Consumer, Observer};
 
 use conductor_host::audio::StreamingResampler;
+use conductor_host::beats::{self, BeatNetwork, BeatStream, bundled_network};
 use conductor_host::live::MicSource;
-use conductor_models::beats::{BeatStream, BeatTrack, track_offline, track_online};
+use conductor_models::beats::{self as tracker, BeatEstimate, BeatTrack};
 use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
 use conductor_models::{MelSpectrogram, Reference, StreamingMel};
 
@@ -23,22 +24,30 @@ use crate::features_of;
 pub fn beats(args: &BeatsArgs) -> Result<()> {
     let (mel, what) = match (&args.audio, &args.mic) {
         (_, Some(device)) => (
-            listen(device.as_deref(), args.duration)?,
+            listen(device.as_deref(), args.duration, args.network)?,
             "the microphone".into(),
         ),
         (Some(path), None) => (features_of(path)?, path.display().to_string()),
         (None, None) => bail!("give an audio file or --mic [DEVICE]"),
     };
-    let track = if args.online || args.mic.is_some() {
-        track_online(&mel).0
+    let online = args.online || args.mic.is_some();
+    let track = if args.network {
+        let network = BeatNetwork::load(bundled_network())?;
+        if online {
+            beats::track_online(&network, &mel)?.0
+        } else {
+            beats::track_offline(&network, &mel)?
+        }
+    } else if online {
+        tracker::track_online(&mel).0
     } else {
-        track_offline(&mel)
+        tracker::track_offline(&mel)
     };
     let duration_s = mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
     if track.beats.is_empty() {
         bail!(
             "{what}: no beat found in {duration_s:.1} s ({} tracker): silence, noise, or music \
-             without a beat the onsets show",
+             without a beat it can hear",
             track.mode
         );
     }
@@ -65,9 +74,10 @@ fn write(path: &Path, json: &str) -> Result<()> {
 }
 
 /// Captures the microphone (the default input, or `device`) until Ctrl-C or `duration_s`,
-/// printing each beat as the causal tracker hears it; returns the features heard (the beats
+/// printing each beat as the causal tracker hears it (on the beat network's activations with
+/// `network`, else on the onsets); returns the features heard (the beats
 /// tracked again from them are the same: the tracker is causal and deterministic).
-fn listen(device: Option<&str>, duration_s: Option<f64>) -> Result<MelSpectrogram> {
+fn listen(device: Option<&str>, duration_s: Option<f64>, network: bool) -> Result<MelSpectrogram> {
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, stop.clone()).context("Ctrl-C handler")?;
@@ -80,7 +90,16 @@ fn listen(device: Option<&str>, duration_s: Option<f64>) -> Result<MelSpectrogra
     let mut resampler = StreamingResampler::new(mic.rate_hz, SAMPLE_RATE_HZ)
         .map_err(|e| anyhow::anyhow!("resampling {} Hz: {e}", mic.rate_hz))?;
     let mut features = StreamingMel::new(Reference::default());
-    let mut stream = BeatStream::new();
+    let mut network_stream = network
+        .then(|| BeatStream::new(bundled_network()))
+        .transpose()?;
+    let mut onset_stream = tracker::BeatStream::new();
+    let mut push = |bands: &[f32; conductor_models::contract::N_MELS]| -> Result<BeatEstimate> {
+        Ok(match network_stream.as_mut() {
+            Some(stream) => stream.push(bands)?.1,
+            None => onset_stream.push(bands).1,
+        })
+    };
     let (mut block, mut resampled, mut frames) = (vec![0.0f32; 4096], Vec::new(), Vec::new());
     let mut heard: Vec<f32> = Vec::new();
     let started = Instant::now();
@@ -102,7 +121,7 @@ fn listen(device: Option<&str>, duration_s: Option<f64>) -> Result<MelSpectrogra
         features.push(&resampled, &mut frames);
         for frame in frames.drain(..) {
             heard.extend_from_slice(&frame.bands);
-            let (_, estimate) = stream.push(&frame.bands);
+            let estimate = push(&frame.bands)?;
             if estimate.beat {
                 let place = estimate
                     .next_beat_in_bar

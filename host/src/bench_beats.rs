@@ -6,16 +6,21 @@ use std::path::Path;
 use std::time::Instant;
 
 use conductor_models::MelExtractor;
-use conductor_models::beats::{track_offline, track_online};
-use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
+use conductor_models::beats::{track_offline as onset_offline, track_online as onset_online};
+use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
+use crate::beats::{BeatNetwork, BeatNetworkError, BeatStream, bundled_network, track_offline};
 use crate::bench_conduct::BenchPiece;
 
-/// The trackers conductor brings.
+/// The trackers conductor brings: the causal tracker on the onset function (the runtime's).
 pub const ONLINE: &str = "conductor (online)";
-/// The offline pass.
+/// The offline pass on the onset function.
 pub const OFFLINE: &str = "conductor (offline)";
+/// The causal tracker on the beat network's activations, the network streamed.
+pub const NETWORK_ONLINE: &str = "conductor network (online)";
+/// The offline pass on the beat network's activations.
+pub const NETWORK_OFFLINE: &str = "conductor network (offline)";
 
 /// One tracker on one piece.
 #[derive(Clone, Debug, serde::Deserialize)]
@@ -48,13 +53,23 @@ pub struct PieceScores {
 pub struct BeatsBench {
     /// Per piece.
     pub pieces: Vec<PieceScores>,
-    /// CPU time of the causal tracker (activations and filtering) per 10 ms of audio, ms.
+    /// CPU time of the causal tracker on onsets per 10 ms of audio, ms.
     pub online_ms_per_10ms: f64,
+    /// CPU time of the causal tracker on the network (streamed frame by frame) per 10 ms of
+    /// audio, ms.
+    pub network_ms_per_10ms: f64,
 }
 
 /// The trackers in the table's order.
-pub fn trackers() -> [&'static str; 4] {
-    [ONLINE, "aubio (online)", OFFLINE, "librosa (offline)"]
+pub fn trackers() -> [&'static str; 6] {
+    [
+        ONLINE,
+        NETWORK_ONLINE,
+        "aubio (online)",
+        OFFLINE,
+        NETWORK_OFFLINE,
+        "librosa (offline)",
+    ]
 }
 
 #[derive(serde::Deserialize)]
@@ -79,6 +94,9 @@ pub enum BenchBeatsError {
         /// Why.
         source: conductor_models::MelError,
     },
+    /// The beat network cannot be loaded or run.
+    #[error(transparent)]
+    Network(#[from] BeatNetworkError),
     /// Writing the inputs of the Python side.
     #[error("writing {path}: {source}")]
     Write {
@@ -104,8 +122,10 @@ pub fn run(
     script: &Path,
     work_dir: &Path,
 ) -> Result<BeatsBench, BenchBeatsError> {
+    let network = BeatNetwork::load(bundled_network())?;
     let mut inputs = Vec::new();
     let mut online_s = 0.0;
+    let mut network_s = 0.0;
     let mut audio_s = 0.0;
     for (k, piece) in pieces.iter().enumerate() {
         let mel = MelExtractor::new()
@@ -114,12 +134,25 @@ pub fn run(
                 name: piece.name.clone(),
                 source,
             })?;
-        let started = Instant::now();
         // The causal tracker frame by frame, as the live path runs it.
-        let online = track_online(&mel).0.beats;
+        let started = Instant::now();
+        let online = onset_online(&mel).0.beats;
         online_s += started.elapsed().as_secs_f64();
+        // The same on the network's activations, the network streamed.
+        let mut stream = BeatStream::new(bundled_network())?;
+        let started = Instant::now();
+        let mut network_online = Vec::new();
+        for t in 0..mel.frames() {
+            let bands: &[f32; N_MELS] = mel.frame(t).try_into().unwrap_or(&[0.0; N_MELS]);
+            let (_, estimate) = stream.push(bands)?;
+            if estimate.beat {
+                network_online.push(estimate.time_s);
+            }
+        }
+        network_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
-        let offline = track_offline(&mel).beats;
+        let offline = onset_offline(&mel).beats;
+        let network_offline = track_offline(&network, &mel)?.beats;
         let path = work_dir.join(format!("piece-{k}.wav"));
         conductor_models::wav::write_pcm16(&path, &piece.samples, 1, SAMPLE_RATE_HZ).map_err(
             |source| BenchBeatsError::Write {
@@ -131,7 +164,12 @@ pub fn run(
             "name": piece.name,
             "audio": path,
             "reference": piece.beats,
-            "estimates": { ONLINE: online, OFFLINE: offline },
+            "estimates": {
+                ONLINE: online,
+                OFFLINE: offline,
+                NETWORK_ONLINE: network_online,
+                NETWORK_OFFLINE: network_offline,
+            },
         }));
     }
     let input = work_dir.join("pieces.json");
@@ -173,12 +211,18 @@ pub fn run(
         .collect();
     Ok(BeatsBench {
         pieces,
-        online_ms_per_10ms: if audio_s > 0.0 {
-            online_s / audio_s * 10.0
-        } else {
-            0.0
-        },
+        online_ms_per_10ms: per_10ms(online_s, audio_s),
+        network_ms_per_10ms: per_10ms(network_s, audio_s),
     })
+}
+
+/// CPU seconds over audio seconds, as ms per 10 ms.
+fn per_10ms(cpu_s: f64, audio_s: f64) -> f64 {
+    if audio_s > 0.0 {
+        cpu_s / audio_s * 10.0
+    } else {
+        0.0
+    }
 }
 
 /// The table: per piece and tracker F, CMLt, AMLt, tempo ratio and median offset; then the
@@ -238,8 +282,8 @@ pub fn report(bench: &BeatsBench) -> String {
         ));
     }
     out.push_str(&format!(
-        "\ncausal tracker (activations + filtering): {:.3} ms of CPU per 10 ms of audio (goal ≤ 1)\n",
-        bench.online_ms_per_10ms
+        "\ncausal tracker (activations + filtering), ms of CPU per 10 ms of audio (goal ≤ 1): onsets {:.3}, network streamed {:.3}\n",
+        bench.online_ms_per_10ms, bench.network_ms_per_10ms
     ));
     out
 }

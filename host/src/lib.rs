@@ -2,6 +2,8 @@
 //!
 //! - [`audio`]: audio input: files of any common format, rate and channel count, decoded, mixed
 //!   down and resampled to the feature rate;
+//! - [`beats`]: beat tracking: the beat network run with tract, whole or streamed, and the
+//!   trackers on its activations;
 //! - [`inference`]: the M²S-GAN generator run with tract on ONNX models;
 //! - [`model_file`]: a model file, or the bundled model;
 //! - [`live`]: the generator streamed with tract-pulse;
@@ -23,6 +25,7 @@
 #![warn(missing_docs)]
 
 pub mod audio;
+pub mod beats;
 pub mod bench;
 pub mod bench_beats;
 pub mod bench_conduct;

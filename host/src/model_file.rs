@@ -1,21 +1,24 @@
-//! Where a generator model comes from: an ONNX file, or one of the two conductor ships.
+//! Where a model comes from: an ONNX file, or one of the three conductor ships.
 //!
 //! The bundled models (`models/bundled/`, their card in `models/README.md`) are compiled into
 //! the binary, so that a fresh install needs no files beside it: the offline generator for whole
-//! pieces, and its streaming variant (0.47 s of lookahead in place of 8.8 s) for live listening.
+//! pieces, its streaming variant (0.47 s of lookahead in place of 8.8 s) for live listening,
+//! and the causal beat network that tells the beat tracker where the beats are.
 
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use crate::inference::InferenceError;
 
-/// One of the models conductor ships, trained by the project on its synthetic dataset.
+/// One of the models conductor ships, trained by the project.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Bundled {
     /// The generator as the paper builds it: centred convolutions, 8.8 s of lookahead.
     Offline,
     /// The streaming variant: its convolutions look at most 0.5 s ahead.
     Streaming,
+    /// The beat network: beat and downbeat activations per 90 Hz frame, causal.
+    BeatNetwork,
 }
 
 impl Bundled {
@@ -24,6 +27,7 @@ impl Bundled {
         match self {
             Bundled::Offline => "m2sgan-synthetic.onnx",
             Bundled::Streaming => "m2sgan-synthetic-streaming.onnx",
+            Bundled::BeatNetwork => "beat-network.onnx",
         }
     }
 
@@ -33,11 +37,12 @@ impl Bundled {
             Bundled::Streaming => {
                 include_bytes!("../../models/bundled/m2sgan-synthetic-streaming.onnx")
             }
+            Bundled::BeatNetwork => include_bytes!("../../models/bundled/beat-network.onnx"),
         }
     }
 }
 
-/// A generator model to load.
+/// A model to load.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ModelFile {
     /// An ONNX file.

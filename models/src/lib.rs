@@ -15,6 +15,7 @@
 //! - [`wav`]: writing 16-bit PCM wav files.
 //!
 //! Behind the `train` cargo feature (never enabled by the runtime):
+//! - [`beat_network`]: the causal beat network and its ONNX export;
 //! - [`generator`]: the M²S-GAN generator defined with burn and the ONNX export that the runtime
 //!   runs with tract;
 //! - [`m2snet`]: M²S-Net (the music and motion encoders and the fuse layers);
@@ -36,6 +37,8 @@ pub mod npy;
 pub mod wav;
 
 #[cfg(feature = "train")]
+pub mod beat_network;
+#[cfg(feature = "train")]
 pub mod checkpoint;
 #[cfg(feature = "train")]
 pub mod discriminator;
@@ -45,6 +48,8 @@ pub mod evaluate;
 pub mod generator;
 #[cfg(feature = "train")]
 pub mod m2snet;
+#[cfg(feature = "train")]
+mod onnx_graph;
 #[cfg(feature = "train")]
 pub mod synthetic;
 #[cfg(feature = "train")]

@@ -1,10 +1,11 @@
-//! Both training stages on a tiny rendered dataset: they run, a resumed run draws and learns
-//! exactly what the uninterrupted one does, the trained generator exports to ONNX that tract
-//! runs like burn, and the evaluation reports the metrics.
+//! The training stages on a tiny rendered dataset: they run, a resumed run draws and learns
+//! exactly what the uninterrupted one does, the trained generator and beat network export to
+//! ONNX that tract runs like burn, and the evaluations report their metrics.
 #![cfg(feature = "train")]
 
 use std::path::Path;
 
+use burn::module::Module;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::MelExtractor;
@@ -13,8 +14,12 @@ use conductor_models::evaluate::{Judges, evaluate};
 use conductor_models::generator::onnx;
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
-    GanConfig, M2SNET_FILE, M2SNetConfig, M2SNetStep, Negatives, RunDir, train_gan, train_m2snet,
+    BEST_BEAT_NETWORK_FILE, BeatConfig, BeatStep, GanConfig, M2SNET_FILE, M2SNetConfig, M2SNetStep,
+    Negatives, RunDir, train_beat_network, train_gan, train_m2snet,
 };
+
+/// burn's random draws are seeded per process: tests that check seeded runs take turns.
+static SEEDED: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Two 20 s training pieces and one test piece, rendered; `None` (said) without a SoundFont.
 fn tiny_dataset(root: &Path) -> Option<()> {
@@ -67,6 +72,7 @@ fn run_m2snet(dir: &Path, config: &M2SNetConfig, resume: bool) -> Vec<M2SNetStep
 
 #[test]
 fn both_stages_train_resume_export_and_evaluate() {
+    let _turn = SEEDED.lock().unwrap_or_else(|e| e.into_inner());
     let root = tempfile::tempdir().unwrap();
     let data = root.path().join("data");
     if tiny_dataset(&data).is_none() {
@@ -156,4 +162,88 @@ fn both_stages_train_resume_export_and_evaluate() {
         truth.f_measure > 0.9,
         "the dataset's own conductor: {truth:?}"
     );
+}
+
+fn beat_config(data: &Path, steps: usize) -> BeatConfig {
+    BeatConfig {
+        data: vec![data.to_path_buf()],
+        split: "train".into(),
+        eval_split: "test".into(),
+        steps,
+        batch: 2,
+        window_s: 8.0,
+        learning_rate: 2e-3,
+        seed: 3,
+        checkpoint_every: 1,
+        eval_every: 3,
+    }
+}
+
+fn run_beats(dir: &Path, config: &BeatConfig, resume: bool) -> Vec<BeatStep> {
+    let (run, state) = RunDir::open(dir, config, resume).unwrap();
+    let mut steps = Vec::new();
+    train_beat_network(config, &run, state.map(|s| s.step), &mut |s| {
+        steps.push(s.clone())
+    })
+    .unwrap();
+    steps
+}
+
+#[test]
+fn the_beat_network_learns_resumes_keeps_its_best_and_exports() {
+    let _turn = SEEDED.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let data = root.path().join("data");
+    if tiny_dataset(&data).is_none() {
+        return;
+    }
+    let whole = run_beats(&root.path().join("whole"), &beat_config(&data, 6), false);
+    assert_eq!(whole.len(), 6);
+    // From the initial weights (a cross-entropy near 1 on two outputs) to the beats' base rate.
+    assert!(
+        whole[5].loss < 0.6 * whole[0].loss,
+        "losses {:?}",
+        whole.iter().map(|s| s.loss).collect::<Vec<_>>()
+    );
+    // Held out on steps 3 and 6 only, with F-measures that are fractions.
+    let evaluated: Vec<usize> = whole
+        .iter()
+        .filter_map(|s| s.held_out.map(|_| s.step))
+        .collect();
+    assert_eq!(evaluated, [3, 6]);
+    for h in whole.iter().filter_map(|s| s.held_out) {
+        assert!((0.0..=1.0).contains(&h.online_f) && (0.0..=1.0).contains(&h.offline_f));
+        assert!(h.loss.is_finite() && h.loss > 0.0);
+    }
+
+    // Four steps, then two more: the same draws and the same losses.
+    let split_dir = root.path().join("split");
+    run_beats(&split_dir, &beat_config(&data, 4), false);
+    let rest = run_beats(&split_dir, &beat_config(&data, 6), true);
+    assert_eq!(rest.iter().map(|s| s.step).collect::<Vec<_>>(), [5, 6]);
+    for (resumed, uninterrupted) in rest.iter().zip(&whole[4..]) {
+        assert!(
+            (resumed.loss - uninterrupted.loss).abs() < 1e-5,
+            "step {}: resumed {} vs uninterrupted {}",
+            resumed.step,
+            resumed.loss,
+            uninterrupted.loss
+        );
+    }
+    assert!(split_dir.join(BEST_BEAT_NETWORK_FILE).is_file());
+
+    // The exported network runs in tract as in burn.
+    let net = conductor_models::beat_network::BeatNetwork::new(&Device::default())
+        .try_load_file(root.path().join("whole").join(BEST_BEAT_NETWORK_FILE))
+        .unwrap();
+    let path = root.path().join("beats.onnx");
+    conductor_models::beat_network::onnx::write_onnx(&net, &path).unwrap();
+    let piece = Split::open(&data, "test").unwrap().piece(0).unwrap();
+    let worst = conductor_models::beat_network::onnx::max_difference_with_tract(
+        &net,
+        &path,
+        piece.mel.as_flat(),
+    )
+    .unwrap();
+    assert!(worst < 1e-5, "burn and tract differ by {worst}");
 }

@@ -47,6 +47,40 @@ pub struct Activation {
     pub silent: bool,
 }
 
+impl Activation {
+    /// A beat network's activations of a frame (`beat`, `downbeat` in [0, 1]; the downbeat is
+    /// the accent), with the frame's `bands` for silence. Non-finite values count as 0.
+    pub fn from_network(beat: f32, downbeat: f32, bands: &[f32]) -> Self {
+        let sure = |v: f32| {
+            if v.is_finite() {
+                v.clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        };
+        Self {
+            beat: sure(beat),
+            accent: sure(downbeat),
+            silent: is_silent(bands),
+        }
+    }
+}
+
+/// Whether a frame (`bands` in [0, 1]) is silent: its loudest band under [`SILENCE_LEVEL`],
+/// or every band equal (digital silence). Non-finite bands count as 0.
+pub fn is_silent(bands: &[f32]) -> bool {
+    let sure = |b: f32| {
+        if b.is_finite() {
+            b.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    let loudest = bands.iter().map(|b| sure(*b)).fold(0.0f32, f32::max);
+    let quietest = bands.iter().map(|b| sure(*b)).fold(1.0f32, f32::min);
+    loudest < SILENCE_LEVEL || loudest - quietest < 1e-4
+}
+
 /// Beat activations, one mel frame at a time (causal: each depends on the frames before it).
 #[derive(Clone, Debug)]
 pub struct OnsetActivation {
@@ -83,9 +117,7 @@ impl OnsetActivation {
                 0.0
             }
         });
-        let loudest = bands.iter().copied().fold(0.0f32, f32::max);
-        let quietest = bands.iter().copied().fold(1.0f32, f32::min);
-        let silent = loudest < SILENCE_LEVEL || loudest - quietest < 1e-4;
+        let silent = is_silent(&bands);
         let bands = bands.map(level);
         let Some(previous) = self.previous.replace(bands) else {
             return Activation {

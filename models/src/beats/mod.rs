@@ -10,9 +10,10 @@
 //!   confident or silent), or decoded whole by Viterbi for files;
 //! - [`metre`]: which beat of the bar each beat is, from the accents.
 //!
-//! What it does not do: the activations are a signal-processing onset function, not a trained
-//! network, so music whose beats are not marked by onsets (a legato line, rubato) gives weak
-//! evidence, which the confidence says.
+//! The trackers also follow the activations of a trained beat network ([`Evidence::Network`];
+//! the network is `conductor-train`'s, run by the host with tract), whose activations count as
+//! madmom counts its networks'. The runtime still tracks onsets: music whose beats are not
+//! marked by onsets (a legato line, rubato) gives them weak evidence, which the confidence says.
 
 pub mod activation;
 pub mod lock;
@@ -31,7 +32,7 @@ pub use activation::{Activation, OnsetActivation};
 pub use lock::{LOCK_HORIZON_S, lock_to_beats};
 pub use online::{BeatEstimate, OnlineTracker};
 pub use rendered::render_beats;
-pub use state_space::StateSpace;
+pub use state_space::{Evidence, StateSpace};
 
 /// How far past a beat the online confidence is looked at by the offline pass, s: the causal
 /// confidence needs a few beats of music to rise.
@@ -142,7 +143,16 @@ impl BeatStream {
 /// Runs the causal tracker over a whole spectrogram: the beats as it reported them, frame by
 /// frame, and its estimate after every frame.
 pub fn track_online(mel: &MelSpectrogram) -> (BeatTrack, Vec<BeatEstimate>) {
-    follow(&activations(mel))
+    track_online_activations(&activations(mel), Evidence::Onsets)
+}
+
+/// Runs the causal tracker over given activations (one per 90 Hz frame), of the kind
+/// `evidence` says.
+pub fn track_online_activations(
+    activations: &[Activation],
+    evidence: Evidence,
+) -> (BeatTrack, Vec<BeatEstimate>) {
+    follow(activations, StateSpace::with_evidence(evidence))
 }
 
 /// Every frame's activation.
@@ -157,8 +167,8 @@ fn activations(mel: &MelSpectrogram) -> Vec<Activation> {
 }
 
 /// The causal tracker over given activations (what [`BeatStream`] does frame by frame).
-fn follow(activations: &[Activation]) -> (BeatTrack, Vec<BeatEstimate>) {
-    let mut tracker = OnlineTracker::new();
+fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<BeatEstimate>) {
+    let mut tracker = OnlineTracker::with_space(space);
     let mut estimates = Vec::with_capacity(activations.len());
     let mut beats = Vec::new();
     let mut confidence = Vec::new();
@@ -205,9 +215,14 @@ fn follow(activations: &[Activation]) -> (BeatTrack, Vec<BeatEstimate>) {
 /// tracker is confident (its median confidence over [`CONFIDENCE_LOOKAHEAD_S`] after each beat)
 /// and the music is not silent, and the bar from the accents of the whole piece.
 pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
-    let activations = activations(mel);
-    let (_, estimates) = follow(&activations);
-    let space = StateSpace::new();
+    track_offline_activations(&activations(mel), Evidence::Onsets)
+}
+
+/// Tracks a whole piece offline (as [`track_offline`]) from given activations of the kind
+/// `evidence` says.
+pub fn track_offline_activations(activations: &[Activation], evidence: Evidence) -> BeatTrack {
+    let space = StateSpace::with_evidence(evidence);
+    let (_, estimates) = follow(activations, space.clone());
     let beat_activations: Vec<f32> = activations.iter().map(|a| a.beat).collect();
     let fps = f64::from(MEL_FRAME_HZ);
     let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;

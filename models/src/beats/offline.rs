@@ -5,7 +5,7 @@
 //! Positions advance deterministically, so only the intervals chosen at each beat need
 //! back-pointers: one byte per interval per frame.
 
-use super::state_space::{StateSpace, observation};
+use super::state_space::StateSpace;
 
 /// The beat frames of the likeliest path through `activations` (one per 90 Hz frame), with
 /// each beat's interval index in `space`.
@@ -20,7 +20,7 @@ pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usi
     let mut next = vec![f64::NEG_INFINITY; space.states];
     // For each frame and interval: which interval the path came from when it was at position 0.
     let mut came_from = vec![0u8; frames * n];
-    let (first_beat, first_elsewhere) = observation(activations[0]);
+    let (first_beat, first_elsewhere) = space.observation(activations[0]);
     for (i, &tau) in space.intervals.iter().enumerate() {
         let start = space.offsets[i];
         let prior = space.log_prior[i] - (tau as f64).ln();
@@ -34,7 +34,7 @@ pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usi
         }
     }
     for (t, &a) in activations.iter().enumerate().skip(1) {
-        let (at_beat, elsewhere) = observation(a);
+        let (at_beat, elsewhere) = space.observation(a);
         let (log_at, log_elsewhere) = (at_beat.ln(), elsewhere.ln());
         for (i, &tau) in space.intervals.iter().enumerate() {
             let start = space.offsets[i];

@@ -5,7 +5,7 @@ use crate::contract::MEL_FRAME_HZ;
 
 use super::activation::Activation;
 use super::metre::MetreTracker;
-use super::state_space::{StateSpace, observation};
+use super::state_space::StateSpace;
 
 /// Silence longer than this forgets the tempo and phase, s: the music that follows may be
 /// another piece or another tempo.
@@ -65,9 +65,13 @@ impl Default for OnlineTracker {
 }
 
 impl OnlineTracker {
-    /// A tracker that has heard nothing.
+    /// A tracker of onset activations that has heard nothing.
     pub fn new() -> Self {
-        let space = StateSpace::new();
+        Self::with_space(StateSpace::new())
+    }
+
+    /// A tracker on `space` (which says what its activations are) that has heard nothing.
+    pub fn with_space(space: StateSpace) -> Self {
         let longest = space.intervals.last().copied().unwrap_or(1);
         let mut tracker = Self {
             alpha: vec![0.0; space.states],
@@ -134,7 +138,7 @@ impl OnlineTracker {
             };
         }
         self.predict();
-        let (at_beat, elsewhere) = observation(activation.beat);
+        let (at_beat, elsewhere) = self.space.observation(activation.beat);
         // Weigh each state by the observation; the total is the predictive likelihood.
         let mut total = 0.0;
         for (i, &tau) in self.space.intervals.iter().enumerate() {

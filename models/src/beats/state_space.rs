@@ -41,6 +41,18 @@ pub struct StateSpace {
     pub log_prior: Vec<f64>,
     /// Total number of states.
     pub states: usize,
+    /// What the activations are, which says how they count as evidence.
+    pub evidence: Evidence,
+}
+
+/// What a tracker's activations are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Evidence {
+    /// An onset function (spectral flux): it fires on every note, beats or not.
+    #[default]
+    Onsets,
+    /// A network trained to fire on beats only.
+    Network,
 }
 
 impl Default for StateSpace {
@@ -50,8 +62,14 @@ impl Default for StateSpace {
 }
 
 impl StateSpace {
-    /// The tracker's state space: every whole-frame interval from [`MAX_BPM`] to [`MIN_BPM`].
+    /// The tracker's state space for onset activations: every whole-frame interval from
+    /// [`MAX_BPM`] to [`MIN_BPM`].
     pub fn new() -> Self {
+        Self::with_evidence(Evidence::Onsets)
+    }
+
+    /// The state space for activations of the given kind.
+    pub fn with_evidence(evidence: Evidence) -> Self {
         let fps = f64::from(MEL_FRAME_HZ);
         let shortest = (60.0 * fps / MAX_BPM).ceil() as usize;
         let longest = (60.0 * fps / MIN_BPM).floor() as usize;
@@ -102,6 +120,16 @@ impl StateSpace {
             transition,
             log_prior,
             states,
+            evidence,
+        }
+    }
+
+    /// The likelihood of a frame's beat activation `a` at the beat and away from it, up to a
+    /// common factor, as [`Self::evidence`] says it counts.
+    pub fn observation(&self, a: f32) -> (f64, f64) {
+        match self.evidence {
+            Evidence::Onsets => onset_observation(a),
+            Evidence::Network => network_observation(a),
         }
     }
 
@@ -138,16 +166,27 @@ const EVIDENCE_SLOPE: f64 = 4.0;
 /// The activation that says nothing either way at the beat.
 const NEUTRAL_ACTIVATION: f64 = 0.5;
 
-/// The observation model: the likelihood of a frame's beat activation `a` (in [0, 1]) at the
+/// The observation model of onset activations: the likelihood of a frame's beat activation `a` (in [0, 1]) at the
 /// beat and away from it, up to a common factor. At the beat, `exp(4·(a − 0.5))`: a strong onset
 /// is evidence for the beat (×7 at `a` = 1), a middling one says nothing, none is evidence
 /// against (×0.14). Away from the beat, 1: onsets between beats (the eighth notes of a melody)
 /// are music too, and count against nothing. (madmom's model, `a` against `(1 − a)/15`, suits a
 /// network trained to fire on beats only; on an onset function it would take every eighth note
 /// for a beat.)
-pub fn observation(a: f32) -> (f64, f64) {
+fn onset_observation(a: f32) -> (f64, f64) {
     let a = f64::from(a).clamp(0.0, 1.0);
     ((EVIDENCE_SLOPE * (a - NEUTRAL_ACTIVATION)).exp(), 1.0)
+}
+
+/// The least and most a network's activation is believed: a network that is sure it hears no
+/// beat where there is one must not rule the beat out for good.
+const NETWORK_BELIEF: f64 = 1e-3;
+
+/// The observation model of a beat network (madmom's): `a` at the beat, `(1 − a)/15`
+/// elsewhere (the share of states at the beat is about 1/16).
+fn network_observation(a: f32) -> (f64, f64) {
+    let a = f64::from(a).clamp(NETWORK_BELIEF, 1.0 - NETWORK_BELIEF);
+    (a, (1.0 - a) / (1.0 / BEAT_REGION_SHARE - 1.0))
 }
 
 #[cfg(test)]

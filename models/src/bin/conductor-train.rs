@@ -11,9 +11,10 @@ use conductor_models::MelExtractor;
 use conductor_models::generator::{self, onnx};
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
-    GanConfig, M2SNetConfig, Negatives, RunDir, train_gan, train_m2snet,
+    BeatConfig, GanConfig, M2SNetConfig, Negatives, RunDir, train_beat_network, train_gan,
+    train_m2snet,
 };
-use conductor_models::{checkpoint, m2snet};
+use conductor_models::{beat_network, checkpoint, m2snet};
 
 /// Import, train and export conductor's networks.
 #[derive(Debug, Parser)]
@@ -76,6 +77,19 @@ enum Command {
     /// The generative stage: train the generator and the critic with the M²S-Net's frozen
     /// encoders (Wasserstein loss with gradient penalty, sync loss). RMSprop.
     TrainGan(TrainGanArgs),
+    /// Train the causal beat network on every piece with known beats (synthetic and real
+    /// scores), augmented to sound like other rooms and microphones; the held-out split's
+    /// tracker F picks the best checkpoint (beat_network.best.bpk). Adam, BCE.
+    TrainBeats(TrainBeatsArgs),
+    /// Write a trained beat network (a .bpk of a train-beats run) as ONNX for the runtime;
+    /// checked: burn and tract must agree on a random input.
+    ExportBeats {
+        /// The network's module file.
+        network: PathBuf,
+        /// Output ONNX file.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Write a trained generator (generator.bpk of a train-gan run) as ONNX for the runtime;
     /// checked: burn and tract must agree on a random input.
     Export {
@@ -204,6 +218,48 @@ struct EvalArgs {
     seed: u64,
 }
 
+/// `conductor-train train-beats`.
+#[derive(Debug, clap::Args)]
+struct TrainBeatsArgs {
+    /// Datasets (ConductorMotion100 layout with beats.json, e.g. from `synth-dataset`); their
+    /// splits of the same name are trained on together.
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// The run's folder: config, log.jsonl, checkpoints.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The split to train on.
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// The held-out split evaluated on.
+    #[arg(long, default_value = "val")]
+    eval_split: String,
+    /// Training steps.
+    #[arg(long, default_value_t = 3000)]
+    steps: usize,
+    /// Windows per batch.
+    #[arg(long, default_value_t = 8)]
+    batch: usize,
+    /// Window length, s.
+    #[arg(long, default_value_t = 15.0)]
+    window_s: f64,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 2e-3)]
+    learning_rate: f64,
+    /// Seed of the weights and of every draw.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 50)]
+    checkpoint_every: usize,
+    /// Steps between held-out evaluations.
+    #[arg(long, default_value_t = 200)]
+    eval_every: usize,
+    /// Continue the run in --output from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+}
+
 /// `conductor-train train-m2snet`.
 #[derive(Debug, clap::Args)]
 struct TrainM2snetArgs {
@@ -304,6 +360,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::TrainM2snet(args) => train_m2snet_command(&args),
         Command::TrainGan(args) => train_gan_command(&args),
+        Command::TrainBeats(args) => train_beats_command(&args),
+        Command::ExportBeats { network, output } => export_beats(&network, &output),
         Command::Export { generator, output } => export(&generator, &output),
         Command::Eval(args) => eval(&args),
         Command::Bench(args) => bench(&args),
@@ -600,6 +658,80 @@ fn train_m2snet_command(args: &TrainM2snetArgs) -> Result<()> {
         config.steps - done,
         started.elapsed().as_secs_f64(),
         run.file(conductor_models::train::M2SNET_FILE).display()
+    );
+    Ok(())
+}
+
+fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
+    let config = BeatConfig {
+        data: args.data.clone(),
+        split: args.split.clone(),
+        eval_split: args.eval_split.clone(),
+        steps: args.steps,
+        batch: args.batch,
+        window_s: args.window_s,
+        learning_rate: args.learning_rate,
+        seed: args.seed,
+        checkpoint_every: args.checkpoint_every,
+        eval_every: args.eval_every,
+    };
+    let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
+    let done = state.map_or(0, |s| s.step);
+    let bar = step_bar(config.steps, done);
+    let started = std::time::Instant::now();
+    let mut held_out = String::new();
+    train_beat_network(&config, &run, Some(done), &mut |s| {
+        bar.set_position(s.step as u64);
+        if let Some(h) = s.held_out {
+            held_out = format!(
+                ", held out F {:.3} online / {:.3} offline",
+                h.online_f, h.offline_f
+            );
+            bar.println(format!("step {}{held_out}", s.step));
+        }
+        bar.set_message(format!(
+            "loss {:.4} {:.2} s/step{held_out}",
+            s.loss, s.seconds
+        ));
+    })?;
+    bar.finish();
+    eprintln!(
+        "beat network: {} steps in {:.0} s → {}",
+        config.steps - done,
+        started.elapsed().as_secs_f64(),
+        run.file(conductor_models::train::BEST_BEAT_NETWORK_FILE)
+            .display()
+    );
+    Ok(())
+}
+
+fn export_beats(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
+    let device = Device::default();
+    let net = beat_network::BeatNetwork::new(&device)
+        .try_load_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: not a beat network module file: {e}", path.display()))?;
+    beat_network::onnx::write_onnx(&net, output)?;
+    let mel: Vec<f32> = Tensor::<2>::random(
+        [
+            CHECK_SECONDS * conductor_models::contract::MEL_FRAME_HZ as usize,
+            conductor_models::contract::N_MELS,
+        ],
+        Distribution::Uniform(0.0, 1.0),
+        &device,
+    )
+    .into_data()
+    .try_to_vec()
+    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let worst = beat_network::onnx::max_difference_with_tract(&net, output, &mel)
+        .context("checking the export with tract")?;
+    anyhow::ensure!(
+        worst < 1e-4,
+        "burn and tract disagree by {worst} on the exported beat network"
+    );
+    eprintln!(
+        "{} → {} (burn and tract agree within {worst:.1e})",
+        path.display(),
+        output.display()
     );
     Ok(())
 }

@@ -67,7 +67,7 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
     let rate = f64::from(MOTION_FRAME_HZ);
     let frames = (score.duration_s * rate).round() as usize;
     let beats = &score.beats.beats;
-    let per_bar = score.metre.beats_per_bar;
+    let per_bar = score.metre.beats_per_bar.max(1);
     let pattern = pattern(per_bar);
     let bar_s = score.duration_s / score.beats.downbeats.len().max(1) as f64;
     let jitter = Normal::new(0.0, style.jitter).unwrap_or(Normal::new(0.0, 0.0).expect("σ = 0"));
@@ -98,8 +98,9 @@ pub fn conduct(score: &Score, style: &Style, rng: &mut impl Rng) -> Motion {
         let in_bar = k % per_bar;
         let next_in_bar = (k + 1) % per_bar;
         let width = 0.14 * scale;
-        let x_from = pattern[in_bar] * width;
-        let x_to = pattern[next_in_bar] * width;
+        // Bars of more than four beats (5/4, 6/4) cycle the pattern.
+        let x_from = pattern[in_bar % pattern.len()] * width;
+        let x_to = pattern[next_in_bar % pattern.len()] * width;
         let ease = 0.5 - 0.5 * (std::f64::consts::PI * phase).cos();
         // The rebound: |sin| has a corner at each ictus, as a beat has; the preparation of
         // the downbeat rises higher.

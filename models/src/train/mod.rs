@@ -2,6 +2,7 @@
 //! M²S-Net, the generative stage trains the generator against the critic with the frozen
 //! encoders. Runs are seeded, checkpointed and resumable, with a JSON-lines log.
 
+mod beat_stage;
 mod data;
 mod gan_stage;
 mod gradient_penalty;
@@ -9,6 +10,10 @@ mod m2snet_stage;
 mod pairs;
 mod run;
 
+pub use beat_stage::{
+    BEAT_NETWORK_FILE, BEST_BEAT_NETWORK_FILE, BeatConfig, BeatPiece, BeatStep, HeldOut,
+    evaluate_beats, load_beat_pieces, train_beat_network,
+};
 pub use data::{Batch, Pieces};
 pub use gan_stage::{
     CRITIC_FILE, GENERATOR_FILE, GanBatch, GanConfig, GanLosses, GanStep, GanTrainer, GanWeights,

@@ -1,0 +1,226 @@
+//! The beat network (`conductor-train train-beats`, ONNX: `mel` `(1, T, 128)` → `beats`
+//! `(1, T, 2)`) run with tract: over a whole piece at once, or streamed one 90 Hz frame at a
+//! time with tract-pulse. The network is causal, so both give the same activations.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use tract_onnx::prelude::*;
+use tract_onnx::tract_core::plan::SimpleState;
+use tract_pulse::internal::{PulsedModel, PulsedModelExt};
+
+use conductor_models::MelSpectrogram;
+use conductor_models::beats::Activation;
+use conductor_models::contract::N_MELS;
+
+use crate::inference::chain;
+use crate::model_file::ModelFile;
+
+/// The network's time symbol: 90 Hz frames.
+const FRAMES_SYMBOL: &str = "T";
+/// Activations per frame: beat, downbeat.
+const OUTPUTS: usize = 2;
+
+/// Errors of the beat network.
+#[derive(Debug, thiserror::Error)]
+pub enum BeatNetworkError {
+    /// The model file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The model file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// tract cannot load, check or prepare the model.
+    #[error("{path}: not a usable beat network: {reason}")]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// tract failed while running it.
+    #[error("beat network: {0}")]
+    Run(String),
+}
+
+/// Loads, checks and declutters the ONNX beat network.
+fn load_typed(model: &ModelFile) -> Result<(TypedModel, Symbol, PathBuf), BeatNetworkError> {
+    let path = model.label();
+    let bytes = model.read().map_err(|e| match e {
+        crate::inference::InferenceError::Io { path, source } => {
+            BeatNetworkError::Io { path, source }
+        }
+        other => BeatNetworkError::Model {
+            path: path.clone(),
+            reason: other.to_string(),
+        },
+    })?;
+    let bad = |reason: String| BeatNetworkError::Model {
+        path: path.clone(),
+        reason,
+    };
+    let typed = tract_onnx::onnx()
+        .model_for_read(&mut &bytes[..])
+        .and_then(|m| m.into_typed())
+        .and_then(|m| m.into_decluttered())
+        .map_err(|e| bad(chain(&e)))?;
+    let frames = typed.symbols.sym(FRAMES_SYMBOL);
+    let shape = |outlet| {
+        typed
+            .outlet_fact(outlet)
+            .map(|f| f.shape.to_tvec())
+            .map_err(|e| bad(chain(&e)))
+    };
+    let t = TDim::from(frames.clone());
+    if typed.inputs.len() != 1 || typed.outputs.len() != 1 {
+        return Err(bad(format!(
+            "expected one input (mel) and one output (beats), found {} and {}",
+            typed.inputs.len(),
+            typed.outputs.len()
+        )));
+    }
+    for (outlet, width, name) in [
+        (typed.inputs[0], N_MELS, "mel"),
+        (typed.outputs[0], OUTPUTS, "beats"),
+    ] {
+        let got = shape(outlet)?;
+        let expected = tvec![1.into(), t.clone(), (width as i64).into()];
+        if got != expected {
+            return Err(bad(format!(
+                "{name} has shape {got:?}, expected {expected:?} (T = frames, symbolic)"
+            )));
+        }
+    }
+    Ok((typed, frames, path))
+}
+
+/// The activations of `frames` frames of `bands` from the network's `(frames, 2)` outputs.
+fn activations(outputs: &[f32], bands: &[f32]) -> Vec<Activation> {
+    outputs
+        .chunks_exact(OUTPUTS)
+        .zip(bands.chunks_exact(N_MELS))
+        .map(|(o, b)| Activation::from_network(o[0], o[1], b))
+        .collect()
+}
+
+/// The beat network for whole pieces.
+pub struct BeatNetwork {
+    path: PathBuf,
+    typed: TypedModel,
+    frames: Symbol,
+}
+
+impl BeatNetwork {
+    /// Loads an ONNX beat network (a file, or the bundled one) and checks its signature.
+    pub fn load(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
+        let (typed, frames, path) = load_typed(&model.into())?;
+        Ok(Self {
+            path,
+            typed,
+            frames,
+        })
+    }
+
+    /// A plan for `frames` frames: a concrete length lets tract choose its kernels (the graph is
+    /// small: planning takes milliseconds).
+    fn plan(&self, frames: usize) -> Result<Arc<TypedRunnableModel>, BeatNetworkError> {
+        let values = HashMap::from([(self.frames.clone(), TDim::from(frames as i64))]);
+        self.typed
+            .set_symbols(&values)
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| BeatNetworkError::Model {
+                path: self.path.clone(),
+                reason: chain(&e),
+            })
+    }
+
+    /// Runs `frames` frames (`(frames, 128)` row-major) at once: `(frames, 2)` outputs.
+    fn run(&self, mel: &[f32]) -> Result<Vec<f32>, BeatNetworkError> {
+        let frames = mel.len() / N_MELS;
+        let plan = self.plan(frames)?;
+        let run = |e: anyhow::Error| BeatNetworkError::Run(chain(&e));
+        let input = Tensor::from_shape(&[1, frames, N_MELS], mel).map_err(run)?;
+        let output = plan.run(tvec![input.into_tvalue()]).map_err(run)?;
+        let view = output[0].try_as_plain_ram().map_err(run)?;
+        Ok(view.as_slice::<f32>().map_err(run)?.to_vec())
+    }
+
+    /// Every frame's activations of a whole spectrogram. Non-finite bands are read as silence
+    /// (0), as the stream reads them.
+    pub fn activations(&self, mel: &MelSpectrogram) -> Result<Vec<Activation>, BeatNetworkError> {
+        let bands: Vec<f32> = mel
+            .as_flat()
+            .iter()
+            .map(|v| if v.is_finite() { *v } else { 0.0 })
+            .collect();
+        if bands.is_empty() {
+            return Ok(Vec::new());
+        }
+        let outputs = self.run(&bands)?;
+        Ok(activations(&outputs, &bands))
+    }
+}
+
+/// The beat network streamed: one frame in, its activations out, at once (the network is
+/// causal: the pulsed model has no delay).
+pub struct BeatNetworkStream {
+    state: TypedSimpleState,
+    frames: usize,
+}
+
+impl BeatNetworkStream {
+    /// Loads an ONNX beat network and prepares its streaming state.
+    pub fn load(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
+        let (typed, frames, path) = load_typed(&model.into())?;
+        let bad = |reason: String| BeatNetworkError::Model {
+            path: path.clone(),
+            reason,
+        };
+        let pulsed = PulsedModel::new(&typed, frames, &1.to_dim())
+            .map_err(|e| bad(format!("cannot stream it: {}", chain(&e))))?;
+        let delay = pulsed
+            .output_outlets()
+            .and_then(|o| pulsed.outlet_fact(o[0]).cloned())
+            .map_err(|e| bad(chain(&e)))?
+            .stream
+            .map(|s| s.delay)
+            .ok_or_else(|| bad("the pulsed output has no streaming axis".into()))?;
+        if delay != 0 {
+            return Err(bad(format!(
+                "it looks {delay} frames ahead; the beat network must be causal"
+            )));
+        }
+        let plan = pulsed
+            .into_typed()
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| bad(chain(&e)))?;
+        let state = SimpleState::new(&plan).map_err(|e| bad(chain(&e)))?;
+        Ok(Self { state, frames: 0 })
+    }
+
+    /// The next frame's activations (`bands`: 128 values in [0, 1], highest band first;
+    /// non-finite ones read as 0).
+    pub fn push(&mut self, bands: &[f32; N_MELS]) -> Result<Activation, BeatNetworkError> {
+        let bands = bands.map(|v| if v.is_finite() { v } else { 0.0 });
+        let run = |e: anyhow::Error| BeatNetworkError::Run(chain(&e));
+        let input = Tensor::from_shape(&[1, 1, N_MELS], &bands).map_err(run)?;
+        let output = self.state.run(tvec![input.into_tvalue()]).map_err(run)?;
+        let view = output[0].try_as_plain_ram().map_err(run)?;
+        let values = view.as_slice::<f32>().map_err(run)?;
+        self.frames += 1;
+        Ok(Activation::from_network(
+            values.first().copied().unwrap_or(0.0),
+            values.get(1).copied().unwrap_or(0.0),
+            &bands,
+        ))
+    }
+
+    /// Frames pushed so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+}

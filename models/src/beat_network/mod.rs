@@ -1,0 +1,148 @@
+//! The beat network: a small causal temporal convolution network (after Böck & Davies' TCN beat
+//! tracker, 2019/2020) that reads the generator's own 90 Hz mel frames and says, for every
+//! frame, how likely it is to hold a beat and a downbeat.
+//!
+//! Causal throughout (every convolution is zero-padded in the past only), so that the same
+//! weights run on a whole file and streamed frame by frame on the live path, with the same
+//! result. An input convolution over three frames (where spectral flux comes from), then
+//! [`BLOCKS`] residual blocks of a dilated convolution with dilations 1, 2, 4, …, and a 1×1 output
+//! layer with sigmoids. The receptive field, [`RECEPTIVE_FIELD_FRAMES`] (≈ 11 s), holds several
+//! bars at any tracked tempo, which is what lets the network tell beats from strong off-beats.
+
+pub mod onnx;
+
+use burn::module::Module;
+use burn::nn::conv::{Conv1d, Conv1dConfig};
+use burn::nn::{Dropout, DropoutConfig, PaddingConfig1d};
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::{Device, Tensor};
+
+use crate::contract::N_MELS;
+
+/// Channels of every hidden layer.
+pub const CHANNELS: usize = 32;
+/// Frames the input convolution spans (the frame and the two before it).
+pub const INPUT_KERNEL: usize = 3;
+/// Kernel size of the blocks' dilated convolutions.
+pub const BLOCK_KERNEL: usize = 5;
+/// Residual blocks; block `i` has dilation `2^i`.
+pub const BLOCKS: usize = 8;
+/// Frames of the past that one output frame depends on, itself included.
+pub const RECEPTIVE_FIELD_FRAMES: usize = INPUT_KERNEL + (BLOCK_KERNEL - 1) * ((1 << BLOCKS) - 1);
+/// Outputs per frame: the beat and the downbeat activations.
+pub const OUTPUTS: usize = 2;
+/// Dropout of the blocks while training.
+const DROPOUT: f64 = 0.1;
+
+/// The beat network.
+#[derive(Module, Debug)]
+pub struct BeatNetwork {
+    /// Mel bands → hidden channels, over [`INPUT_KERNEL`] frames.
+    pub input: Conv1d,
+    /// The dilated residual blocks.
+    pub blocks: Vec<Conv1d>,
+    /// Hidden channels → beat and downbeat logits.
+    pub output: Conv1d,
+    dropout: Dropout,
+}
+
+/// A causal convolution: zero padding of its whole reach before the sequence, none after.
+fn causal(channels_in: usize, kernel: usize, dilation: usize, device: &Device) -> Conv1d {
+    Conv1dConfig::new(channels_in, CHANNELS, kernel)
+        .with_dilation(dilation)
+        .with_padding(PaddingConfig1d::Explicit((kernel - 1) * dilation, 0))
+        .init(device)
+}
+
+impl BeatNetwork {
+    /// A freshly initialised network on `device`.
+    pub fn new(device: &Device) -> Self {
+        Self {
+            input: causal(N_MELS, INPUT_KERNEL, 1, device),
+            blocks: (0..BLOCKS)
+                .map(|i| causal(CHANNELS, BLOCK_KERNEL, 1 << i, device))
+                .collect(),
+            output: Conv1dConfig::new(CHANNELS, OUTPUTS, 1).init(device),
+            dropout: DropoutConfig::new(DROPOUT).init(),
+        }
+    }
+
+    /// `(N, T, 128)` mel frames → `(N, 2, T)` logits of the beat and the downbeat.
+    pub fn logits(&self, mel: Tensor<3>) -> Tensor<3> {
+        let mut h = relu(self.input.forward(mel.swap_dims(1, 2)));
+        for block in &self.blocks {
+            h = h.clone() + self.dropout.forward(relu(block.forward(h)));
+        }
+        self.output.forward(h)
+    }
+
+    /// `(N, T, 128)` mel frames → `(N, T, 2)` activations in [0, 1]: beat, downbeat.
+    pub fn forward(&self, mel: Tensor<3>) -> Tensor<3> {
+        sigmoid(self.logits(mel)).swap_dims(1, 2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_network_is_causal_and_its_reach_is_the_receptive_field() {
+        let device = Device::default();
+        device.seed(3);
+        let net = BeatNetwork::new(&device);
+        let frames = RECEPTIVE_FIELD_FRAMES + 40;
+        let mel = Tensor::<3>::random(
+            [1, frames, N_MELS],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            &device,
+        );
+        let before = net
+            .forward(mel.clone())
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        // Change the last frame: no earlier output may move.
+        let changed = mel.clone().slice_assign(
+            [0..1, frames - 1..frames, 0..N_MELS],
+            Tensor::ones([1, 1, N_MELS], &device),
+        );
+        let after = net
+            .forward(changed)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for t in 0..frames - 1 {
+            for k in 0..OUTPUTS {
+                assert_eq!(before[t * OUTPUTS + k], after[t * OUTPUTS + k], "frame {t}");
+            }
+        }
+        assert_ne!(
+            before[(frames - 1) * OUTPUTS],
+            after[(frames - 1) * OUTPUTS]
+        );
+        // The first frame reaches the last output; one frame earlier would not.
+        let first = mel.clone().slice_assign(
+            [0..1, 40..41, 0..N_MELS],
+            Tensor::ones([1, 1, N_MELS], &device),
+        );
+        let moved = net.forward(first).into_data().try_to_vec::<f32>().unwrap();
+        assert_ne!(
+            moved[(frames - 1) * OUTPUTS],
+            before[(frames - 1) * OUTPUTS]
+        );
+        let too_early = mel.slice_assign(
+            [0..1, 39..40, 0..N_MELS],
+            Tensor::ones([1, 1, N_MELS], &device),
+        );
+        let still = net
+            .forward(too_early)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(
+            still[(frames - 1) * OUTPUTS],
+            before[(frames - 1) * OUTPUTS]
+        );
+    }
+}

@@ -1,0 +1,143 @@
+//! Writes the beat network as an ONNX graph that tract runs whole or streamed: input `mel`
+//! `(1, T, 128)`, output `beats` `(1, T, 2)` (beat, downbeat), `T` symbolic. Each causal
+//! convolution is a zero `Pad` before the sequence and an unpadded `Conv`, which tract-pulse
+//! streams without delay.
+
+use std::path::Path;
+
+use burn::tensor::{Device, TensorData};
+use prost::Message;
+use tract_onnx::pb;
+
+use super::{BLOCK_KERNEL, BeatNetwork, INPUT_KERNEL, OUTPUTS};
+use crate::contract::N_MELS;
+use crate::onnx_graph::{ExportError, FoldedConv, GraphBuilder, OPSET, value_info};
+
+/// Name of the mel input.
+pub const MEL_INPUT: &str = "mel";
+/// Name of the activation output.
+pub const BEATS_OUTPUT: &str = "beats";
+/// Name of the time symbol (90 Hz frames).
+pub const FRAMES_SYMBOL: &str = "T";
+
+/// Builds the ONNX model of `net`.
+pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
+    let mut g = GraphBuilder::default();
+    let causal =
+        |g: &mut GraphBuilder, x: &str, reach: usize| g.zero_pad(x, &[0, 0, reach as i64, 0, 0, 0]);
+    let h = g.transpose(MEL_INPUT, &[0, 2, 1]);
+    let h = causal(&mut g, &h, INPUT_KERNEL - 1);
+    let h = g.conv(&h, FoldedConv::conv1d("input", &net.input, None)?, 1);
+    let mut h = g.relu(&h);
+    for (i, block) in net.blocks.iter().enumerate() {
+        let padded = causal(&mut g, &h, (BLOCK_KERNEL - 1) * block.dilation);
+        let conv = FoldedConv::conv1d(&format!("blocks.{i}"), block, None)?;
+        let y = g.conv(&padded, conv, block.dilation as i64);
+        let y = g.relu(&y);
+        h = g.node("Add", &[&h, &y], vec![]);
+    }
+    let h = g.conv(&h, FoldedConv::conv1d("output", &net.output, None)?, 1);
+    let h = g.node("Sigmoid", &[&h], vec![]);
+    let out = g.transpose(&h, &[0, 2, 1]);
+    g.rename_output(&out, BEATS_OUTPUT);
+    let graph = pb::GraphProto {
+        name: "conductor_beat_network".into(),
+        node: g.nodes,
+        initializer: g.initializers,
+        input: vec![value_info(
+            MEL_INPUT,
+            &["1", FRAMES_SYMBOL, &N_MELS.to_string()],
+        )],
+        output: vec![value_info(
+            BEATS_OUTPUT,
+            &["1", FRAMES_SYMBOL, &OUTPUTS.to_string()],
+        )],
+        ..Default::default()
+    };
+    Ok(pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: OPSET,
+        }],
+        producer_name: "conductor-train".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        doc_string: "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 2) beat and downbeat activations in [0, 1].".into(),
+        graph: Some(graph),
+        ..Default::default()
+    })
+}
+
+/// Writes the ONNX model of `net` to `path`.
+pub fn write_onnx(net: &BeatNetwork, path: &Path) -> Result<(), ExportError> {
+    let bytes = to_onnx(net)?.encode_to_vec();
+    std::fs::write(path, bytes).map_err(|source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Runs `net` with burn and the ONNX file at `path` with tract on the same `mel` (`(T, 128)`
+/// flat), and returns the largest absolute difference of their activations.
+pub fn max_difference_with_tract(
+    net: &BeatNetwork,
+    path: &Path,
+    mel: &[f32],
+) -> anyhow::Result<f32> {
+    use tract_onnx::prelude::*;
+    let frames = mel.len() / N_MELS;
+    let input = burn::tensor::Tensor::<3>::from_data(
+        TensorData::new(mel.to_vec(), [1, frames, N_MELS]),
+        &Device::default(),
+    );
+    let expected: Vec<f32> = net
+        .forward(input)
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let model = tract_onnx::onnx()
+        .model_for_path(path)?
+        .into_optimized()?
+        .into_runnable()?;
+    let outputs = model.run(tvec![
+        tract_onnx::prelude::Tensor::from_shape(&[1, frames, N_MELS], mel)?.into_tvalue()
+    ])?;
+    let view = outputs[0].try_as_plain_ram()?;
+    let got = view.as_slice::<f32>()?;
+    anyhow::ensure!(
+        got.len() == expected.len(),
+        "tract gave {} values, burn {}",
+        got.len(),
+        expected.len()
+    );
+    Ok(got
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tract_runs_the_exported_network_as_burn_does() {
+        let device = Device::default();
+        device.seed(5);
+        let net = BeatNetwork::new(&device);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("beats.onnx");
+        write_onnx(&net, &path).unwrap();
+        let mel: Vec<f32> = burn::tensor::Tensor::<2>::random(
+            [700, N_MELS],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            &device,
+        )
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+        let worst = max_difference_with_tract(&net, &path, &mel).unwrap();
+        assert!(worst < 1e-5, "burn and tract differ by {worst}");
+    }
+}

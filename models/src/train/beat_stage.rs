@@ -1,0 +1,526 @@
+//! Training the beat network: every piece with known beats (the synthetic dataset and the
+//! rendered real scores), cut into windows, made to sound like other rooms and microphones,
+//! and scored by how well the trackers follow the held-out split.
+//!
+//! Augmentation works on the features themselves (levels in dB below the reference), so that
+//! one rendered piece serves many conditions: a tempo stretch (the frames resampled, the beats
+//! moved alike), reverberation (each band's power smeared by an exponential tail), a
+//! microphone's and a room's colour (a tilt and a bump across the bands), background noise and
+//! a gain. The targets are Böck's: 1 on a beat's frame, ½ on the frames either side; the loss is
+//! the binary cross-entropy of the beat and (half weighted) the downbeat. Adam.
+//!
+//! Every `eval_every` steps the network runs over each held-out piece whole and the causal and
+//! offline trackers follow its activations; the mean of their F-measures (± 70 ms) picks the
+//! best checkpoint (`beat_network.best.bpk`).
+
+use std::path::PathBuf;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::run::{RunDir, read_json, write_json};
+use super::{TrainError, step_seed};
+use crate::beat_network::BeatNetwork;
+use crate::beats::{self, Activation, Evidence};
+use crate::contract::{MEL_FRAME_HZ, N_MELS};
+use crate::dataset::Split;
+use crate::metrics::align_ictus;
+
+/// The network's checkpoint in a run folder.
+pub const BEAT_NETWORK_FILE: &str = "beat_network.bpk";
+/// The best network so far by held-out F.
+pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
+/// Its optimiser's state.
+const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
+/// The held-out scores of the best checkpoint.
+const BEST_FILE: &str = "best.json";
+/// The features span this many dB below their reference (a value of 0).
+const FEATURE_RANGE_DB: f32 = 80.0;
+/// The weight of the downbeat's loss beside the beat's.
+const DOWNBEAT_WEIGHT: f32 = 0.5;
+
+/// What a beat-network run is asked to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BeatConfig {
+    /// Datasets (ConductorMotion100 layout) whose pieces have `beats.json`.
+    pub data: Vec<PathBuf>,
+    /// The split trained on.
+    pub split: String,
+    /// The held-out split evaluated on.
+    pub eval_split: String,
+    /// Training steps.
+    pub steps: usize,
+    /// Windows per batch.
+    pub batch: usize,
+    /// Window length, s.
+    pub window_s: f64,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Seed of the weights and of every draw.
+    pub seed: u64,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+    /// Steps between held-out evaluations.
+    pub eval_every: usize,
+}
+
+/// A piece's features and beats, in memory.
+#[derive(Debug, Clone)]
+pub struct BeatPiece {
+    /// `(T, 128)` features, flat.
+    pub mel: Vec<f32>,
+    /// Beats, s.
+    pub beats: Vec<f64>,
+    /// Downbeats, s.
+    pub downbeats: Vec<f64>,
+}
+
+impl BeatPiece {
+    fn frames(&self) -> usize {
+        self.mel.len() / N_MELS
+    }
+}
+
+/// Every piece of `split` in each of `roots` that has beats (a root without that split adds
+/// none).
+pub fn load_beat_pieces(roots: &[PathBuf], split: &str) -> Result<Vec<BeatPiece>, TrainError> {
+    let mut pieces = Vec::new();
+    for root in roots.iter().filter(|r| r.join(split).is_dir()) {
+        let split = Split::open(root, split)?;
+        for i in 0..split.pieces.len() {
+            let piece = split.piece(i)?;
+            if let Some(beats) = piece.beats {
+                pieces.push(BeatPiece {
+                    mel: piece.mel.as_flat().to_vec(),
+                    beats: beats.beats,
+                    downbeats: beats.downbeats,
+                });
+            }
+        }
+    }
+    Ok(pieces)
+}
+
+/// One step's record in the run's log.
+#[derive(Debug, Clone, Serialize)]
+pub struct BeatStep {
+    /// Step number (from 1).
+    pub step: usize,
+    /// Steps in the run.
+    pub steps: usize,
+    /// The step's loss.
+    pub loss: f32,
+    /// Seconds the step took.
+    pub seconds: f64,
+    /// The held-out scores, on evaluation steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOut>,
+}
+
+/// How well the trackers follow the held-out pieces on the network's activations.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeldOut {
+    /// Mean F-measure (± 70 ms) of the causal tracker.
+    pub online_f: f64,
+    /// Mean F-measure of the offline tracker.
+    pub offline_f: f64,
+    /// Mean binary cross-entropy of the beat activation.
+    pub loss: f64,
+}
+
+impl HeldOut {
+    fn score(&self) -> f64 {
+        0.5 * (self.online_f + self.offline_f)
+    }
+}
+
+/// Trains (or resumes) a beat network; returns the best one by held-out F.
+pub fn train_beat_network(
+    config: &BeatConfig,
+    run: &RunDir,
+    resume_from: Option<usize>,
+    report: &mut dyn FnMut(&BeatStep),
+) -> Result<BeatNetwork, TrainError> {
+    let window = (config.window_s * f64::from(MEL_FRAME_HZ)).round() as usize;
+    if window < 2 * MEL_FRAME_HZ as usize || config.batch == 0 {
+        return Err(TrainError::Config(format!(
+            "windows of {} s and batches of {} cannot train (at least 2 s and 1)",
+            config.window_s, config.batch
+        )));
+    }
+    let train = load_beat_pieces(&config.data, &config.split)?;
+    let held_out = load_beat_pieces(&config.data, &config.eval_split)?;
+    // A stretch makes a window of up to 1.25× its length from the piece.
+    let usable: Vec<usize> = (0..train.len())
+        .filter(|&i| train[i].frames() > window * 5 / 4 + 1)
+        .collect();
+    if usable.is_empty() {
+        return Err(TrainError::Config(format!(
+            "no piece with beats in split {} is longer than {:.1} s",
+            config.split,
+            config.window_s * 1.25
+        )));
+    }
+    let device = Device::default().autodiff();
+    device.seed(config.seed);
+    let mut trainer = BeatTrainer::new(&device, config.learning_rate);
+    let start = resume_from.unwrap_or(0);
+    if start > 0 {
+        trainer.load(run)?;
+    }
+    let mut best: Option<HeldOut> = read_json(&run.file(BEST_FILE)).ok();
+    for step in start..config.steps {
+        let began = std::time::Instant::now();
+        let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
+        device.seed(step_seed(config.seed ^ 1, step));
+        let windows: Vec<Window> = (0..config.batch)
+            .map(|_| {
+                let piece = &train[usable[rng.random_range(0..usable.len())]];
+                Window::draw(piece, window, &mut rng)
+            })
+            .collect();
+        let loss = trainer
+            .step(&windows, &device)
+            .map_err(|value| TrainError::Diverged {
+                step: step + 1,
+                what: "beat loss",
+                value,
+            })?;
+        let done = step + 1;
+        let evaluate =
+            !held_out.is_empty() && (done % config.eval_every.max(1) == 0 || done == config.steps);
+        let scores = evaluate.then(|| evaluate_beats(&trainer.net.valid(), &held_out));
+        let record = BeatStep {
+            step: done,
+            steps: config.steps,
+            loss,
+            seconds: began.elapsed().as_secs_f64(),
+            held_out: scores,
+        };
+        run.log(&record)?;
+        report(&record);
+        if let Some(scores) = scores
+            && best.is_none_or(|b| scores.score() > b.score())
+        {
+            best = Some(scores);
+            let path = run.file(BEST_BEAT_NETWORK_FILE);
+            trainer
+                .net
+                .valid()
+                .save_file(&path)
+                .map_err(|e| TrainError::checkpoint(&path, e))?;
+            write_json(&run.file(BEST_FILE), &scores)?;
+        }
+        if done % config.checkpoint_every.max(1) == 0 || done == config.steps {
+            trainer.save(run)?;
+            run.save_state(done)?;
+        }
+    }
+    let best_path = run.file(BEST_BEAT_NETWORK_FILE);
+    if best_path.is_file() {
+        BeatNetwork::new(&Device::default())
+            .try_load_file(&best_path)
+            .map_err(|e| TrainError::checkpoint(&best_path, e))
+    } else {
+        Ok(trainer.net.valid())
+    }
+}
+
+/// Runs `net` over each piece whole and scores the trackers on its activations.
+pub fn evaluate_beats(net: &BeatNetwork, pieces: &[BeatPiece]) -> HeldOut {
+    let device = Device::default();
+    let (mut online, mut offline, mut loss) = (0.0, 0.0, 0.0);
+    for piece in pieces {
+        let frames = piece.frames();
+        let mel = Tensor::<3>::from_data(
+            TensorData::new(piece.mel.clone(), [1, frames, N_MELS]),
+            &device,
+        );
+        let out = net
+            .forward(mel)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        let activations: Vec<Activation> = (0..frames)
+            .map(|t| {
+                Activation::from_network(
+                    out.get(2 * t).copied().unwrap_or(0.0),
+                    out.get(2 * t + 1).copied().unwrap_or(0.0),
+                    &piece.mel[t * N_MELS..(t + 1) * N_MELS],
+                )
+            })
+            .collect();
+        let span = frames as f64 / f64::from(MEL_FRAME_HZ);
+        let (track, _) = beats::track_online_activations(&activations, Evidence::Network);
+        online += align_ictus(&track.beats, span, &piece.beats).f_measure;
+        let track = beats::track_offline_activations(&activations, Evidence::Network);
+        offline += align_ictus(&track.beats, span, &piece.beats).f_measure;
+        let target = targets(&piece.beats, 0.0, 1.0, frames);
+        loss += target
+            .iter()
+            .zip(&activations)
+            .map(|(y, a)| {
+                let p = f64::from(a.beat).clamp(1e-7, 1.0 - 1e-7);
+                -(f64::from(*y) * p.ln() + (1.0 - f64::from(*y)) * (1.0 - p).ln())
+            })
+            .sum::<f64>()
+            / frames.max(1) as f64;
+    }
+    let n = pieces.len().max(1) as f64;
+    HeldOut {
+        online_f: online / n,
+        offline_f: offline / n,
+        loss: loss / n,
+    }
+}
+
+/// Frame targets of `times_s` (s in the piece) in a window from `start_s` whose frames are
+/// `stretch` piece frames apart: 1 on the nearest frame, ½ on its neighbours.
+fn targets(times_s: &[f64], start_s: f64, stretch: f64, frames: usize) -> Vec<f32> {
+    let fps = f64::from(MEL_FRAME_HZ);
+    let mut target = vec![0.0f32; frames];
+    for t in times_s {
+        let frame = ((t - start_s) * fps / stretch).round();
+        if frame < -1.0 || frame > frames as f64 {
+            continue;
+        }
+        let frame = frame as i64;
+        for (offset, value) in [(-1, 0.5), (0, 1.0), (1, 0.5)] {
+            let k = frame + offset;
+            if (0..frames as i64).contains(&k) {
+                let slot = &mut target[k as usize];
+                *slot = slot.max(value);
+            }
+        }
+    }
+    target
+}
+
+/// One training window: its augmented features and targets.
+struct Window {
+    mel: Vec<f32>,
+    beat: Vec<f32>,
+    downbeat: Vec<f32>,
+}
+
+impl Window {
+    /// A window of `frames` frames from a random place of `piece`, at a random tempo, in a random
+    /// room.
+    fn draw(piece: &BeatPiece, frames: usize, rng: &mut ChaCha8Rng) -> Self {
+        let fps = f64::from(MEL_FRAME_HZ);
+        // Played 0.8–1.25× as fast: each window frame is `stretch` piece frames on.
+        let stretch = (rng.random_range(-1.0f64..1.0) * 1.25f64.ln()).exp();
+        let reach = (frames as f64 * stretch).ceil() as usize + 1;
+        let start = rng.random_range(0..piece.frames().saturating_sub(reach).max(1));
+        let mut db = vec![0.0f32; frames * N_MELS];
+        for j in 0..frames {
+            let x = start as f64 + j as f64 * stretch;
+            let (i, w) = (x.floor() as usize, (x - x.floor()) as f32);
+            let next = (i + 1).min(piece.frames() - 1);
+            for b in 0..N_MELS {
+                let v = (1.0 - w) * piece.mel[i * N_MELS + b] + w * piece.mel[next * N_MELS + b];
+                db[j * N_MELS + b] = FEATURE_RANGE_DB * (v - 1.0);
+            }
+        }
+        augment(&mut db, frames, rng);
+        let mel = db
+            .iter()
+            .map(|d| (d / FEATURE_RANGE_DB + 1.0).clamp(0.0, 1.0))
+            .collect();
+        let start_s = start as f64 / fps;
+        Self {
+            mel,
+            beat: targets(&piece.beats, start_s, stretch, frames),
+            downbeat: targets(&piece.downbeats, start_s, stretch, frames),
+        }
+    }
+}
+
+/// Makes `db` (`frames` × 128 levels in dB, highest band first) sound like another room,
+/// microphone and gain, each with probability ½.
+fn augment(db: &mut [f32], frames: usize, rng: &mut ChaCha8Rng) {
+    let fps = MEL_FRAME_HZ as f32;
+    let power = |d: f32| 10f32.powf(d / 10.0);
+    let level = |p: f32| 10.0 * p.max(1e-12).log10();
+    if rng.random_bool(0.5) {
+        // Reverberation: a tail of 0.3–2 s (60 dB) added to each band's power.
+        let rt60 = rng.random_range(0.3f32..2.0);
+        let keep = (-6.9 / (rt60 * fps)).exp();
+        let wet = rng.random_range(0.2f32..1.5);
+        for b in 0..N_MELS {
+            let mut tail = 0.0;
+            for t in 0..frames {
+                let p = power(db[t * N_MELS + b]);
+                tail = keep * tail + (1.0 - keep) * p;
+                db[t * N_MELS + b] = level(p + wet * tail);
+            }
+        }
+    }
+    if rng.random_bool(0.5) {
+        // Colour: a tilt of ±12 dB across the bands and a bump of ±9 dB somewhere.
+        let tilt = rng.random_range(-12.0f32..12.0);
+        let bump = rng.random_range(-9.0f32..9.0);
+        let centre = rng.random_range(0.0f32..N_MELS as f32);
+        let width = rng.random_range(5.0f32..30.0);
+        for t in 0..frames {
+            for b in 0..N_MELS {
+                let x = b as f32 / (N_MELS - 1) as f32 - 0.5;
+                let z = (b as f32 - centre) / width;
+                db[t * N_MELS + b] += tilt * x + bump * (-0.5 * z * z).exp();
+            }
+        }
+    }
+    if rng.random_bool(0.5) {
+        // Background noise 30–70 dB under the reference, fluctuating by ±30 % per frame.
+        let floor = power(rng.random_range(-70.0f32..-30.0));
+        let slope = rng.random_range(-10.0f32..10.0);
+        let jitter = Normal::new(1.0f32, 0.3).unwrap_or_else(|_| unreachable!());
+        for t in 0..frames {
+            for b in 0..N_MELS {
+                let x = b as f32 / (N_MELS - 1) as f32 - 0.5;
+                let noise = floor * power(slope * x) * jitter.sample(rng).max(0.0);
+                let slot = &mut db[t * N_MELS + b];
+                *slot = level(power(*slot) + noise);
+            }
+        }
+    }
+    if rng.random_bool(0.5) {
+        let gain = rng.random_range(-6.0f32..6.0);
+        db.iter_mut().for_each(|d| *d += gain);
+    }
+}
+
+/// Binary cross-entropy of `logits` against `target` (same shape), mean: written on the logits,
+/// `max(z, 0) − z·y + ln(1 + e^−|z|)`, so that it stays finite however sure the network is.
+fn bce_with_logits(logits: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    let softplus = (logits.clone().abs().neg().exp() + 1.0).log();
+    (relu(logits.clone()) - logits * target + softplus).mean()
+}
+
+/// A beat network and its optimiser: one training step at a time.
+struct BeatTrainer {
+    net: BeatNetwork,
+    optim: ModuleOptimizer,
+    learning_rate: f64,
+}
+
+impl BeatTrainer {
+    fn new(device: &Device, learning_rate: f64) -> Self {
+        Self {
+            net: BeatNetwork::new(device),
+            optim: AdamConfig::new().with_epsilon(1e-8).init(),
+            learning_rate,
+        }
+    }
+
+    /// One step on `windows`; returns the loss, or the loss when it is not finite (nothing
+    /// updated).
+    fn step(&mut self, windows: &[Window], device: &Device) -> Result<f32, f32> {
+        let n = windows.len();
+        let frames = windows[0].beat.len();
+        let mel: Vec<f32> = windows.iter().flat_map(|w| w.mel.iter().copied()).collect();
+        let mel = Tensor::<3>::from_data(TensorData::new(mel, [n, frames, N_MELS]), device);
+        let target = |pick: fn(&Window) -> &Vec<f32>| {
+            let values: Vec<f32> = windows
+                .iter()
+                .flat_map(|w| pick(w).iter().copied())
+                .collect();
+            Tensor::<2>::from_data(TensorData::new(values, [n, frames]), device)
+        };
+        let logits = self.net.logits(mel);
+        let beat = logits.clone().narrow(1, 0, 1).reshape([n, frames]);
+        let downbeat = logits.narrow(1, 1, 1).reshape([n, frames]);
+        let loss = bce_with_logits(beat, target(|w| &w.beat))
+            + bce_with_logits(downbeat, target(|w| &w.downbeat)) * DOWNBEAT_WEIGHT;
+        let value: f32 = loss.clone().into_scalar();
+        if !value.is_finite() {
+            return Err(value);
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        self.net = self.optim.step(self.learning_rate, self.net.clone(), grads);
+        Ok(value)
+    }
+
+    fn save(&self, run: &RunDir) -> Result<(), TrainError> {
+        let path = run.file(BEAT_NETWORK_FILE);
+        self.net
+            .clone()
+            .save_file(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        let path = run.file(OPTIMIZER_FILE);
+        self.optim
+            .save(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))
+    }
+
+    fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
+        let path = run.file(BEAT_NETWORK_FILE);
+        self.net = self
+            .net
+            .clone()
+            .try_load_file(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        let path = run.file(OPTIMIZER_FILE);
+        self.optim = std::mem::replace(&mut self.optim, AdamConfig::new().init())
+            .load(&path)
+            .map_err(|e| TrainError::checkpoint(&path, e))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn targets_mark_the_beat_frame_and_its_neighbours_in_the_stretched_window() {
+        // Beats at 1 s and 2 s in the piece; the window starts at 0.5 s and plays 2× as fast.
+        let t = targets(&[1.0, 2.0], 0.5, 2.0, 90);
+        // 1 s is 0.5 s in → 45 piece frames → 22.5 window frames, rounded to 23; 2 s → 68.
+        for (k, v) in t.iter().enumerate() {
+            let expected = match k {
+                23 | 68 => 1.0,
+                22 | 24 | 67 | 69 => 0.5,
+                _ => 0.0,
+            };
+            assert_eq!(*v, expected, "frame {k}");
+        }
+    }
+
+    #[test]
+    fn augmentation_keeps_the_levels_finite_and_the_window_in_range() {
+        let piece = BeatPiece {
+            mel: (0..900 * N_MELS).map(|i| (i % 7) as f32 / 7.0).collect(),
+            // A beat every half second of the 10 s piece: every 5 s window holds some.
+            beats: (1..20).map(|k| f64::from(k) * 0.5).collect(),
+            downbeats: vec![1.0],
+        };
+        for seed in 0..8 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let w = Window::draw(&piece, 450, &mut rng);
+            assert_eq!(w.mel.len(), 450 * N_MELS);
+            assert!(w.mel.iter().all(|v| (0.0..=1.0).contains(v)));
+            assert!(w.beat.contains(&1.0));
+        }
+    }
+
+    #[test]
+    fn the_loss_on_logits_is_the_cross_entropy_and_stays_finite() {
+        let device = Device::default();
+        let z = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 200.0, -200.0], [1, 3]),
+            &device,
+        );
+        let y = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, 0.0], [1, 3]), &device);
+        let loss: f32 = bce_with_logits(z, y).into_scalar();
+        // ln 2 for z = 0; 200 for a sure wrong answer; 0 for a sure right one.
+        let expected = (std::f32::consts::LN_2 + 200.0) / 3.0;
+        assert!((loss - expected).abs() < 1e-3, "{loss} vs {expected}");
+    }
+}
