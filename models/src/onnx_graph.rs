@@ -5,7 +5,10 @@
 
 use burn::nn::conv::{Conv1d, Conv2d};
 use burn::nn::{BatchNorm, Linear};
+use std::path::Path;
+
 use burn::tensor::Tensor;
+use prost::Message;
 use tract_onnx::pb;
 
 /// The ONNX opset the graphs use.
@@ -344,4 +347,44 @@ pub(crate) fn value_info(name: &str, dims: &[&str]) -> pb::ValueInfoProto {
         }),
         ..Default::default()
     }
+}
+
+/// The model around `graph`: [`OPSET`], conductor-train as its producer, `doc` as its
+/// description.
+pub(crate) fn model_proto(graph: pb::GraphProto, doc: &str) -> pb::ModelProto {
+    pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: OPSET,
+        }],
+        producer_name: "conductor-train".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        doc_string: doc.into(),
+        graph: Some(graph),
+        ..Default::default()
+    }
+}
+
+/// Writes `model` to `path`.
+pub(crate) fn write_model(model: &pb::ModelProto, path: &Path) -> Result<(), ExportError> {
+    std::fs::write(path, model.encode_to_vec()).map_err(|source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The largest absolute difference between tract's output `got` and burn's `expected`.
+pub(crate) fn max_abs_difference(got: &[f32], expected: &[f32]) -> anyhow::Result<f32> {
+    anyhow::ensure!(
+        got.len() == expected.len(),
+        "tract gave {} values, burn {}",
+        got.len(),
+        expected.len()
+    );
+    Ok(got
+        .iter()
+        .zip(expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max))
 }

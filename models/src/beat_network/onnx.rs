@@ -6,12 +6,13 @@
 use std::path::Path;
 
 use burn::tensor::{Device, TensorData};
-use prost::Message;
 use tract_onnx::pb;
 
 use super::{BLOCK_KERNEL, BeatNetwork, INPUT_KERNEL, OUTPUTS};
 use crate::contract::N_MELS;
-use crate::onnx_graph::{ExportError, FoldedConv, GraphBuilder, OPSET, value_info};
+use crate::onnx_graph::{
+    ExportError, FoldedConv, GraphBuilder, max_abs_difference, model_proto, value_info, write_model,
+};
 
 /// Name of the mel input.
 pub const MEL_INPUT: &str = "mel";
@@ -54,27 +55,15 @@ pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
         )],
         ..Default::default()
     };
-    Ok(pb::ModelProto {
-        ir_version: 8,
-        opset_import: vec![pb::OperatorSetIdProto {
-            domain: String::new(),
-            version: OPSET,
-        }],
-        producer_name: "conductor-train".into(),
-        producer_version: env!("CARGO_PKG_VERSION").into(),
-        doc_string: "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 2) beat and downbeat activations in [0, 1].".into(),
-        graph: Some(graph),
-        ..Default::default()
-    })
+    Ok(model_proto(
+        graph,
+        "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 2) beat and downbeat activations in [0, 1].",
+    ))
 }
 
 /// Writes the ONNX model of `net` to `path`.
 pub fn write_onnx(net: &BeatNetwork, path: &Path) -> Result<(), ExportError> {
-    let bytes = to_onnx(net)?.encode_to_vec();
-    std::fs::write(path, bytes).map_err(|source| ExportError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    write_model(&to_onnx(net)?, path)
 }
 
 /// Runs `net` with burn and the ONNX file at `path` with tract on the same `mel` (`(T, 128)`
@@ -103,18 +92,7 @@ pub fn max_difference_with_tract(
         tract_onnx::prelude::Tensor::from_shape(&[1, frames, N_MELS], mel)?.into_tvalue()
     ])?;
     let view = outputs[0].try_as_plain_ram()?;
-    let got = view.as_slice::<f32>()?;
-    anyhow::ensure!(
-        got.len() == expected.len(),
-        "tract gave {} values, burn {}",
-        got.len(),
-        expected.len()
-    );
-    Ok(got
-        .iter()
-        .zip(&expected)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f32::max))
+    max_abs_difference(view.as_slice::<f32>()?, &expected)
 }
 
 #[cfg(test)]

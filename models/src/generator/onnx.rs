@@ -15,7 +15,6 @@ use std::path::Path;
 use burn::nn::BatchNorm;
 use burn::nn::conv::ConvTranspose1d;
 use burn::tensor::Tensor;
-use prost::Message;
 use tract_onnx::pb;
 
 use super::Generator;
@@ -24,7 +23,10 @@ use super::pose_decoder::{TemporalBlock, WeightNormConv1d};
 use crate::contract::{MEL_FRAME_HZ, N_MELS, NOISE_DIM};
 
 pub use crate::onnx_graph::{ExportError, OPSET};
-use crate::onnx_graph::{FoldedConv, GraphBuilder, batch_norm_affine, int, ints, read, value_info};
+use crate::onnx_graph::{
+    FoldedConv, GraphBuilder, batch_norm_affine, int, ints, max_abs_difference, model_proto, read,
+    value_info, write_model,
+};
 /// Name of the mel input.
 pub const MEL_INPUT: &str = "mel";
 /// Name of the noise input.
@@ -257,24 +259,15 @@ pub fn to_onnx(generator: &Generator) -> Result<pb::ModelProto, ExportError> {
         output: vec![value_info(MOTION_OUTPUT, &["1", &motion_frames, "13", "2"])],
         ..Default::default()
     };
-    Ok(pb::ModelProto {
-        ir_version: 8,
-        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: OPSET }],
-        producer_name: "conductor-train".into(),
-        producer_version: env!("CARGO_PKG_VERSION").into(),
-        doc_string: "M²S-GAN generator (Liu, Chen et al., JCST 2022). mel: (1, 90*S, 128) official features; noise: (1, S, 8) standard normal, one vector per second; motion: (1, 30*S, 13, 2) COCO upper-body keypoints in [0, 1].".into(),
-        graph: Some(graph),
-        ..Default::default()
-    })
+    Ok(model_proto(
+        graph,
+        "M²S-GAN generator (Liu, Chen et al., JCST 2022). mel: (1, 90*S, 128) official features; noise: (1, S, 8) standard normal, one vector per second; motion: (1, 30*S, 13, 2) COCO upper-body keypoints in [0, 1].",
+    ))
 }
 
 /// Writes the ONNX model of `generator` to `path`.
 pub fn write_onnx(generator: &Generator, path: &Path) -> Result<(), ExportError> {
-    let bytes = to_onnx(generator)?.encode_to_vec();
-    std::fs::write(path, bytes).map_err(|source| ExportError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    write_model(&to_onnx(generator)?, path)
 }
 
 /// Runs `generator` with burn and the ONNX file at `path` with tract on the same input, and
@@ -301,16 +294,5 @@ pub fn max_difference_with_tract(
             .into_tvalue(),
     ])?;
     let view = outputs[0].try_as_plain_ram()?;
-    let got = view.as_slice::<f32>()?;
-    anyhow::ensure!(
-        got.len() == expected.len(),
-        "tract gave {} values, burn {}",
-        got.len(),
-        expected.len()
-    );
-    Ok(got
-        .iter()
-        .zip(&expected)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f32::max))
+    max_abs_difference(view.as_slice::<f32>()?, &expected)
 }
