@@ -51,33 +51,28 @@ impl Activation {
     /// A beat network's activations of a frame (`beat`, `downbeat` in [0, 1]; the downbeat is
     /// the accent), with the frame's `bands` for silence. Non-finite values count as 0.
     pub fn from_network(beat: f32, downbeat: f32, bands: &[f32]) -> Self {
-        let sure = |v: f32| {
-            if v.is_finite() {
-                v.clamp(0.0, 1.0)
-            } else {
-                0.0
-            }
-        };
         Self {
-            beat: sure(beat),
-            accent: sure(downbeat),
+            beat: unit(beat),
+            accent: unit(downbeat),
             silent: is_silent(bands),
         }
+    }
+}
+
+/// `v` clamped to [0, 1], non-finite as 0: how activations and bands are read.
+fn unit(v: f32) -> f32 {
+    if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
     }
 }
 
 /// Whether a frame (`bands` in [0, 1]) is silent: its loudest band under [`SILENCE_LEVEL`],
 /// or every band equal (digital silence). Non-finite bands count as 0.
 pub fn is_silent(bands: &[f32]) -> bool {
-    let sure = |b: f32| {
-        if b.is_finite() {
-            b.clamp(0.0, 1.0)
-        } else {
-            0.0
-        }
-    };
-    let loudest = bands.iter().map(|b| sure(*b)).fold(0.0f32, f32::max);
-    let quietest = bands.iter().map(|b| sure(*b)).fold(1.0f32, f32::min);
+    let loudest = bands.iter().map(|b| unit(*b)).fold(0.0f32, f32::max);
+    let quietest = bands.iter().map(|b| unit(*b)).fold(1.0f32, f32::min);
     loudest < SILENCE_LEVEL || loudest - quietest < 1e-4
 }
 
@@ -110,13 +105,7 @@ impl OnsetActivation {
     /// The activations of the next frame (`bands`: [`N_MELS`] values in [0, 1], highest band
     /// first, as [`MelFrame`](crate::MelFrame) holds them). A non-finite band counts as 0.
     pub fn push(&mut self, bands: &[f32; N_MELS]) -> Activation {
-        let bands = bands.map(|b| {
-            if b.is_finite() {
-                b.clamp(0.0, 1.0)
-            } else {
-                0.0
-            }
-        });
+        let bands = bands.map(unit);
         let silent = is_silent(&bands);
         let bands = bands.map(level);
         let Some(previous) = self.previous.replace(bands) else {
