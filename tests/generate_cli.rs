@@ -7,9 +7,9 @@ use std::process::Command;
 
 use burn::tensor::Device;
 
-use conductor_host::generate::generate_motion;
+use conductor_host::inference::PulsedGenerator;
+use conductor_host::inference::generate_motion;
 use conductor_host::inference::{EncoderKernels, Fused, GeneratorModel};
-use conductor_host::live::PulsedGenerator;
 use conductor_models::generator::{self, onnx};
 use conductor_models::kernels::ResidualConv3x3;
 use conductor_models::npy;

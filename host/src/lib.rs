@@ -1,45 +1,46 @@
 //! The `conductor` runtime: from sound to keypoints to servos.
 //!
-//! - [`audio`]: audio input: files of any common format, rate and channel count, decoded, mixed
-//!   down and resampled to the feature rate;
+//! The modules follow the data path, each using only those above it:
+//! - [`audio`]: sound in: files of any common format, rate and channel count decoded, mixed
+//!   down and resampled to the feature rate; a file played in real time and the microphone,
+//!   each behind a lock-free ring; the bundled demo piece;
+//! - [`inference`]: the M²S-GAN generator run with tract: the model file or a bundled model,
+//!   whole pieces in cross-faded windows, and live listening (the graph rewritten for
+//!   tract-pulse, the pulsed generator, the bounded-lookahead listener);
 //! - [`beats`]: beat tracking: the beat network run with tract, whole or streamed, and the
 //!   trackers on its activations;
-//! - [`inference`]: the M²S-GAN generator run with tract on ONNX models;
-//! - [`model_file`]: a model file, or the bundled model;
-//! - [`live`]: the generator streamed with tract-pulse;
-//! - [`generate`]: whole pieces of any length, in overlapping windows cross-faded without seams;
-//! - [`bench`]: the measured comparisons against the Python reference implementations;
-//! - [`bench_conduct`]: whole conducting runs: the latency budget and the beat offset;
-//! - [`bench_ik`]: inverse kinematics against ikpy, and the retargeting throughput;
-//! - [`bench_listen`]: the live pipeline's inference time and latency;
-//! - [`bench_servos`]: the servo control cycle against its wire time;
-//! - [`bench_sim`]: the simulator's speed against MuJoCo's;
-//! - [`robots`]: the bundled robots, and finding a robot by name or path;
 //! - [`servo`]: the Dynamixel bus, the servo map and safe servo management;
-//! - [`simulated`]: a robot's servos mounted on its simulated body;
-//! - [`conduct`]: the runtime that joins them: sound to servos, safe, recorded;
-//! - [`demo`]: the bundled demo piece;
+//! - [`robot`]: the bundled robots, finding a robot by name or path, and a robot's servos
+//!   mounted on its simulated body;
+//! - [`record`]: what a run records: the telemetry queue, the recorder, the MCAP log, the
+//!   recording's files, and the analysis of what it measured;
+//! - [`runtime`]: `conductor conduct`: the listening stage, the control loop and the run that
+//!   joins them, sound to servos, safe and recorded;
 //! - [`render`]: a recording as a page to watch and a beat plot.
 //!
-//! The binary (`src/main.rs`) is a thin command line over these modules.
+//! The binary (`src/bin/conductor/`) is a command line over these modules, with the
+//! benchmarks against the reference implementations.
 #![warn(missing_docs)]
 
 pub mod audio;
 pub mod beats;
-pub mod bench;
-pub mod bench_beats;
-pub mod bench_conduct;
-pub mod bench_ik;
-pub mod bench_listen;
-pub mod bench_servos;
-pub mod bench_sim;
-pub mod conduct;
-pub mod demo;
-pub mod generate;
 pub mod inference;
-pub mod live;
-pub mod model_file;
+pub mod record;
 pub mod render;
-pub mod robots;
+pub mod robot;
+pub mod runtime;
 pub mod servo;
-pub mod simulated;
+
+/// An error with its causes on one line, `what: why: why …` (as `{:#}` prints an `anyhow`
+/// error), for errors that travel on as text: a stop reason, a field of the report. Each error
+/// of this crate says only its own part, so that a chain prints every cause once.
+pub fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(e) = cause {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        cause = e.source();
+    }
+    text
+}

@@ -95,6 +95,15 @@ fn conduct_refuses_bad_input_before_anything_moves() {
         stderr(&out)
     );
 
+    // A port that is not a serial port: its cause is said once, not once per layer.
+    let out = conductor(&["conduct", "--bus", "/dev/null", "--no-record"]);
+    assert!(!out.status.success());
+    let said = stderr(&out);
+    let error = said.lines().find(|l| l.starts_with("error:")).unwrap_or("");
+    assert!(error.contains("servo bus /dev/null"), "{said}");
+    assert_eq!(error.matches("cannot open /dev/null").count(), 1, "{said}");
+    assert_eq!(error.matches("os error").count(), 1, "{said}");
+
     let dir = tempfile::tempdir().expect("temp");
     let faults = dir.path().join("faults.toml");
     std::fs::write(&faults, "[wire]\ndrop_rate = 0.1\n").expect("written");

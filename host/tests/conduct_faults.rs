@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use conductor_host::{audio, robots};
+use conductor_host::{audio, robot};
 use conductor_models::npy;
 
 fn conductor() -> Command {
@@ -71,7 +71,7 @@ fn conduct_with_faults(name: &str, scenario: &str) -> Conducted {
 
 /// The recording is whole and every command is within the servo map's limits.
 fn assert_intact_and_within_limits(run: &Conducted) {
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let limits = robot.servos.expect("map").limits;
     let cycles = run.report["outcome"]["counters"]["cycles"]
         .as_u64()

@@ -6,12 +6,12 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
 
-use conductor_host::conduct::config::ConductConfig;
-use conductor_host::conduct::control::{AudioClock, ControlLoop, StageMessage, StopReason};
-use conductor_host::conduct::telemetry::{ControlSample, Phase, Telemetry, telemetry_channel};
-use conductor_host::live::StampedKeypoints;
+use conductor_host::inference::StampedKeypoints;
+use conductor_host::record::telemetry::{ControlSample, Phase, Telemetry, telemetry_channel};
+use conductor_host::robot::{self, simulate};
+use conductor_host::runtime::config::ConductConfig;
+use conductor_host::runtime::control::{AudioClock, ControlLoop, StageMessage, StopReason};
 use conductor_host::servo::{ServoChain, VirtualServoBus};
-use conductor_host::{robots, simulated};
 use conductor_kinematics::retarget::Retargeter;
 use firmware_shared::dynamixel::control_table::address;
 
@@ -54,15 +54,15 @@ struct Run {
     soft_stopped: bool,
     torque_off: bool,
     samples: Vec<ControlSample>,
-    counters: conductor_host::conduct::control::ControlCounters,
+    counters: conductor_host::runtime::control::ControlCounters,
     torque_registers: Vec<u8>,
 }
 
 /// Runs the loop on the bundled robot with `feed` sending frames from another thread.
 fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let map = robot.servos.clone().expect("servo map");
-    let sim = simulated::simulate(&robot).expect("simulated");
+    let sim = simulate(&robot).expect("simulated");
     let mut chain = ServoChain::connect(VirtualServoBus::with_simulation(sim), map.clone())
         .expect("servos answer");
     let hinge_of_servo: Vec<usize> = map
@@ -133,7 +133,7 @@ fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
 
 /// Every command within the range, and its speed and acceleration within the bounds.
 fn assert_within_limits(samples: &[ControlSample]) {
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let limits = robot.servos.expect("map").limits;
     for (k, s) in samples.iter().enumerate() {
         for (j, l) in limits.iter().enumerate() {
@@ -243,7 +243,7 @@ fn a_stalled_stage_trips_the_watchdog_and_the_arm_comes_to_rest() {
     let at = run.samples[stopping].audio_s;
     assert!((1.3..1.7).contains(&at), "stopped at {at} s");
     // It ended at the rest pose.
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let map = robot.servos.expect("map");
     let rest = robot.model.rest_pose_rad();
     let last = run.samples.last().expect("samples");

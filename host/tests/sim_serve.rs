@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use conductor_host::robots;
+use conductor_host::robot;
+use conductor_host::robot::simulate;
 use conductor_host::servo::{BusError, DynamixelBus, ServoBus, ServoChain};
-use conductor_host::simulated::simulate;
 use conductor_models::npy;
 use conductor_sim::{FaultEvent, FaultKind, PtyServos, Scenario};
 use firmware_shared::dynamixel::control_table::address;
@@ -125,7 +125,7 @@ fn the_hosts_driver_moves_the_simulated_arm_and_the_record_shows_it() {
         "--record",
         record.to_str().expect("utf-8"),
     ]);
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let map = robot.servos.clone().expect("servo map");
     let elbow = map.joint_index("right_elbow").expect("elbow");
     let bus = DynamixelBus::open(Path::new(&served.path), 1_000_000).expect("opens");
@@ -195,7 +195,7 @@ fn answers_arrive_after_the_wire_time_at_the_baud_rate() {
 
 #[test]
 fn every_fault_of_a_scenario_reaches_the_driver() {
-    let robot = robots::find("conductor").expect("bundled");
+    let robot = robot::find("conductor").expect("bundled");
     let mut sim = simulate(&robot).expect("simulates");
     let event = |at_s, servo, fault| FaultEvent { at_s, servo, fault };
     sim.set_scenario(&Scenario {

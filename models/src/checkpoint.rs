@@ -16,7 +16,7 @@ use burn::store::{ModuleSnapshot, PytorchStore};
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
     /// The file does not exist or cannot be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The checkpoint.
         path: PathBuf,

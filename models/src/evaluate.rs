@@ -92,7 +92,7 @@ pub enum EvaluationError {
     #[error(transparent)]
     Dataset(#[from] DatasetError),
     /// A metric cannot be computed.
-    #[error("{piece}: {source}")]
+    #[error("{piece}")]
     Metric {
         /// The piece's folder.
         piece: String,

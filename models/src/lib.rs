@@ -55,5 +55,18 @@ pub mod synthetic;
 #[cfg(feature = "train")]
 pub mod train;
 
+/// Burn's seed is process-wide: library tests that draw random weights take turns on it, so
+/// that a test's weights are those of its own seed whatever runs beside it.
+#[cfg(all(test, feature = "train"))]
+pub(crate) fn seed_for_test(
+    device: &burn::tensor::Device,
+    seed: u64,
+) -> std::sync::MutexGuard<'static, ()> {
+    static SEEDED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let turn = SEEDED.lock().unwrap_or_else(|e| e.into_inner());
+    device.seed(seed);
+    turn
+}
+
 pub use features::{MelError, MelExtractor, MelFrame, MelSpectrogram, Reference, StreamingMel};
 pub use motion::Motion;

@@ -26,7 +26,7 @@ pub enum ExportError {
         reason: String,
     },
     /// The file could not be written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The output file.
         path: std::path::PathBuf,

@@ -44,7 +44,7 @@ pub enum SimError {
     #[error("servo {0} drives no joint of the robot")]
     UnmountedServo(u8),
     /// The dynamics failed (a non-finite state).
-    #[error("physics: {0}")]
+    #[error("physics")]
     Dynamics(#[from] DynamicsError),
 }
 

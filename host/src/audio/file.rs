@@ -12,13 +12,13 @@ use symphonia::core::meta::MetadataOptions;
 
 use conductor_models::contract::SAMPLE_RATE_HZ;
 
-use super::resample::resample_mono;
+use super::resample::{ResampleError, resample_mono};
 
 /// Errors reading an audio file; each names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum AudioError {
     /// The file cannot be opened.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -58,7 +58,7 @@ pub enum AudioError {
         detail: String,
     },
     /// The audio is too short for the features.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     TooShort {
         /// The file.
         path: PathBuf,
@@ -66,14 +66,15 @@ pub enum AudioError {
         source: conductor_models::MelError,
     },
     /// Resampling failed.
-    #[error("{path}: resampling from {from_hz} Hz failed: {reason}")]
+    #[error("{path}: resampling from {from_hz} Hz failed")]
     Resample {
         /// The file.
         path: PathBuf,
         /// The file's rate.
         from_hz: u32,
-        /// The resampler's message.
-        reason: String,
+        /// What the resampler said.
+        #[source]
+        source: ResampleError,
     },
 }
 
@@ -217,11 +218,11 @@ pub fn to_feature_rate(audio: DecodedAudio, path: &Path) -> Result<Vec<f32>, Aud
     if audio.sample_rate_hz == SAMPLE_RATE_HZ {
         return Ok(audio.samples);
     }
-    resample_mono(&audio.samples, audio.sample_rate_hz, SAMPLE_RATE_HZ).map_err(|reason| {
+    resample_mono(&audio.samples, audio.sample_rate_hz, SAMPLE_RATE_HZ).map_err(|source| {
         AudioError::Resample {
             path: path.to_path_buf(),
             from_hz: audio.sample_rate_hz,
-            reason,
+            source,
         }
     })
 }

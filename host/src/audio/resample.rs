@@ -3,17 +3,39 @@
 use rubato::audioadapter_buffers::direct::InterleavedSlice;
 use rubato::{Fft, FixedSync, Resampler, WindowFunction};
 
+/// Why audio cannot be resampled.
+#[derive(Debug, thiserror::Error)]
+pub enum ResampleError {
+    /// A rate of 0 Hz.
+    #[error("invalid sample rates {from_hz} Hz → {to_hz} Hz")]
+    InvalidRates {
+        /// The input's rate, Hz.
+        from_hz: u32,
+        /// The rate asked for, Hz.
+        to_hz: u32,
+    },
+    /// rubato refused the rates or the buffers.
+    #[error("{0}")]
+    Rubato(String),
+}
+
+impl ResampleError {
+    fn rubato(error: impl std::fmt::Display) -> Self {
+        Self::Rubato(error.to_string())
+    }
+}
+
 /// Frames per resampler chunk; larger chunks give a steeper anti-aliasing filter.
 const CHUNK_FRAMES: usize = 4096;
 
 /// Resamples mono `samples` from `from_hz` to `to_hz`. The output has
 /// `ceil(len · to_hz / from_hz)` samples and no added delay.
-pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f32>, String> {
+pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f32>, ResampleError> {
     if from_hz == to_hz {
         return Ok(samples.to_vec());
     }
     if from_hz == 0 || to_hz == 0 {
-        return Err(format!("invalid sample rates {from_hz} Hz → {to_hz} Hz"));
+        return Err(ResampleError::InvalidRates { from_hz, to_hz });
     }
     let mut resampler = Fft::<f32>::new_custom(
         from_hz as usize,
@@ -24,11 +46,11 @@ pub fn resample_mono(samples: &[f32], from_hz: u32, to_hz: u32) -> Result<Vec<f3
         WindowFunction::BlackmanHarris2,
         FixedSync::Both,
     )
-    .map_err(|e| e.to_string())?;
-    let input = InterleavedSlice::new(samples, 1, samples.len()).map_err(|e| e.to_string())?;
+    .map_err(ResampleError::rubato)?;
+    let input = InterleavedSlice::new(samples, 1, samples.len()).map_err(ResampleError::rubato)?;
     let output = resampler
         .process_all(&input, samples.len(), None)
-        .map_err(|e| e.to_string())?;
+        .map_err(ResampleError::rubato)?;
     Ok(output.take_data())
 }
 
@@ -46,9 +68,9 @@ const STREAM_CHUNK_FRAMES: usize = 512;
 
 impl StreamingResampler {
     /// A resampler from `from_hz` to `to_hz` (a pass-through when they are equal).
-    pub fn new(from_hz: u32, to_hz: u32) -> Result<Self, String> {
+    pub fn new(from_hz: u32, to_hz: u32) -> Result<Self, ResampleError> {
         if from_hz == 0 || to_hz == 0 {
-            return Err(format!("invalid sample rates {from_hz} Hz → {to_hz} Hz"));
+            return Err(ResampleError::InvalidRates { from_hz, to_hz });
         }
         let inner = if from_hz == to_hz {
             None
@@ -61,7 +83,7 @@ impl StreamingResampler {
                     1,
                     FixedSync::Input,
                 )
-                .map_err(|e| e.to_string())?,
+                .map_err(ResampleError::rubato)?,
             )
         };
         let skip = inner.as_ref().map_or(0, |r| r.output_delay());
@@ -73,7 +95,7 @@ impl StreamingResampler {
     }
 
     /// Adds input samples; appends the output samples they complete.
-    pub fn push(&mut self, input: &[f32], out: &mut Vec<f32>) -> Result<(), String> {
+    pub fn push(&mut self, input: &[f32], out: &mut Vec<f32>) -> Result<(), ResampleError> {
         let Some(resampler) = self.inner.as_mut() else {
             out.extend_from_slice(input);
             return Ok(());
@@ -84,9 +106,11 @@ impl StreamingResampler {
             if self.pending.len() < need {
                 return Ok(());
             }
-            let chunk =
-                InterleavedSlice::new(&self.pending[..need], 1, need).map_err(|e| e.to_string())?;
-            let output = resampler.process(&chunk, None).map_err(|e| e.to_string())?;
+            let chunk = InterleavedSlice::new(&self.pending[..need], 1, need)
+                .map_err(ResampleError::rubato)?;
+            let output = resampler
+                .process(&chunk, None)
+                .map_err(ResampleError::rubato)?;
             let data = output.take_data();
             let drop = self.skip.min(data.len());
             self.skip -= drop;

@@ -12,7 +12,7 @@ use conductor_models::contract::N_MELS;
 
 pub use network::{BeatNetwork, BeatNetworkError, BeatNetworkStream};
 
-use crate::model_file::{Bundled, ModelFile};
+use crate::inference::model_file::{Bundled, ModelFile};
 
 /// The bundled beat network.
 pub fn bundled_network() -> ModelFile {

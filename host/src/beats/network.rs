@@ -14,7 +14,7 @@ use conductor_models::beats::Activation;
 use conductor_models::contract::N_MELS;
 
 use crate::inference::chain;
-use crate::model_file::ModelFile;
+use crate::inference::model_file::ModelFile;
 
 /// The network's time symbol: 90 Hz frames.
 const FRAMES_SYMBOL: &str = "T";
@@ -25,7 +25,7 @@ const OUTPUTS: usize = 2;
 #[derive(Debug, thiserror::Error)]
 pub enum BeatNetworkError {
     /// The model file cannot be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The model file.
         path: PathBuf,

@@ -5,9 +5,34 @@
 //! for that length, and the specialised plans are kept for reuse. The music encoder's max pools
 //! and, on CPUs with AVX-512F, its residual 3×3 layers run on conductor's own kernels inside
 //! tract's plan ([`fused_layers`]).
+//!
+//! - [`model_file`]: an ONNX file, or one of the bundled models;
+//! - [`offline`]: whole pieces of any length, in overlapping windows cross-faded without seams;
+//! - [`pulsable`]: the ONNX graph rewritten so that tract-pulse can stream it (zero padding in
+//!   place of reflect padding along time, padded average pools split into pad + pool), and split
+//!   at the noise branch. The rewritten network, run on a whole piece
+//!   ([`GeneratorModel::load_pulsable`]), equals the official one within 1.3e-6 beyond its
+//!   8.8 s lookahead of either end;
+//! - [`pulsed`]: the rewritten network pulsed by tract-pulse, one second a pulse, with its
+//!   lookahead read from tract (264 frames, 8.80 s); its frames equal the same network's on the
+//!   whole piece exactly, from the start to a lookahead before the end;
+//! - [`listener`]: streaming features, noise drawn ahead, the pulsed generator, stamped frames;
+//! - [`bounded`]: a shorter lookahead: the offline network on a sliding window.
+//!
+//! The noise branch is not pulsed: tract-pulse 0.23.10 misstates the delay of its strided
+//! transposed convolutions (the first reports 13 frames where its output is 1 late), which put
+//! the noise codes out of step with the music codes by about 1e-2 of output. Noise is drawn ahead
+//! from a seed anyway, so the branch runs on windows of noise that reach 3 s past the seconds
+//! they give codes for, 30 s of codes at a time.
 
+pub mod bounded;
 pub mod fused_layers;
 pub mod heap;
+pub mod listener;
+pub mod model_file;
+pub mod offline;
+pub mod pulsable;
+pub mod pulsed;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -15,12 +40,17 @@ use std::sync::Arc;
 
 use tract_onnx::prelude::*;
 
-use crate::model_file::ModelFile;
 use conductor_models::contract::{
     MEL_FRAME_HZ, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS, NOISE_DIM,
 };
 
+pub use bounded::BoundedListener;
 pub use fused_layers::Fused;
+pub use listener::{KeypointStream, Listener, StampedKeypoints, file_reference, median_p99};
+pub use model_file::{Bundled, ModelFile};
+pub use offline::{draw_noise, generate_motion, noise_seconds_for};
+pub use pulsable::{Rewrites, SplitGenerator, make_pulsable, split_noise_branch};
+pub use pulsed::{CODES_BLOCK_S, NOISE_REACH_S, PulsedGenerator};
 
 /// Name of the symbolic length, in seconds, of the model's inputs.
 pub const SECONDS_SYMBOL: &str = "S";
@@ -29,7 +59,7 @@ pub const SECONDS_SYMBOL: &str = "S";
 #[derive(Debug, thiserror::Error)]
 pub enum InferenceError {
     /// The model file cannot be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The model file.
         path: PathBuf,
@@ -51,8 +81,8 @@ pub enum InferenceError {
     #[error("inference failed: {0}")]
     Run(String),
     /// The live input could not be resampled to the feature rate.
-    #[error("resampling the input: {0}")]
-    Resample(String),
+    #[error("resampling the input")]
+    Resample(#[from] crate::audio::ResampleError),
     /// The streamed network produced NaN or infinite keypoints.
     #[error("the network produced a non-finite keypoint at frame {0} of the stream")]
     NonFiniteStream(usize),
@@ -108,8 +138,8 @@ impl GeneratorModel {
     }
 
     /// Loads an ONNX generator rewritten as the streamed one is (zero padding along time, see
-    /// [`make_pulsable`](crate::live::make_pulsable)): the whole-sequence twin of
-    /// [`PulsedGenerator`](crate::live::PulsedGenerator).
+    /// [`make_pulsable`](crate::inference::make_pulsable)): the whole-sequence twin of
+    /// [`PulsedGenerator`](crate::inference::PulsedGenerator).
     pub fn load_pulsable(model: impl Into<ModelFile>) -> Result<Self, InferenceError> {
         Self::load_as(&model.into(), true, EncoderKernels::Tract)
     }
@@ -130,7 +160,7 @@ impl GeneratorModel {
             .proto_model_for_read(&mut &bytes[..])
             .map_err(model_error)?;
         if pulsable {
-            crate::live::make_pulsable(&mut proto).map_err(|reason| InferenceError::Model {
+            make_pulsable(&mut proto).map_err(|reason| InferenceError::Model {
                 path: path.clone(),
                 reason,
             })?;

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use conductor_models::metrics::ictus_times_in;
 
-use crate::conduct::analysis::uniform;
+use crate::record::analysis::uniform;
 
 use super::recording::{RecordingData, RenderError};
 

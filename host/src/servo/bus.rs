@@ -39,7 +39,7 @@ pub enum BusError {
         kind: ErrorKind,
     },
     /// The serial port failed.
-    #[error("serial port: {0}")]
+    #[error("serial port")]
     Io(#[from] std::io::Error),
     /// A call with inconsistent arguments (a programming error, reported instead of panicking).
     #[error("bad bus call: {0}")]

@@ -18,7 +18,7 @@ const STATE_BYTES: u16 = address::PRESENT_TEMPERATURE + 1 - address::PRESENT_CUR
 #[derive(Debug, thiserror::Error)]
 pub enum ChainError {
     /// A transfer with one servo failed.
-    #[error("joint {joint:?} (servo {id}): {source}")]
+    #[error("joint {joint:?} (servo {id})")]
     Bus {
         /// The joint.
         joint: String,
@@ -28,7 +28,7 @@ pub enum ChainError {
         source: BusError,
     },
     /// A transfer with several servos failed before any one could be blamed.
-    #[error("servo bus: {0}")]
+    #[error("servo bus")]
     Chain(#[source] BusError),
     /// The servo answering for a joint is not the model the map says.
     #[error("joint {joint:?} (servo {id}): the map says {expected}, the servo is {found}")]
@@ -57,7 +57,7 @@ pub enum ChainError {
         faults: String,
     },
     /// The limiter refused the call.
-    #[error("safety limiter: {0}")]
+    #[error("safety limiter")]
     Limiter(#[from] LimiterError),
     /// Motion was asked with the torque off.
     #[error("torque is off: enable it first")]

@@ -89,7 +89,7 @@ mod tests {
     #[test]
     fn the_network_is_causal_and_its_reach_is_the_receptive_field() {
         let device = Device::default();
-        device.seed(3);
+        let turn = crate::seed_for_test(&device, 3);
         let net = BeatNetwork::new(&device);
         let frames = RECEPTIVE_FIELD_FRAMES + 40;
         let mel = Tensor::<3>::random(
@@ -97,52 +97,36 @@ mod tests {
             burn::tensor::Distribution::Uniform(0.0, 1.0),
             &device,
         );
-        let before = net
-            .forward(mel.clone())
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
+        drop(turn);
+        // The logits, `(1, 2, T)`, not the sigmoids: a far frame's reach through eight layers
+        // of small random weights can be below one ulp of a saturating sigmoid.
+        let logits = |mel: Tensor<3>| net.logits(mel).into_data().try_to_vec::<f32>().unwrap();
+        // A frame set far outside the input's range, so that its effect is well above rounding.
+        let loud_at = |frame: usize| {
+            mel.clone().slice_assign(
+                [0..1, frame..frame + 1, 0..N_MELS],
+                Tensor::ones([1, 1, N_MELS], &device) * 1000.0,
+            )
+        };
+        let before = logits(mel.clone());
+        let last = frames - 1; // the beat logit of the last frame
         // Change the last frame: no earlier output may move.
-        let changed = mel.clone().slice_assign(
-            [0..1, frames - 1..frames, 0..N_MELS],
-            Tensor::ones([1, 1, N_MELS], &device),
-        );
-        let after = net
-            .forward(changed)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        for t in 0..frames - 1 {
-            for k in 0..OUTPUTS {
-                assert_eq!(before[t * OUTPUTS + k], after[t * OUTPUTS + k], "frame {t}");
+        let after = logits(loud_at(frames - 1));
+        for k in 0..OUTPUTS {
+            for t in 0..frames - 1 {
+                assert_eq!(
+                    before[k * frames + t],
+                    after[k * frames + t],
+                    "output {k} frame {t}"
+                );
             }
         }
-        assert_ne!(
-            before[(frames - 1) * OUTPUTS],
-            after[(frames - 1) * OUTPUTS]
-        );
-        // The first frame reaches the last output; one frame earlier would not.
-        let first = mel.clone().slice_assign(
-            [0..1, 40..41, 0..N_MELS],
-            Tensor::ones([1, 1, N_MELS], &device),
-        );
-        let moved = net.forward(first).into_data().try_to_vec::<f32>().unwrap();
-        assert_ne!(
-            moved[(frames - 1) * OUTPUTS],
-            before[(frames - 1) * OUTPUTS]
-        );
-        let too_early = mel.slice_assign(
-            [0..1, 39..40, 0..N_MELS],
-            Tensor::ones([1, 1, N_MELS], &device),
-        );
-        let still = net
-            .forward(too_early)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        assert_eq!(
-            still[(frames - 1) * OUTPUTS],
-            before[(frames - 1) * OUTPUTS]
-        );
+        assert_ne!(before[last], after[last]);
+        // The first frame of the receptive field reaches the last output; one frame earlier
+        // would not.
+        let moved = logits(loud_at(40));
+        assert_ne!(moved[last], before[last]);
+        let still = logits(loud_at(39));
+        assert_eq!(still[last], before[last]);
     }
 }

@@ -102,7 +102,7 @@ mod tests {
     #[test]
     fn tract_runs_the_exported_network_as_burn_does() {
         let device = Device::default();
-        device.seed(5);
+        let turn = crate::seed_for_test(&device, 5);
         let net = BeatNetwork::new(&device);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("beats.onnx");
@@ -115,6 +115,7 @@ mod tests {
         .into_data()
         .try_to_vec()
         .unwrap();
+        drop(turn);
         let worst = max_difference_with_tract(&net, &path, &mel).unwrap();
         assert!(worst < 1e-5, "burn and tract differ by {worst}");
     }

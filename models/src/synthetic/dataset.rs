@@ -42,7 +42,7 @@ pub enum SyntheticError {
     #[error(transparent)]
     Dataset(#[from] DatasetError),
     /// The features could not be computed.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Mel {
         /// The piece's folder.
         path: PathBuf,
@@ -50,7 +50,7 @@ pub enum SyntheticError {
         source: MelError,
     },
     /// The audio file could not be written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Audio {
         /// The file.
         path: PathBuf,

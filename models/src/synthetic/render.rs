@@ -26,7 +26,7 @@ pub enum RenderError {
     )]
     NoSoundFont,
     /// The file cannot be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The SoundFont.
         path: PathBuf,

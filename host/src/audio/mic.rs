@@ -1,0 +1,243 @@
+//! Microphone capture with cpal: the device's own rate and channel count, mixed down to mono in
+//! the audio callback and pushed into the ring (no allocation, lock or log there; samples that do
+//! not fit are counted as overruns).
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
+use cpal::{FromSample, SampleFormat, SizedSample};
+use ringbuf::HeapRb;
+use ringbuf::traits::{Producer, Split};
+
+use super::resample::{ResampleError, StreamingResampler};
+use super::source::{SampleReceiver, SourceStats};
+
+/// Why a microphone cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum MicError {
+    /// No input device at all (or none of that name).
+    #[error("{0}")]
+    NoDevice(String),
+    /// The device exists but cannot be opened now.
+    #[error("input device \"{device}\": {reason}")]
+    Unavailable {
+        /// The device.
+        device: String,
+        /// What the audio system said.
+        reason: String,
+    },
+    /// The device's rate cannot be brought to the rate asked for.
+    #[error("input device \"{device}\": resampling {rate_hz} Hz")]
+    Resample {
+        /// The device.
+        device: String,
+        /// Its rate, Hz.
+        rate_hz: u32,
+        /// What the resampler said.
+        #[source]
+        source: ResampleError,
+    },
+}
+
+/// An input device as `conductor devices` lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputDevice {
+    /// Its ID (what `--mic` takes; its description works too).
+    pub id: String,
+    /// What the audio system calls it.
+    pub name: String,
+    /// Whether it is the system's default input.
+    pub default: bool,
+    /// Its default configuration, e.g. "48000 Hz, 2 ch, F32", or why it has none.
+    pub config: String,
+}
+
+/// The input devices of the default audio host.
+pub fn input_devices() -> Result<Vec<InputDevice>, MicError> {
+    let host = cpal::default_host();
+    let default = host.default_input_device().map(|d| d.to_string());
+    let devices = host
+        .input_devices()
+        .map_err(|e| MicError::NoDevice(format!("cannot list input devices: {e}")))?;
+    Ok(devices
+        .map(|d| {
+            let name = d.to_string();
+            let id = d.id().map_or_else(|_| name.clone(), |id| id.to_string());
+            let config = match d.default_input_config() {
+                Ok(c) => format!(
+                    "{} Hz, {} ch, {:?}",
+                    c.sample_rate(),
+                    c.channels(),
+                    c.sample_format()
+                ),
+                Err(e) => format!("unavailable: {e}"),
+            };
+            InputDevice {
+                default: default.as_deref() == Some(name.as_str()),
+                id,
+                name,
+                config,
+            }
+        })
+        .collect())
+}
+
+/// A running capture; dropping it stops the stream.
+pub struct MicSource {
+    _stream: cpal::Stream,
+    stats: Arc<SourceStats>,
+    /// The device's name.
+    pub device: String,
+    /// Its sample rate, Hz.
+    pub rate_hz: u32,
+    /// Its channel count.
+    pub channels: u16,
+    started: Instant,
+}
+
+impl MicSource {
+    /// Opens `name` (or the default input) as [`MicSource::open`] does, with the resampler
+    /// that brings its samples to `rate_hz` on the reader's side.
+    pub fn open_resampled(
+        name: Option<&str>,
+        ring_s: f64,
+        rate_hz: u32,
+    ) -> Result<(Self, SampleReceiver, StreamingResampler), MicError> {
+        let (mic, samples) = Self::open(name, ring_s)?;
+        let resampler =
+            StreamingResampler::new(mic.rate_hz, rate_hz).map_err(|source| MicError::Resample {
+                device: mic.device.clone(),
+                rate_hz: mic.rate_hz,
+                source,
+            })?;
+        Ok((mic, samples, resampler))
+    }
+
+    /// Opens `name` (or the default input) at its default configuration with a ring of
+    /// `ring_s` seconds.
+    pub fn open(name: Option<&str>, ring_s: f64) -> Result<(Self, SampleReceiver), MicError> {
+        let host = cpal::default_host();
+        let device = match name {
+            None => host.default_input_device().ok_or_else(|| {
+                MicError::NoDevice("no default input device (see `conductor devices`)".into())
+            })?,
+            Some(name) => {
+                let mut devices = host
+                    .input_devices()
+                    .map_err(|e| MicError::NoDevice(format!("cannot list input devices: {e}")))?;
+                let matches = |d: &cpal::Device| {
+                    d.to_string() == name || d.id().is_ok_and(|id| id.to_string() == name)
+                };
+                devices.find(matches).ok_or_else(|| {
+                    let known: Vec<String> = input_devices()
+                        .map(|l| l.into_iter().map(|d| d.id).collect())
+                        .unwrap_or_default();
+                    MicError::NoDevice(format!(
+                        "no input device named \"{name}\" (available: {})",
+                        if known.is_empty() {
+                            "none".into()
+                        } else {
+                            known.join(", ")
+                        }
+                    ))
+                })?
+            }
+        };
+        let device_name = device.to_string();
+        let unavailable = |reason: String| MicError::Unavailable {
+            device: device_name.clone(),
+            reason,
+        };
+        let config = device
+            .default_input_config()
+            .map_err(|e| unavailable(e.to_string()))?;
+        let rate_hz = config.sample_rate();
+        let channels = config.channels();
+        let capacity = ((ring_s * f64::from(rate_hz)) as usize).max(4096);
+        let (producer, consumer) = HeapRb::<f32>::new(capacity).split();
+        let stats = Arc::new(SourceStats::default());
+        let stream = match config.sample_format() {
+            SampleFormat::F32 => build::<f32>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::I16 => build::<i16>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::I32 => build::<i32>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::U16 => build::<u16>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::U8 => build::<u8>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::I8 => build::<i8>(&device, &config.config(), producer, stats.clone()),
+            other => {
+                return Err(unavailable(format!(
+                    "sample format {other:?} is not supported"
+                )));
+            }
+        }
+        .map_err(|e| unavailable(describe(&e)))?;
+        stream.play().map_err(|e| unavailable(e.to_string()))?;
+        Ok((
+            Self {
+                _stream: stream,
+                stats,
+                device: device_name,
+                rate_hz,
+                channels,
+                started: Instant::now(),
+            },
+            consumer,
+        ))
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> &SourceStats {
+        &self.stats
+    }
+
+    /// When capture started.
+    pub fn started(&self) -> Instant {
+        self.started
+    }
+}
+
+fn describe(e: &cpal::Error) -> String {
+    match e.kind() {
+        cpal::ErrorKind::DeviceBusy => format!("busy (another program has it): {e}"),
+        cpal::ErrorKind::DeviceNotAvailable => format!("not available (unplugged?): {e}"),
+        cpal::ErrorKind::PermissionDenied => format!("permission denied: {e}"),
+        _ => e.to_string(),
+    }
+}
+
+fn build<T>(
+    device: &cpal::Device,
+    config: &cpal::StreamConfig,
+    mut producer: ringbuf::HeapProd<f32>,
+    stats: Arc<SourceStats>,
+) -> Result<cpal::Stream, cpal::Error>
+where
+    T: SizedSample,
+    f32: FromSample<T>,
+{
+    let channels = usize::from(config.channels.max(1));
+    let scale = 1.0 / channels as f32;
+    let errors = stats.clone();
+    device.build_input_stream(
+        *config,
+        move |data: &[T], _: &cpal::InputCallbackInfo| {
+            // The callback: mix down and push, nothing else.
+            let mut lost = 0u64;
+            for frame in data.chunks_exact(channels) {
+                let mono: f32 = frame.iter().map(|&s| f32::from_sample_(s)).sum::<f32>() * scale;
+                if producer.try_push(mono).is_err() {
+                    lost += 1;
+                }
+            }
+            stats
+                .pushed_samples
+                .fetch_add((data.len() / channels) as u64 - lost, Ordering::Relaxed);
+            if lost > 0 {
+                stats.overrun_samples.fetch_add(lost, Ordering::Relaxed);
+            }
+        },
+        move |_| errors.ended.store(true, Ordering::Release),
+        None,
+    )
+}

@@ -1,0 +1,83 @@
+//! `conductor bench`: the measured comparisons, one mode a run.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use conductor_host::inference::{Bundled, ModelFile};
+use conductor_host::runtime::ConductConfig;
+
+use crate::bench;
+use crate::cli::BenchArgs;
+
+/// Runs the mode `args` chose (the generator against onnxruntime without one).
+pub fn run(args: BenchArgs) -> Result<()> {
+    if args.ik {
+        let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
+        let result = bench::ik::run(
+            &bench::ik::default_paths(),
+            &args.python,
+            work_dir.path(),
+            args.runs,
+        )?;
+        say_raw!("{}", bench::ik::report(&result));
+        return Ok(());
+    }
+    if args.beats {
+        let pieces = match &args.pieces {
+            Some(dir) => bench::conduct::pieces_in(dir)?,
+            None => vec![bench::conduct::demo_piece()?],
+        };
+        let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
+        let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("bench")
+            .join("beats_reference.py");
+        let result = bench::beats::run(&pieces, &args.python, &script, work_dir.path())?;
+        say_raw!("{}", bench::beats::report(&result));
+        return Ok(());
+    }
+    if args.conduct {
+        let pieces = match &args.pieces {
+            Some(dir) => bench::conduct::pieces_in(dir)?,
+            None => vec![bench::conduct::demo_piece()?],
+        };
+        let config = ConductConfig::default();
+        let results = bench::conduct::run(&pieces, &config, |name| {
+            eprintln!("conducting {name} …");
+        })?;
+        say_raw!("{}", bench::conduct::report(&results));
+        return Ok(());
+    }
+    if args.listen {
+        let result = bench::listen::run(ModelFile::from_arg(
+            args.model.as_deref(),
+            Bundled::Streaming,
+        ))?;
+        say_raw!("{}", bench::listen::report(&result));
+        return Ok(());
+    }
+    if args.sim {
+        let result = bench::sim::run(&args.python, args.runs.clamp(1, 5))?;
+        say_raw!("{}", bench::sim::report(&result));
+        return Ok(());
+    }
+    if args.servos {
+        let results = bench::servos::run(&[1_000_000, 4_000_000], args.runs.max(100))?;
+        say_raw!("{}", bench::servos::report(&results));
+        return Ok(());
+    }
+    let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("reference.py");
+    let options = bench::generator::BenchOptions {
+        model: args.model,
+        python: args.python,
+        script,
+        runs: args.runs,
+        work_dir: work_dir.path().to_path_buf(),
+    };
+    let results = bench::generator::run(&options)?;
+    say_raw!("{}", bench::generator::report(&results));
+    Ok(())
+}

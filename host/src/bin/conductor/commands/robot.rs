@@ -1,0 +1,190 @@
+//! `conductor retarget` and `conductor robot …`.
+
+use anyhow::{Context, Result, bail};
+
+use conductor_host::robot;
+use conductor_kinematics::retarget::{Retargeter, metrics};
+use conductor_models::contract::MOTION_FRAME_HZ;
+use conductor_models::npy;
+use firmware_shared::{KEYPOINT_COUNT, KeypointFrame};
+
+use crate::cli::{RetargetArgs, RobotCommand};
+
+pub fn retarget(args: RetargetArgs) -> Result<()> {
+    let robot = robot::find(&args.robot)?;
+    let motion = npy::read_f32(&args.motion)?
+        .expect_shape(&args.motion, &[None, Some(KEYPOINT_COUNT as u64), Some(2)])?;
+    let frames: Vec<KeypointFrame> = motion
+        .values
+        .chunks_exact(2 * KEYPOINT_COUNT)
+        .filter_map(KeypointFrame::from_flat)
+        .collect();
+    if frames.is_empty() {
+        bail!("{}: no keypoint frames", args.motion.display());
+    }
+    let method = args.method.method();
+    let model = robot.model.clone();
+    let mut retargeter = Retargeter::new(robot.model, method)?;
+    let (q, report) =
+        metrics::retarget_and_measure(&mut retargeter, &frames, f64::from(MOTION_FRAME_HZ));
+    let dof = model.dof();
+    // The solver clamps every step; check once more before anything is written.
+    for (t, row) in q.chunks_exact(dof).enumerate() {
+        for (hinge, v) in model.hinges.iter().zip(row) {
+            if !v.is_finite()
+                || hinge
+                    .range_rad
+                    .is_some_and(|(low, high)| *v < low - 1e-9 || *v > high + 1e-9)
+            {
+                bail!(
+                    "frame {t}: joint {} at {v} rad is outside its range; nothing written",
+                    hinge.name
+                );
+            }
+        }
+    }
+    let values: Vec<f32> = q.iter().map(|&v| v as f32).collect();
+    npy::write_f32(&args.output, &[frames.len() as u64, dof as u64], &values)?;
+    let names_path = args.output.with_extension("json");
+    let names = serde_json::json!({
+        "robot": robot.origin,
+        "method": method.name(),
+        "rate_hz": MOTION_FRAME_HZ,
+        "unit": "rad",
+        "joints": model.joint_names().collect::<Vec<_>>(),
+    });
+    std::fs::write(&names_path, serde_json::to_string_pretty(&names)?)
+        .with_context(|| format!("writing {}", names_path.display()))?;
+    if let Some(path) = &args.report {
+        let joints: Vec<_> = report
+            .joints
+            .iter()
+            .map(|(name, speed, limit, accel)| {
+                serde_json::json!({
+                    "joint": name,
+                    "peak_speed_rad_s": speed,
+                    "speed_limit_rad_s": if limit.is_finite() { Some(limit) } else { None },
+                    "peak_speed_over_limit": if limit.is_finite() { Some(speed / limit) } else { None },
+                    "peak_acceleration_rad_s2": accel,
+                })
+            })
+            .collect();
+        let json = serde_json::json!({
+            "robot": robot.origin,
+            "method": method.name(),
+            "frames": report.frames,
+            "unreachable_frames": report.unreachable_frames,
+            "held_frames": report.held_frames,
+            "reprojection_error": report.reprojection_error,
+            "bone_direction_error_deg": report.bone_direction_error_deg,
+            "fraction_at_limit": report.fraction_at_limit,
+            "ictus_matched": report.ictus_matched.0,
+            "ictus_total": report.ictus_matched.1,
+            "ictus_offset_s": report.ictus_offset_s,
+            "joints": joints,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    eprintln!(
+        "{} frames → {} ({} joints of {}, {}); unreachable in {} frames, reprojection error {:.4}, bone directions {:.1}° off",
+        frames.len(),
+        args.output.display(),
+        dof,
+        robot.origin,
+        method.name(),
+        report.unreachable_frames,
+        report.reprojection_error,
+        report.bone_direction_error_deg
+    );
+    Ok(())
+}
+
+pub fn robot(command: RobotCommand) -> Result<()> {
+    match command {
+        RobotCommand::List => {
+            for r in &robot::BUNDLED {
+                say!("{:<16} {}", r.name, r.description);
+            }
+            Ok(())
+        }
+        RobotCommand::Show { robot } => {
+            let robot = robot::find(&robot)?;
+            let model = &robot.model;
+            say!(
+                "{} ({}): {} joints, {:.2} kg",
+                model.name,
+                robot.origin,
+                model.dof(),
+                model.mass_kg()
+            );
+            say!("\nbodies:");
+            for (i, body) in model.bodies.iter().enumerate() {
+                let depth = std::iter::successors(body.parent, |&p| model.bodies[p].parent).count();
+                let joint = body
+                    .hinge
+                    .map_or_else(String::new, |h| format!("  ← {}", model.hinges[h].name));
+                let t = body.pose_in_parent.translation.vector;
+                say!(
+                    "{:>3} {}{} at ({:.3}, {:.3}, {:.3}){joint}",
+                    i,
+                    "  ".repeat(depth),
+                    body.name,
+                    t.x,
+                    t.y,
+                    t.z
+                );
+            }
+            say!(
+                "\njoints:                 axis                  range (deg)        speed (deg/s)  torque (N·m)"
+            );
+            for h in &model.hinges {
+                let a = h.axis;
+                let range = h.range_rad.map_or_else(
+                    || "unlimited".to_string(),
+                    |(l, u)| format!("{:7.1} … {:6.1}", l.to_degrees(), u.to_degrees()),
+                );
+                let speed = h
+                    .max_velocity_rad_s
+                    .map_or_else(|| "—".to_string(), |v| format!("{:.0}", v.to_degrees()));
+                let torque = h
+                    .max_torque_nm
+                    .map_or_else(|| "—".to_string(), |t| format!("{t:.1}"));
+                say!(
+                    "{:<24} ({:5.2}, {:5.2}, {:5.2})   {:<18} {:>8}       {:>6}",
+                    h.name,
+                    a.x,
+                    a.y,
+                    a.z,
+                    range,
+                    speed,
+                    torque
+                );
+            }
+            match &robot.servos {
+                None => say!("\nno servo map (put NAME.servos.toml beside the description)"),
+                Some(map) => {
+                    say!(
+                        "\nservos ({} baud, limiter {:?}):",
+                        map.config.baud,
+                        map.config.limiter.mode
+                    );
+                    for (j, joint) in map.joints().iter().enumerate() {
+                        let (low, high) = map.tick_range(j);
+                        say!(
+                            "{:<24} ID {:>3}  {:<11} offset {:6.1}°  direction {:+}  ticks {}–{}",
+                            joint.name,
+                            joint.id,
+                            joint.model,
+                            joint.offset_deg,
+                            joint.direction,
+                            low.0,
+                            high.0
+                        );
+                    }
+                }
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,173 @@
+//! The music's present as the control loop sees it, and the pace of its cycles.
+
+use std::time::{Duration, Instant};
+
+use super::AudioClock;
+
+/// The times of one control cycle, s of audio.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MusicTimes {
+    /// The audio heard now (negative before the music starts).
+    pub audio_s: f64,
+    /// The audio the robot plays now: `audio_s`, less the live input's delay.
+    pub play_s: f64,
+    /// The keypoints the targets are made from: `play_s` plus the servos' lag, so that the
+    /// servos arrive on time.
+    pub keypoints_s: f64,
+}
+
+/// Where the music is at each cycle. With a file, the music starts when the soft start that
+/// the first keypoint frame begins has ended; with live input, the input's clock is the music's.
+#[derive(Clone, Debug)]
+pub struct MusicClock {
+    clock: AudioClock,
+    soft_start_s: f64,
+    lead_s: f64,
+    ramp_start: Option<Instant>,
+}
+
+impl MusicClock {
+    /// A clock on `clock`, with a soft start of `soft_start_s` and the servos' lag `lead_s`.
+    pub fn new(clock: AudioClock, soft_start_s: f64, lead_s: f64) -> Self {
+        Self {
+            clock,
+            soft_start_s,
+            lead_s,
+            ramp_start: None,
+        }
+    }
+
+    /// The times at `now`; `has_frames` says whether a keypoint frame has arrived (the first
+    /// one starts the soft start), `live_delay_s` how far live input plays behind the audio.
+    pub fn tick(&mut self, now: Instant, has_frames: bool, live_delay_s: f64) -> MusicTimes {
+        if self.ramp_start.is_none() && has_frames {
+            self.ramp_start = Some(now);
+        }
+        let (audio_s, play_s) = match self.clock {
+            // Until the first frame the ramp waits, and with it the music.
+            AudioClock::File => {
+                let audio_s = self.ramp_start.map_or(-self.soft_start_s, |r| {
+                    now.saturating_duration_since(r).as_secs_f64() - self.soft_start_s
+                });
+                (audio_s, audio_s)
+            }
+            AudioClock::Live { started } => {
+                let audio_s = now.saturating_duration_since(started).as_secs_f64();
+                (audio_s, audio_s - live_delay_s)
+            }
+        };
+        MusicTimes {
+            audio_s,
+            play_s,
+            keypoints_s: play_s + self.lead_s,
+        }
+    }
+
+    /// When the soft start began (the first frame's arrival), if it has.
+    pub fn ramp_start(&self) -> Option<Instant> {
+        self.ramp_start
+    }
+
+    /// Wall time from `loop_start` to the music's audio time 0, s (negative when live input
+    /// started before the loop); a file's music has no start before its first frame.
+    pub fn music_start_s(&self, loop_start: Instant) -> Option<f64> {
+        let since_loop = |t: Instant| t.duration_since(loop_start).as_secs_f64();
+        match self.clock {
+            AudioClock::File => self.ramp_start.map(|r| since_loop(r) + self.soft_start_s),
+            AudioClock::Live { started } => Some(if started >= loop_start {
+                since_loop(started)
+            } else {
+                -loop_start.duration_since(started).as_secs_f64()
+            }),
+        }
+    }
+}
+
+/// A fixed cycle period: each cycle sleeps to its deadline; a late cycle counts as an overrun
+/// and the next one starts at once, rather than a burst of cycles catching up.
+#[derive(Clone, Debug)]
+pub struct Pacer {
+    period: Duration,
+    deadline: Instant,
+}
+
+impl Pacer {
+    /// Cycles of `period`, the first deadline a period after `start`.
+    pub fn new(period: Duration, start: Instant) -> Self {
+        Self {
+            period,
+            deadline: start,
+        }
+    }
+
+    /// Waits for the end of this cycle; returns whether it overran.
+    pub fn wait(&mut self) -> bool {
+        self.deadline += self.period;
+        let now = Instant::now();
+        if now > self.deadline {
+            self.deadline = now;
+            true
+        } else {
+            std::thread::sleep(self.deadline - now);
+            false
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn a_file_s_music_waits_for_the_first_frame_then_for_the_soft_start() {
+        let t0 = Instant::now();
+        let mut clock = MusicClock::new(AudioClock::File, 2.0, 0.05);
+        let before = clock.tick(t0, false, 0.0);
+        assert_eq!(before.audio_s, -2.0);
+        assert_eq!(before.keypoints_s, -2.0 + 0.05);
+        assert_eq!(clock.music_start_s(t0), None);
+        // The first frame arrives 300 ms in: the soft start runs from there.
+        let first = clock.tick(t0 + 300 * MS, true, 0.0);
+        assert_eq!(first.audio_s, -2.0);
+        let later = clock.tick(t0 + 2_800 * MS, true, 0.7);
+        assert!((later.audio_s - 0.5).abs() < 1e-9, "{later:?}");
+        // A file's frames are known ahead: no live delay applies.
+        assert_eq!(later.play_s, later.audio_s);
+        assert_eq!(clock.ramp_start(), Some(t0 + 300 * MS));
+        let start = clock.music_start_s(t0).expect("started");
+        assert!((start - 2.3).abs() < 1e-9, "{start}");
+    }
+
+    #[test]
+    fn live_input_plays_behind_its_clock_by_the_delay_and_leads_by_the_lag() {
+        let started = Instant::now();
+        let mut clock = MusicClock::new(AudioClock::Live { started }, 2.0, 0.05);
+        let times = clock.tick(started + 4_000 * MS, true, 1.5);
+        assert!((times.audio_s - 4.0).abs() < 1e-9);
+        assert!((times.play_s - 2.5).abs() < 1e-9);
+        assert!((times.keypoints_s - 2.55).abs() < 1e-9);
+        let loop_start = started + 500 * MS;
+        let start = clock.music_start_s(loop_start).expect("live");
+        assert!((start + 0.5).abs() < 1e-9, "{start}");
+    }
+
+    #[test]
+    fn the_pacer_keeps_the_period_and_a_late_cycle_does_not_start_a_burst() {
+        let start = Instant::now();
+        let mut pacer = Pacer::new(20 * MS, start);
+        pacer.wait();
+        assert!(
+            Instant::now() >= start + 20 * MS,
+            "a cycle lasts its period"
+        );
+        std::thread::sleep(50 * MS);
+        let late = Instant::now();
+        assert!(pacer.wait(), "50 ms of work in a 20 ms cycle is late");
+        // The next cycle has a whole period again, rather than a burst of cycles catching up
+        // (which would return at once).
+        pacer.wait();
+        assert!(Instant::now() >= late + 20 * MS);
+    }
+}

@@ -1,0 +1,448 @@
+//! One conducting run: the robot and its bus, the listening stage, the control loop, the
+//! recorder, and the report.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use conductor_kinematics::retarget::{RetargetError, Retargeter};
+use conductor_sim::{PtyServos, Scenario};
+
+use crate::inference::InferenceError;
+use crate::inference::PulsedGenerator;
+use crate::inference::model_file::{Bundled, ModelFile};
+use crate::robot::SimulatedRobotError;
+use crate::robot::{self, Robot, RobotError};
+use crate::servo::{BusError, ChainError, DynamixelBus, ServoChain, ServoMap};
+
+use super::config::{BusChoice, ConductConfig, ConductConfigError};
+use super::control::{AudioClock, ControlLoop, ControlOutcome, LiveStatus};
+use super::stage::{self, MicStageError, StageTimings};
+use crate::record::analysis::{self, Beats, LatencyBudget, Tracking};
+use crate::record::output::{self, RecordedRobot};
+use crate::record::recording::{Recorder, RecordingError};
+use crate::record::telemetry::telemetry_channel;
+
+/// What to conduct.
+#[derive(Clone, Debug)]
+pub enum ConductInput {
+    /// A decoded file at the feature rate.
+    File {
+        /// Mono samples at 22 050 Hz.
+        samples: Arc<Vec<f32>>,
+        /// How to name it.
+        label: String,
+        /// Its beats, s, when known (for the beat alignment).
+        beats: Option<Vec<f64>>,
+    },
+    /// A microphone: the default input, or the one named.
+    Mic {
+        /// The device.
+        device: Option<String>,
+    },
+}
+
+/// A run's settings.
+pub struct ConductRun<'a> {
+    /// The effective configuration.
+    pub config: &'a ConductConfig,
+    /// Where it came from (for messages).
+    pub config_origin: &'a Path,
+    /// The music.
+    pub input: ConductInput,
+    /// The recording's folder.
+    pub record: Option<&'a Path>,
+    /// Stop after this much music, s.
+    pub duration_s: Option<f64>,
+    /// Where the control loop shows how far it is.
+    pub status: Arc<LiveStatus>,
+    /// Faults for the simulator to inject (bus `sim` only).
+    pub faults: Option<Scenario>,
+    /// Set by Ctrl-C.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// Why a run could not start (once it runs, faults end it softly and are in its report).
+#[derive(Debug, thiserror::Error)]
+pub enum ConductError {
+    /// The robot.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    /// The robot has no servo map.
+    #[error("robot {0}: no servo map (NAME.servos.toml beside the description)")]
+    NoServoMap(String),
+    /// A servo's joint is not in the description.
+    #[error("robot {robot}: the servo map's joint {joint:?} is not in the description")]
+    UnknownJoint {
+        /// The robot.
+        robot: String,
+        /// The joint.
+        joint: String,
+    },
+    /// The configuration.
+    #[error(transparent)]
+    Config(#[from] ConductConfigError),
+    /// The simulated robot.
+    #[error(transparent)]
+    Simulated(#[from] SimulatedRobotError),
+    /// The simulator's pseudo-terminal.
+    #[error("opening the simulator's pseudo-terminal")]
+    Pty(#[source] std::io::Error),
+    /// Faults were given for real servos.
+    #[error("fault injection needs the simulator (bus = \"sim\"), not {0}")]
+    FaultsNeedSim(String),
+    /// The bus.
+    #[error("servo bus {port}")]
+    Bus {
+        /// The port.
+        port: String,
+        /// Why.
+        source: BusError,
+    },
+    /// The servos.
+    #[error(transparent)]
+    Chain(#[from] ChainError),
+    /// The model.
+    #[error(transparent)]
+    Model(#[from] InferenceError),
+    /// The microphone.
+    #[error(transparent)]
+    Mic(#[from] MicStageError),
+    /// Retargeting.
+    #[error(transparent)]
+    Retarget(#[from] RetargetError),
+    /// The recording.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// A thread could not start.
+    #[error("cannot start a thread")]
+    Thread(#[source] std::io::Error),
+}
+
+/// What a run did and measured (`report.json`).
+#[derive(Debug, serde::Serialize)]
+pub struct ConductReport {
+    /// The robot.
+    pub robot: String,
+    /// The bus.
+    pub bus: String,
+    /// The model.
+    pub model: String,
+    /// The music.
+    pub input: String,
+    /// How it ended, with the loop's counters.
+    pub outcome: ControlOutcome,
+    /// Telemetry messages dropped because the recorder fell behind.
+    pub telemetry_dropped: u64,
+    /// The median control period, s.
+    pub control_period_s: Option<f64>,
+    /// The servos' lag and tracking error.
+    pub tracking: Option<Tracking>,
+    /// Beat alignment against the file's beats, or (without them) against the tracked ones.
+    pub beats: Option<Beats>,
+    /// What `beats` is measured against: `"known"` (the file's beats.json) or `"tracked"`.
+    pub beats_reference: Option<String>,
+    /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
+    pub tracked_beats: Option<conductor_models::beats::BeatTrack>,
+    /// The latency budget.
+    pub latency: LatencyBudget,
+    /// Why the recording is incomplete, if it is.
+    pub recording_error: Option<String>,
+    /// In the simulator: each joint's peak torque against its motor's limit.
+    pub simulated_load: Option<Vec<JointLoad>>,
+    /// The configuration the run used.
+    pub config: ConductConfig,
+    /// The recording's folder.
+    pub recording: Option<PathBuf>,
+}
+
+/// How hard one joint's motor worked (in the simulator).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct JointLoad {
+    /// The joint.
+    pub joint: String,
+    /// The largest torque on it, N·m.
+    pub peak_torque_nm: f64,
+    /// Its motor's torque limit from the description, N·m.
+    pub max_torque_nm: Option<f64>,
+}
+
+fn joint_load(sim: &conductor_sim::Simulation, robot: &Robot) -> Vec<JointLoad> {
+    robot
+        .model
+        .hinges
+        .iter()
+        .zip(sim.peak_torques_nm())
+        .map(|(hinge, &peak)| JointLoad {
+            joint: hinge.name.clone(),
+            peak_torque_nm: peak,
+            max_torque_nm: hinge.max_torque_nm,
+        })
+        .collect()
+}
+
+/// The robot, its limits tightened by the configuration.
+fn robot_with_limits(
+    config: &ConductConfig,
+    origin: &Path,
+) -> Result<(Robot, ServoMap), ConductError> {
+    let robot = robot::find(&config.robot)?;
+    let mut map = robot
+        .servos
+        .clone()
+        .ok_or_else(|| ConductError::NoServoMap(robot.origin.clone()))?;
+    let names: Vec<&str> = map.joints().iter().map(|j| j.name.as_str()).collect();
+    map.limits = config.tighten(&map.limits, &names, origin)?;
+    Ok((robot, map))
+}
+
+/// Conducts `run.input` on the configured robot and bus; returns the report (also written
+/// to the recording).
+pub fn conduct(run: ConductRun<'_>) -> Result<ConductReport, ConductError> {
+    // The recording's folder first: a bad path is said before anything else happens.
+    let created = match run.record {
+        Some(dir) if !dir.exists() => {
+            std::fs::create_dir_all(dir).map_err(|source| {
+                ConductError::Recording(RecordingError::Io {
+                    path: dir.to_path_buf(),
+                    source,
+                })
+            })?;
+            true
+        }
+        _ => false,
+    };
+    let result = start_and_run(&run);
+    if result.is_err()
+        && created
+        && let Some(dir) = run.record
+    {
+        // Nothing was recorded: leave no empty folder behind (only an empty one is removed).
+        let _ = std::fs::remove_dir(dir);
+    }
+    result
+}
+
+fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
+    let config = run.config;
+    let (robot, map) = robot_with_limits(config, run.config_origin)?;
+    let hinge_of_servo = map
+        .joints()
+        .iter()
+        .map(|j| {
+            robot
+                .model
+                .hinge_index(&j.name)
+                .ok_or_else(|| ConductError::UnknownJoint {
+                    robot: robot.origin.clone(),
+                    joint: j.name.clone(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let rest_hinges = robot.model.rest_pose_rad();
+    let rest_rad: Vec<f32> = hinge_of_servo
+        .iter()
+        .zip(&map.limits)
+        .map(|(&h, l)| l.clamp_position(rest_hinges[h] as f32))
+        .collect();
+    let joint_names: Vec<String> = map.joints().iter().map(|j| j.name.clone()).collect();
+    let baud = config.baud.unwrap_or(map.config.baud);
+
+    // The bus: the simulator on a pseudo-terminal, driven through the real serial driver.
+    let (sim, port) = match &config.bus {
+        BusChoice::Sim => {
+            let mut sim = robot::simulate(&robot)?;
+            if let Some(scenario) = &run.faults {
+                sim.set_scenario(scenario);
+            }
+            let served = PtyServos::serve(sim, Some(baud)).map_err(ConductError::Pty)?;
+            let port = served.path().to_path_buf();
+            (Some(served), port)
+        }
+        BusChoice::Port(port) => {
+            if run.faults.is_some() {
+                return Err(ConductError::FaultsNeedSim(port.display().to_string()));
+            }
+            (None, port.clone())
+        }
+    };
+    let bus = DynamixelBus::open(&port, baud).map_err(|source| ConductError::Bus {
+        port: port.display().to_string(),
+        source,
+    })?;
+    let mut chain = ServoChain::connect(bus, map)?;
+
+    let model = ModelFile::from_arg(config.model_path(), Bundled::Streaming);
+    let pulsed = PulsedGenerator::load(model.clone())?;
+    let model_lookahead_s = pulsed.delay_s();
+    let retargeter = Retargeter::new(robot.model.clone(), config.method.method())?;
+
+    let (stage, frames, clock, input_label) = match &run.input {
+        ConductInput::File { samples, label, .. } => {
+            let (stage, frames) =
+                stage::start_file(pulsed, samples.clone(), config.seed, config.sync.mode)
+                    .map_err(ConductError::Thread)?;
+            (stage, frames, AudioClock::File, label.clone())
+        }
+        ConductInput::Mic { device } => {
+            let (stage, frames, started, name) =
+                stage::start_mic(pulsed, device.clone(), config.seed)?;
+            (stage, frames, AudioClock::Live { started }, name)
+        }
+    };
+
+    let (telemetry, receiver) = telemetry_channel(8192);
+    let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
+    let mut control = ControlLoop {
+        chain: &mut chain,
+        retargeter,
+        hinge_of_servo,
+        rest_rad,
+        config: config.clone(),
+        duration_s: run.duration_s,
+        status: run.status.clone(),
+    };
+    let outcome = control.run(&frames, clock, &run.stop, &telemetry);
+    run.status
+        .done
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    let ControlLoop {
+        mut retargeter,
+        hinge_of_servo,
+        ..
+    } = control;
+    let timings = stage.finish();
+    let dropped = telemetry.dropped();
+    drop(telemetry);
+    let (collected, recording_error) = recorder.finish();
+    drop(chain);
+    let load = sim
+        .as_ref()
+        .map(|s| s.with_simulation(|s| joint_load(s, &robot)));
+    drop(sim);
+    let outcome = outcome?;
+
+    let tracking = analysis::tracking(&collected.control);
+    // The file's own beats when it has them; otherwise the tracker's, which is what a user's
+    // own music has.
+    let reference = match (&run.input, &timings.tracked_beats) {
+        (
+            ConductInput::File {
+                beats: Some(beats), ..
+            },
+            _,
+        ) => Some((beats.as_slice(), "known")),
+        (ConductInput::File { beats: None, .. }, Some(track)) => {
+            Some((track.beats.as_slice(), "tracked"))
+        }
+        _ => None,
+    };
+    let beats = reference.and_then(|(beats, _)| {
+        analysis::beats(
+            &collected.keypoints,
+            &collected.control,
+            beats,
+            &mut retargeter,
+            &hinge_of_servo,
+        )
+    });
+    let beats_reference = beats
+        .as_ref()
+        .and(reference)
+        .map(|(_, what)| what.to_string());
+    let control_period_s = analysis::control_period_s(&collected.control);
+    let latency = latency_budget(
+        config,
+        &clock,
+        &timings,
+        model_lookahead_s,
+        &collected.control,
+        tracking.as_ref(),
+    );
+    let mut report = ConductReport {
+        robot: robot.origin.clone(),
+        bus: match &config.bus {
+            BusChoice::Sim => format!("sim ({})", port.display()),
+            BusChoice::Port(port) => port.display().to_string(),
+        },
+        model: model.label().display().to_string(),
+        input: input_label,
+        outcome,
+        telemetry_dropped: dropped,
+        control_period_s,
+        tracking,
+        beats,
+        beats_reference,
+        tracked_beats: timings.tracked_beats.clone(),
+        latency,
+        recording_error: recording_error.map(|e| crate::error_chain(&e)),
+        simulated_load: load,
+        config: config.clone(),
+        recording: run.record.map(Path::to_path_buf),
+    };
+    if let Some(dir) = run.record {
+        let audio = match &run.input {
+            // The page and the plot draw the file's beats, or the tracked ones without them.
+            ConductInput::File { samples, .. } => {
+                Some((samples.as_slice(), reference.map(|(beats, _)| beats)))
+            }
+            ConductInput::Mic { .. } => None,
+        };
+        let robot = RecordedRobot {
+            name: &report.robot,
+            joint_names: &joint_names,
+            retargeter: &retargeter,
+            hinge_of_servo: &hinge_of_servo,
+            control_hz: report.config.rates.control_hz,
+        };
+        if let Err(e) = output::write(dir, &collected, &robot, &report, audio) {
+            report.recording_error.get_or_insert(crate::error_chain(&e));
+        }
+    }
+    Ok(report)
+}
+
+fn latency_budget(
+    config: &ConductConfig,
+    clock: &AudioClock,
+    timings: &StageTimings,
+    model_lookahead_s: f64,
+    control: &[crate::record::telemetry::ControlSample],
+    tracking: Option<&Tracking>,
+) -> LatencyBudget {
+    use conductor_models::contract::{N_FFT, SAMPLE_RATE_HZ};
+    let (inference_s, inference_p99_s) = crate::inference::median_p99(&timings.inference_s);
+    let features_window_s = (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ);
+    let work: Vec<f64> = control.iter().map(|s| s.work_s).collect();
+    let control_work_s = crate::inference::median_p99(&work).0;
+    let servo_lag_s = tracking.map(|t| t.servo_lag_s);
+    let live = matches!(clock, AudioClock::Live { .. });
+    let processing_s = live.then(|| crate::inference::median_p99(&timings.processing_s).0);
+    let live_margin_s = live.then_some(config.sync.live_margin_s);
+    let servo = servo_lag_s.unwrap_or(config.sync.servo_lag_s);
+    let total_s = features_window_s
+        + model_lookahead_s
+        + processing_s.unwrap_or(inference_s)
+        + live_margin_s.unwrap_or(0.0)
+        + servo;
+    // A file: everything before the control loop runs ahead of the play-out, and the commands
+    // lead by the configured lag. Live: only the lead is taken off.
+    let compensated_s = if live {
+        config.sync.servo_lag_s
+    } else {
+        total_s - servo + config.sync.servo_lag_s
+    };
+    LatencyBudget {
+        features_window_s,
+        model_lookahead_s,
+        inference_s,
+        inference_p99_s,
+        processing_s,
+        live_margin_s,
+        control_work_s,
+        servo_lag_s,
+        total_s,
+        compensated_s,
+        residual_s: total_s - compensated_s,
+    }
+}
