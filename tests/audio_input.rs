@@ -110,13 +110,12 @@ fn bad_files_are_errors_that_name_the_file() {
     write_wav_i16(&truncated, &tone(440.0, 22_050, 1.0), 1, 22_050).expect("write");
     let bytes = std::fs::read(&truncated).expect("read");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
-    match decode_file(&truncated) {
-        Ok(audio) => assert!(
-            audio.samples.len() <= 22_050 / 2 + 1024,
-            "{} samples",
-            audio.samples.len()
-        ),
-        Err(err) => assert!(err.to_string().contains("truncated.wav"), "{err}"),
+    let written = tone(440.0, 22_050, 1.0);
+    let present = (bytes.len() / 2 - 44) / 2; // whole 16-bit samples after the 44-byte header
+    let audio = decode_file(&truncated).expect("the samples that are there decode");
+    assert_eq!(audio.samples.len(), present);
+    for (i, (got, want)) in audio.samples.iter().zip(&written).enumerate() {
+        assert!((got - want).abs() <= 1.0 / 32_767.0, "sample {i}: {got} vs {want}");
     }
 
     // Too short for one 90 Hz frame.

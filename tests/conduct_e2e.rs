@@ -106,17 +106,32 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     let cycles = counters["cycles"].as_u64().expect("cycles");
     assert!((2500..3900).contains(&cycles), "{cycles} cycles");
     assert_eq!(counters["frames"], 960);
+    // The bundled model's frames are all good, the simulator's wire is clean, and the recorder
+    // keeps up: nothing is rejected, lost or dropped.
     for key in [
         "rejected_not_finite",
+        "rejected_out_of_image",
         "rejected_jump",
-        "position_limited_cycles",
-        "motion_limited_cycles",
         "failed_reads",
-        "overruns",
+        "retried_reads",
     ] {
-        assert!(counters[key].is_u64(), "{key} missing from the counters");
+        assert_eq!(counters[key], 0, "{key}: {counters}");
     }
-    assert!(report["telemetry_dropped"].is_u64());
+    assert_eq!(report["telemetry_dropped"], 0, "{report}");
+    // A late cycle now and then (the machine is shared), never a habit.
+    let overruns = counters["overruns"].as_u64().expect("overruns");
+    assert!(
+        overruns * 20 <= cycles,
+        "{overruns} of {cycles} cycles late"
+    );
+    // The limiter shapes the strokes (speed and acceleration) in some cycles; the range only
+    // now and then.
+    let limited = |key: &str| counters[key].as_u64().expect(key);
+    assert!(limited("motion_limited_cycles") < cycles / 2, "{counters}");
+    assert!(
+        limited("position_limited_cycles") * 20 < cycles,
+        "{counters}"
+    );
 
     // The measured motion follows the commanded one: after the servo lag, the error is a
     // small part of the motion.

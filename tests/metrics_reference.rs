@@ -1,9 +1,11 @@
 //! conductor's metrics against the official formulas run by numpy/scipy
-//! (`tests/python/official_metrics.py`), on the official generator's reference motions.
+//! (`tests/python/official_metrics.py`), and its beat alignment against scipy's peak finder and
+//! mir_eval (`tests/python/beat_reference.py`), on the official generator's reference motions.
 
+use std::path::Path;
 use std::process::Command;
 
-use conductor_models::metrics::{beat_alignment, motion_metrics};
+use conductor_models::metrics::{beat_alignment, ictus_times_s, motion_metrics};
 use conductor_models::{Motion, npy};
 use conductor_tests::reference_dir;
 
@@ -78,14 +80,42 @@ fn metrics_equal_the_official_formulas_on_reference_motions() {
     }
 }
 
+/// The same motion's beat alignment by scipy's peak finder and mir_eval
+/// (`tests/python/beat_reference.py`), given conductor's ictus and the beats within the motion.
+fn reference_alignment(motion_path: &Path, beats: &[f64], ictus: &[f64]) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let (beats_path, ictus_path) = (dir.path().join("beats.json"), dir.path().join("ictus.json"));
+    std::fs::write(
+        &beats_path,
+        serde_json::json!({ "beats": beats }).to_string(),
+    )
+    .unwrap();
+    std::fs::write(&ictus_path, serde_json::json!(ictus).to_string()).unwrap();
+    let script = conductor_tests::workspace_root().join("tests/python/beat_reference.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .args([motion_path, &beats_path, &ictus_path])
+        .output()
+        .expect("python3 runs (CI installs scipy and mir_eval)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
-fn the_official_motion_against_the_scores_beats() {
-    let Some(dir) = reference_dir("the_official_motion_against_the_scores_beats") else {
+fn the_official_motion_s_ictus_and_f_agree_with_scipy_and_mir_eval() {
+    let Some(dir) =
+        reference_dir("the_official_motion_s_ictus_and_f_agree_with_scipy_and_mir_eval")
+    else {
         return;
     };
     let outputs = dir.join("outputs");
     for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
-        let motion = load_motion(&outputs.join(format!("{name}.motion.npy")));
+        let motion_path = outputs.join(format!("{name}.motion.npy"));
+        let motion = load_motion(&motion_path);
         let text = std::fs::read_to_string(outputs.join(format!("{name}.beats.json"))).unwrap();
         let json: serde_json::Value = serde_json::from_str(&text).unwrap();
         let beats: Vec<f64> = json["beats"]
@@ -93,13 +123,57 @@ fn the_official_motion_against_the_scores_beats() {
             .unwrap()
             .iter()
             .map(|b| b.as_f64().unwrap())
+            .filter(|b| (0.0..=motion.duration_s()).contains(b))
             .collect();
-        let a = beat_alignment(&motion, &beats);
-        eprintln!("{name}: {a:?}");
-        // The official network beats the music: it finds strokes, at a tempo near the score's
-        // or a simple multiple of it.
-        assert!(a.ictus > 0 && a.beats > 0);
-        let ratio = a.tempo_ratio.unwrap();
-        assert!((0.2..=3.0).contains(&ratio), "tempo ratio {ratio}");
+        let ictus = ictus_times_s(&motion);
+        let ours = beat_alignment(&motion, &beats);
+        let theirs = reference_alignment(&motion_path, &beats, &ictus);
+        eprintln!("{name}: {ours:?}\n  reference {theirs}");
+        // The F-measure of the same ictus is mir_eval's, exactly.
+        let f_of_ours = theirs["f_of_ours"].as_f64().unwrap();
+        assert!(
+            (ours.f_measure - f_of_ours).abs() < 1e-12,
+            "{name}: F {} vs {f_of_ours}",
+            ours.f_measure
+        );
+        assert_eq!((ours.ictus, ours.beats), (ictus.len(), beats.len()));
+        // The ictus are scipy's peaks but for the refinement between frames and the odd stroke
+        // at the edge of the depth or spacing rule: counts within 3 % (and one), and nine in
+        // ten of each side's within a frame of one of the other's. (Their F-measures are not
+        // compared: on these motions many strokes fall right at ±70 ms of a beat, where the
+        // refinement's fraction of a frame decides.)
+        let scipy: Vec<f64> = theirs["scipy_ictus"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_f64().unwrap())
+            .collect();
+        let counts = (ictus.len() as f64 - scipy.len() as f64).abs();
+        assert!(
+            counts <= 0.03 * scipy.len() as f64 + 1.0,
+            "{name}: {} ictus vs {}",
+            ictus.len(),
+            scipy.len()
+        );
+        let near = |these: &[f64], those: &[f64]| {
+            these
+                .iter()
+                .filter(|t| those.iter().any(|s| (*t - s).abs() <= 1.0 / 30.0 + 1e-9))
+                .count() as f64
+                / these.len() as f64
+        };
+        let (ours_near, scipy_near) = (near(&ictus, &scipy), near(&scipy, &ictus));
+        assert!(
+            ours_near >= 0.9 && scipy_near >= 0.9,
+            "{name}: {ours_near:.2} of ours near scipy's, {scipy_near:.2} of scipy's near ours"
+        );
+        // The tempo ratio is the median beat interval over the median ictus interval (numpy's
+        // medians).
+        let ratio = ours.tempo_ratio.unwrap();
+        let reference = theirs["tempo_ratio_of_ours"].as_f64().unwrap();
+        assert!(
+            (ratio - reference).abs() < 1e-12,
+            "{name}: {ratio} vs {reference}"
+        );
     }
 }

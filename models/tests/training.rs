@@ -130,12 +130,42 @@ fn both_stages_train_resume_export_and_evaluate() {
         train_gan(&gan, &run, None, &mut |s| records.push(s.clone())).unwrap();
     assert_eq!(records.len(), 2);
     for r in records.iter().map(|r| r.losses) {
+        // The critic's loss is −W + λ·penalty of the same update (WGAN-GP), the dataset's
+        // conductor moves, and the generator's motion is not frozen.
+        let expected = -r.w_distance + gan.penalty_weight as f32 * r.penalty;
         assert!(
-            r.critic_loss.is_finite() && r.penalty >= 0.0 && r.sync >= 0.0,
+            (r.critic_loss - expected).abs() <= 1e-3 * (1.0 + r.critic_loss.abs()),
             "{r:?}"
         );
+        assert!(r.penalty >= 0.0 && r.sync >= 0.0, "{r:?}");
+        assert!(r.sd_real > 0.005 && r.sd_generated > 0.0, "{r:?}");
     }
     assert!(run.file("generator.bpk").is_file() && run.file("critic.bpk").is_file());
+    // One step, then the second resumed from the checkpoint, equals two at once.
+    let one = GanConfig {
+        steps: 1,
+        checkpoint_every: 1,
+        ..gan.clone()
+    };
+    let split_gan = root.path().join("gan-split");
+    let (run_one, _) = RunDir::open(&split_gan, &one, false).unwrap();
+    train_gan(&one, &run_one, None, &mut |_| {}).unwrap();
+    let two = GanConfig {
+        checkpoint_every: 1,
+        ..gan.clone()
+    };
+    let (run_two, state) = RunDir::open(&split_gan, &two, true).unwrap();
+    let mut resumed = Vec::new();
+    train_gan(&two, &run_two, state.map(|s| s.step), &mut |s| {
+        resumed.push(s.clone())
+    })
+    .unwrap();
+    assert_eq!(resumed.len(), 1);
+    let (a, b) = (resumed[0].losses, records[1].losses);
+    assert!(
+        (a.critic_loss - b.critic_loss).abs() < 1e-4 && (a.sync - b.sync).abs() < 1e-5,
+        "resumed {a:?} vs uninterrupted {b:?}"
+    );
 
     // Export: tract runs it like burn.
     let onnx_path = root.path().join("m2sgan.onnx");

@@ -19,6 +19,7 @@ pub struct VirtualBus {
     /// What to get wrong on purpose.
     pub faults: Faults,
     rng: Rng,
+    written: bool,
 }
 
 /// What one instruction put on the wire.
@@ -37,6 +38,7 @@ impl VirtualBus {
             servos,
             faults: Faults::default(),
             rng: Rng::new(0x5eed),
+            written: false,
         }
     }
 
@@ -60,6 +62,11 @@ impl VirtualBus {
         self.servos.iter_mut().find(|s| s.id() == id)
     }
 
+    /// Whether any instruction has written to a servo yet.
+    pub fn written(&self) -> bool {
+        self.written
+    }
+
     /// Carries out one instruction packet and appends the servos' answers to `wire`.
     pub fn handle(&mut self, packet: &Packet<PACKET_CAPACITY>, wire: &mut Vec<u8>) -> Reply {
         let mut reply = Reply::default();
@@ -69,6 +76,14 @@ impl VirtualBus {
             }
             return reply;
         };
+        // A scenario's timed events count from the first write: the host's start of motion.
+        self.written |= matches!(
+            request,
+            Request::Write { .. }
+                | Request::RegWrite { .. }
+                | Request::SyncWrite { .. }
+                | Request::BulkWrite { .. }
+        );
         match request {
             Request::SyncRead {
                 address,

@@ -1,5 +1,5 @@
 //! Fault injection: what the wire gets wrong at random ([`Faults`]) and what happens to the
-//! servos at given times ([`FaultEvent`]), together a [`Scenario`] that a TOML file describes:
+//! servos at given times ([`FaultEvent`], counted from the host's first write), together a [`Scenario`] that a TOML file describes:
 //!
 //! ```toml
 //! seed = 7
@@ -49,7 +49,8 @@ pub struct Faults {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultEvent {
-    /// When, s of simulated time from the start.
+    /// When, s of simulated time from the first instruction that writes to a servo (a
+    /// conducting run's torque-on; pings and reads before it do not start the clock).
     pub at_s: f64,
     /// Which servo (not needed for `close-port`).
     #[serde(default)]

@@ -154,4 +154,28 @@ mod tests {
         };
         assert_eq!(transact(&mut bus, |b| encode::ping(b, 1)).len(), 1);
     }
+
+    #[test]
+    fn a_scenario_s_events_count_from_the_first_write() {
+        let mut sim = Simulation::servos_only(bus());
+        sim.set_scenario(&Scenario {
+            events: vec![FaultEvent {
+                at_s: 0.5,
+                servo: Some(2),
+                fault: FaultKind::Vanish,
+            }],
+            ..Scenario::default()
+        });
+        // A slow start-up: pings and reads for 2 s, no write. The event waits.
+        sim.advance(2.0).expect("finite");
+        assert_eq!(transact(sim.bus_mut(), |b| encode::ping(b, 2)).len(), 1);
+        // The torque goes on; the servo vanishes half a second later, not before.
+        transact(sim.bus_mut(), |b| {
+            encode::write(b, 2, address::TORQUE_ENABLE, &[1])
+        });
+        sim.advance(0.4).expect("finite");
+        assert_eq!(transact(sim.bus_mut(), |b| encode::ping(b, 2)).len(), 1);
+        sim.advance(0.2).expect("finite");
+        assert!(transact(sim.bus_mut(), |b| encode::ping(b, 2)).is_empty());
+    }
 }

@@ -109,6 +109,8 @@ pub struct Simulation {
     pending_s: f64,
     events: Vec<FaultEvent>,
     next_event: usize,
+    /// Simulated time of the first write to a servo, from which the events count, s.
+    events_from_s: Option<f64>,
     port_closed: bool,
     recording: Option<Observation>,
     /// The largest |torque| on each joint so far, N·m (the description's joint order).
@@ -196,12 +198,15 @@ impl Simulation {
             pending_s: 0.0,
             events: Vec::new(),
             next_event: 0,
+            events_from_s: None,
             port_closed: false,
             recording: None,
         }
     }
 
-    /// Injects a fault scenario: its wire faults now, its events at their times.
+    /// Injects a fault scenario: its wire faults now, its events at their times (counted from
+    /// the first instruction that writes to a servo, the host's start of motion, so that a slow
+    /// start-up cannot meet a fault meant for the run).
     pub fn set_scenario(&mut self, scenario: &Scenario) {
         self.bus.faults = scenario.wire.clone();
         self.bus.set_rng(Rng::new(scenario.seed));
@@ -365,8 +370,15 @@ impl Simulation {
     }
 
     fn fire_events(&mut self) {
+        if self.events_from_s.is_none() && self.bus.written() {
+            self.events_from_s = Some(self.time_s);
+        }
+        // Until the first write, the scenario's clock has not started.
+        let Some(from_s) = self.events_from_s else {
+            return;
+        };
         while let Some(event) = self.events.get(self.next_event) {
-            if event.at_s > self.time_s {
+            if event.at_s > self.time_s - from_s {
                 break;
             }
             let event = event.clone();

@@ -243,7 +243,7 @@ FAULTS
     late_reply_rate = 0.01    # fraction of answers sent late ...
     late_reply_ms = 20.0      # ... by this much
     [[event]]
-    at_s = 5.0                # simulated seconds from the start
+    at_s = 5.0                # simulated seconds from the first write (the torque on)
     servo = 3
     fault = \"overheat\"       # overheat | overload | vanish | reappear | close-port
   The --*-rate flags override the file's [wire] values.

@@ -166,6 +166,9 @@ mod tests {
             "only a lost or corrupt reply is worth another try"
         );
         // The fault's cycle had no read either: two in a row.
-        assert!(matches!(dead, CycleRead::Missed { in_row: 2, .. }), "{dead:?}");
+        assert!(
+            matches!(dead, CycleRead::Missed { in_row: 2, .. }),
+            "{dead:?}"
+        );
     }
 }
