@@ -115,7 +115,10 @@ fn bad_files_are_errors_that_name_the_file() {
     let audio = decode_file(&truncated).expect("the samples that are there decode");
     assert_eq!(audio.samples.len(), present);
     for (i, (got, want)) in audio.samples.iter().zip(&written).enumerate() {
-        assert!((got - want).abs() <= 1.0 / 32_767.0, "sample {i}: {got} vs {want}");
+        assert!(
+            (got - want).abs() <= 1.0 / 32_767.0,
+            "sample {i}: {got} vs {want}"
+        );
     }
 
     // Too short for one 90 Hz frame.

@@ -1,6 +1,6 @@
 //! `conductor conduct` against the simulator's fault injection, over the real serial driver on
-//! its pseudo-terminal: each fault is either recovered (a dropped reply retried) or ends the
-//! run with a soft stop and a message naming the servo; nothing is ever commanded outside the
+//! its pseudo-terminal: each fault is either ridden out (lost and late answers cost the cycle
+//! its reading, not its period) or ends the run with a soft stop and a message naming the servo; nothing is ever commanded outside the
 //! limits, and the recording up to the fault is intact.
 
 use std::path::{Path, PathBuf};
@@ -40,7 +40,12 @@ struct Conducted {
     _work: tempfile::TempDir,
 }
 
+/// The runs take turns: each is a real-time control loop beside a network, and two of them at
+/// once on a small machine would measure the machine, not the loop.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn conduct_with_faults(name: &str, scenario: &str) -> Conducted {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let work = tempfile::tempdir().expect("temp");
     let audio = demo_excerpt(work.path(), 6.0);
     let faults = work.path().join("faults.toml");
@@ -100,16 +105,75 @@ fn stderr(run: &Conducted) -> String {
     String::from_utf8_lossy(&run.output.stderr).into_owned()
 }
 
-#[test]
-fn dropped_replies_are_retried_and_the_run_goes_on() {
-    let run = conduct_with_faults("drops", "seed = 3\n[wire]\ndrop_rate = 0.02\n");
-    assert!(run.output.status.success(), "{}", stderr(&run));
-    assert_eq!(run.report["outcome"]["stop"]["kind"], "end-of-music");
-    let retried = run.report["outcome"]["counters"]["retried_reads"]
+/// Control cycles while the music's clock runs (after the wait for the first frame), and the
+/// cycles its span would hold at 100 Hz.
+fn running_cycles(run: &Conducted) -> (usize, f64) {
+    let time = npy::read_f32(&run.dir.join("time_s.npy"))
+        .expect("time_s.npy")
+        .values;
+    let first = time
+        .iter()
+        .position(|t| *t > time[0])
+        .expect("the music started");
+    let span_s = f64::from(time[time.len() - 1] - time[first]);
+    (time.len() - first, span_s * 100.0)
+}
+
+fn counter(run: &Conducted, key: &str) -> u64 {
+    run.report["outcome"]["counters"][key]
         .as_u64()
-        .expect("counter");
-    assert!(retried > 0, "no read was retried:\n{}", stderr(&run));
-    assert_intact_and_within_limits(&run);
+        .unwrap_or_else(|| panic!("{key} in {}", run.report["outcome"]))
+}
+
+#[test]
+fn one_percent_of_each_wire_fault_costs_neither_the_period_nor_the_beat() {
+    let clean = conduct_with_faults("clean", "");
+    let faulted = conduct_with_faults(
+        "faulted",
+        "seed = 3\n[wire]\ndrop_rate = 0.01\ncrc_error_rate = 0.01\nlate_reply_rate = 0.01\nlate_reply_ms = 15.0\n",
+    );
+    for run in [&clean, &faulted] {
+        assert!(run.output.status.success(), "{}", stderr(run));
+        assert_eq!(run.report["outcome"]["stop"]["kind"], "end-of-music");
+        assert_intact_and_within_limits(run);
+    }
+    // The faults reached the loop, which went on without the answers it lost.
+    assert!(
+        counter(&faulted, "partial_reads") + counter(&faulted, "failed_reads") > 0,
+        "{}",
+        faulted.report["outcome"]
+    );
+    // The period held: as many cycles as the music's span holds, and few of them late (a
+    // debug build on a shared machine: the release goal is 2 %, `conductor bench --conduct
+    // --faults`).
+    for run in [&clean, &faulted] {
+        let (cycles, expected) = running_cycles(run);
+        assert!(
+            (cycles as f64 - expected).abs() <= 0.03 * expected,
+            "{cycles} cycles where the span holds {expected:.0}: {}",
+            run.report["outcome"]
+        );
+    }
+    let late = |run: &Conducted| counter(run, "overruns") as f64 / counter(run, "cycles") as f64;
+    assert!(
+        late(&faulted) <= late(&clean) + 0.03,
+        "late cycles: {:.3} faulted, {:.3} clean",
+        late(&faulted),
+        late(&clean)
+    );
+    // And so did the beat: the robot's hand strikes as it does on a clean wire (within one of
+    // the excerpt's nine beats).
+    let robot_f = |run: &Conducted| {
+        run.report["beats"]["measured"]["f_measure"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("measured F in {}", run.report["beats"]))
+    };
+    assert!(
+        robot_f(&faulted) >= robot_f(&clean) - 0.12,
+        "robot F {} under faults, {} clean",
+        robot_f(&faulted),
+        robot_f(&clean)
+    );
 }
 
 /// The run stopped softly on a servo fault, with the torque off and a message holding

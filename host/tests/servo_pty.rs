@@ -105,16 +105,16 @@ fn the_drivers_packets_on_the_wire_are_the_codecs() {
     bus.sync_write(address::GOAL_POSITION, 4, &records)
         .expect("sync write");
     let mut out = [0u8; 12];
-    let mut alerts = [true; 3];
+    let mut answers = [Some(true); 3];
     bus.sync_read(
         address::PRESENT_POSITION,
         4,
         &[1, 2, 3],
         &mut out,
-        &mut alerts,
+        &mut answers,
     )
     .expect("sync read");
-    assert_eq!(alerts, [false; 3]);
+    assert_eq!(answers, [Some(false); 3]);
     let present: Vec<i32> = out
         .chunks(4)
         .map(|c| i32::from_le_bytes(c.try_into().expect("4 bytes")))
@@ -145,11 +145,23 @@ fn timeouts_crc_errors_refusals_and_garbage_are_errors_not_panics() {
     pty.with_bus(|b| b.faults.silent = vec![2]);
     assert!(matches!(bus.ping(2), Err(BusError::Timeout { id: 2 })));
     let mut out = [0u8; 8];
-    let mut alerts = [false; 2];
+    let mut answers = [None; 2];
     let err = bus
-        .sync_read(address::PRESENT_POSITION, 4, &[1, 2], &mut out, &mut alerts)
+        .sync_read(
+            address::PRESENT_POSITION,
+            4,
+            &[2, 1],
+            &mut out,
+            &mut answers,
+        )
         .expect_err("servo 2 is silent");
     assert!(matches!(err, BusError::Timeout { id: 2 }), "{err}");
+    // Servo 1 answered after the silent one: its answer is kept, in its place.
+    assert_eq!(answers, [None, Some(false)]);
+    assert_eq!(
+        i32::from_le_bytes(out[4..8].try_into().expect("4 bytes")),
+        2048
+    );
 
     pty.with_bus(|b| {
         b.faults = Faults {

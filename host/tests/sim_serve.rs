@@ -141,7 +141,8 @@ fn the_hosts_driver_moves_the_simulated_arm_and_the_record_shows_it() {
             .expect("commands");
         std::thread::sleep(Duration::from_millis(10));
     }
-    chain.read_positions(&mut present).expect("reads");
+    let unanswered = chain.read_positions(&mut present).expect("reads");
+    assert!(unanswered.is_none(), "{unanswered:?}");
     chain.disable_torque().expect("torque off");
     let reached = present[elbow].to_degrees();
     assert!((reached - 60.0).abs() < 2.0, "elbow at {reached}°");

@@ -22,8 +22,7 @@
 //! watchdog_s = 0.5           # a stage silent this long stops the run
 //! max_keypoint_step = 0.2    # image units a keypoint may move in one 30 Hz frame
 //! keypoint_smoothing_s = 0.05  # centred Gaussian on the keypoints (0: none)
-//! bus_retries = 2            # retries of a failed read in one cycle
-//! max_failed_cycles = 10     # consecutive cycles without a state read before stopping
+//! max_failed_cycles = 10     # consecutive cycles without a servo's answer before stopping
 //!
 //! [limits]                   # tighten the servo map's limits (never loosen)
 //! velocity_scale = 1.0       # of each joint's maximum speed
@@ -165,9 +164,7 @@ pub struct Safety {
     /// frame-to-frame jitter would otherwise become accelerations the limiter must cut (live
     /// input waits twice this for the frames it needs).
     pub keypoint_smoothing_s: f64,
-    /// Retries of a failed state read within one control cycle.
-    pub bus_retries: u32,
-    /// Consecutive control cycles without a state read before the run stops.
+    /// Consecutive control cycles without a servo's answer before the run stops.
     pub max_failed_cycles: u32,
 }
 
@@ -179,7 +176,6 @@ impl Default for Safety {
             watchdog_s: 0.5,
             max_keypoint_step: 0.2,
             keypoint_smoothing_s: 0.05,
-            bus_retries: 2,
             max_failed_cycles: 10,
         }
     }

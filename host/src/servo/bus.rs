@@ -53,7 +53,7 @@ pub enum BusError {
 /// # Implementation
 /// Calls made every control cycle (`sync_write`, `sync_read`) take caller-owned buffers and must
 /// not allocate. A status packet with the alert bit set is not an error: the instruction ran;
-/// report the bit (in [`PingReply::alert`] and `alerts`) so that the caller reads the hardware
+/// report the bit (in [`PingReply::alert`] and a Sync Read's `answers`) so that the caller reads the hardware
 /// error status.
 pub trait ServoBus {
     /// Pings one servo.
@@ -73,18 +73,27 @@ pub trait ServoBus {
     fn sync_write(&mut self, address: u16, length: u16, records: &[u8]) -> Result<(), BusError>;
 
     /// Reads `length` bytes at `address` of each of `ids` in one packet into `out`
-    /// (`ids.len() · length` bytes, in the order of `ids`) and their alert bits into `alerts`.
+    /// (`ids.len() · length` bytes, in the order of `ids`). `answers[i]` is `Some(alert bit)`
+    /// for each servo that answered, its bytes in `out`, and `None` for one that did not. An
+    /// error names the first servo without an answer; the answers that came are kept.
     fn sync_read(
         &mut self,
         address: u16,
         length: u16,
         ids: &[u8],
         out: &mut [u8],
-        alerts: &mut [bool],
+        answers: &mut [Option<bool>],
     ) -> Result<(), BusError>;
 
     /// Restarts one servo, clearing its hardware error (torque comes back off).
     fn reboot(&mut self, id: u8) -> Result<(), BusError>;
+
+    /// Answers still awaited at `at` are given up for lost (a control cycle that must end
+    /// then), though each is given at least its own wire time and a small margin; `None`
+    /// waits for each its due time and the port's margin. Buses that never wait ignore it.
+    fn give_up_at(&mut self, at: Option<std::time::Instant>) {
+        let _ = at;
+    }
 }
 
 /// Checks the buffers of a [`ServoBus::sync_read`] call.
@@ -92,17 +101,17 @@ pub(crate) fn check_sync_read(
     length: u16,
     ids: &[u8],
     out: &[u8],
-    alerts: &[bool],
+    answers: &[Option<bool>],
 ) -> Result<(), BusError> {
-    if out.len() != ids.len() * usize::from(length) || alerts.len() != ids.len() {
+    if out.len() != ids.len() * usize::from(length) || answers.len() != ids.len() {
         return Err(BusError::Usage(format!(
-            "sync read of {} bytes from {} servos needs {} data bytes and {} alert flags, got {} and {}",
+            "sync read of {} bytes from {} servos needs {} data bytes and {} answer slots, got {} and {}",
             length,
             ids.len(),
             ids.len() * usize::from(length),
             ids.len(),
             out.len(),
-            alerts.len()
+            answers.len()
         )));
     }
     Ok(())

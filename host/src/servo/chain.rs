@@ -92,14 +92,48 @@ pub struct ServoChain<B: ServoBus> {
     torque_off_on_fault: bool,
     records: Vec<u8>,
     read_buf: Vec<u8>,
-    alerts: Vec<bool>,
+    /// Each servo's last Sync Read answer: its alert bit, or `None` when it did not answer.
+    answers: Vec<Option<bool>>,
+    /// Each servo's Sync Reads in a row without its answer.
+    silent_reads: Vec<u32>,
+}
+
+/// Attempts of a ping, a read or a write at start-up: a lost or garbled answer there should not
+/// end a run that has not begun.
+const START_ATTEMPTS: usize = 3;
+
+/// Runs `transfer` until it succeeds, up to [`START_ATTEMPTS`] times while its answer is lost
+/// or garbled; any other error is returned at once.
+fn with_retries<T>(mut transfer: impl FnMut() -> Result<T, BusError>) -> Result<T, BusError> {
+    let mut attempt = 1;
+    loop {
+        match transfer() {
+            Err(BusError::Timeout { .. } | BusError::Corrupt { .. })
+                if attempt < START_ATTEMPTS =>
+            {
+                attempt += 1;
+            }
+            result => return result,
+        }
+    }
+}
+
+/// The servos a Sync Read did not hear from this cycle (their angles are NaN).
+#[derive(Debug)]
+pub struct Unanswered {
+    /// How many.
+    pub count: usize,
+    /// The one silent longest, and why.
+    pub longest: ChainError,
+    /// Its reads in a row without an answer, this one included.
+    pub in_row: u32,
 }
 
 impl<B: ServoBus> ServoChain<B> {
     /// Pings every servo of `map` and checks its model. Touches nothing else.
     pub fn connect(mut bus: B, map: ServoMap) -> Result<Self, ChainError> {
         for (joint, model) in map.joints().iter().zip(&map.models) {
-            let reply = bus.ping(joint.id).map_err(|source| ChainError::Bus {
+            let reply = with_retries(|| bus.ping(joint.id)).map_err(|source| ChainError::Bus {
                 joint: joint.name.clone(),
                 id: joint.id,
                 source,
@@ -130,7 +164,8 @@ impl<B: ServoBus> ServoChain<B> {
             torque_off_on_fault: true,
             records: Vec::with_capacity(n * 5),
             read_buf: vec![0; n * usize::from(STATE_BYTES)],
-            alerts: vec![false; n],
+            answers: vec![None; n],
+            silent_reads: vec![0; n],
         })
     }
 
@@ -184,15 +219,20 @@ impl<B: ServoBus> ServoChain<B> {
         }
     }
 
-    /// Blames a sync transfer's error on the servo it names.
-    fn chain_error(&self, source: BusError) -> ChainError {
-        let id = match &source {
+    /// The servo a sync transfer's error names, by its index in the chain.
+    fn chain_error_index(&self, source: &BusError) -> Option<usize> {
+        let id = match source {
             BusError::Timeout { id }
             | BusError::Corrupt { id, .. }
             | BusError::Refused { id, .. } => Some(*id),
             _ => None,
         };
-        match id.and_then(|id| self.ids.iter().position(|&i| i == id)) {
+        id.and_then(|id| self.ids.iter().position(|&i| i == id))
+    }
+
+    /// Blames a sync transfer's error on the servo it names.
+    fn chain_error(&self, source: BusError) -> ChainError {
+        match self.chain_error_index(&source) {
             Some(index) => self.joint_error(index, source),
             None => ChainError::Chain(source),
         }
@@ -223,7 +263,20 @@ impl<B: ServoBus> ServoChain<B> {
     /// Returns the present joint angles, rad.
     pub fn enable_torque(&mut self) -> Result<Vec<f32>, ChainError> {
         let mut states = vec![ServoState::default(); self.ids.len()];
-        self.read_state(&mut states)?;
+        let mut attempt = 1;
+        while let Err(e) = self.read_state(&mut states) {
+            let lost = matches!(
+                e,
+                ChainError::Bus {
+                    source: BusError::Timeout { .. } | BusError::Corrupt { .. },
+                    ..
+                }
+            );
+            if !lost || attempt == START_ATTEMPTS {
+                return Err(e);
+            }
+            attempt += 1;
+        }
         let present: Vec<f32> = states.iter().map(|s| s.position_rad).collect();
         for (index, &angle) in present.iter().enumerate() {
             let id = self.ids[index];
@@ -231,18 +284,22 @@ impl<B: ServoBus> ServoChain<B> {
             let goal = self.map.to_ticks(index, angle);
             let velocity = units::rad_s_to_velocity_units(velocity_rad_s).max(1) as u32;
             let acceleration = units::rad_s2_to_acceleration_units(acceleration_rad_s2);
-            self.bus
-                .write(id, address::GOAL_POSITION, &goal.0.to_le_bytes())
+            let bus = &mut self.bus;
+            // Writes of values, so a write whose answer was lost is safely written again.
+            with_retries(|| bus.write(id, address::GOAL_POSITION, &goal.0.to_le_bytes()))
                 .and_then(|_| {
-                    self.bus
-                        .write(id, address::PROFILE_VELOCITY, &velocity.to_le_bytes())
+                    with_retries(|| {
+                        bus.write(id, address::PROFILE_VELOCITY, &velocity.to_le_bytes())
+                    })
                 })
                 .and_then(|_| {
-                    self.bus.write(
-                        id,
-                        address::PROFILE_ACCELERATION,
-                        &acceleration.to_le_bytes(),
-                    )
+                    with_retries(|| {
+                        bus.write(
+                            id,
+                            address::PROFILE_ACCELERATION,
+                            &acceleration.to_le_bytes(),
+                        )
+                    })
                 })
                 .map_err(|e| self.joint_error(index, e))?;
         }
@@ -313,7 +370,7 @@ impl<B: ServoBus> ServoChain<B> {
             STATE_BYTES,
             &self.ids,
             &mut self.read_buf,
-            &mut self.alerts,
+            &mut self.answers,
         );
         result.map_err(|e| self.chain_error(e))?;
         let stride = usize::from(STATE_BYTES);
@@ -344,8 +401,13 @@ impl<B: ServoBus> ServoChain<B> {
     }
 
     /// One Sync Read of every servo's present position, rad, into `out_rad`: the per-cycle
-    /// read. The alert bit comes with every answer, so hardware errors stop motion at once.
-    pub fn read_positions(&mut self, out_rad: &mut [f32]) -> Result<(), ChainError> {
+    /// read. The alert bit comes with every answer, so hardware errors stop motion at once. A
+    /// servo that did not answer gets NaN, and is returned in [`Unanswered`]; when none
+    /// answered, the read fails.
+    pub fn read_positions(
+        &mut self,
+        out_rad: &mut [f32],
+    ) -> Result<Option<Unanswered>, ChainError> {
         self.check_slots(out_rad.len(), "position")?;
         let n = self.ids.len();
         let result = self.bus.sync_read(
@@ -353,18 +415,53 @@ impl<B: ServoBus> ServoChain<B> {
             4,
             &self.ids,
             &mut self.read_buf[..4 * n],
-            &mut self.alerts,
+            &mut self.answers,
         );
-        result.map_err(|e| self.chain_error(e))?;
+        for (silent, answer) in self.silent_reads.iter_mut().zip(&self.answers) {
+            *silent = if answer.is_some() { 0 } else { *silent + 1 };
+        }
+        let unanswered = match result {
+            Ok(()) => None,
+            Err(e) if self.answers.iter().all(Option::is_none) => return Err(self.chain_error(e)),
+            Err(e) => {
+                let (index, &in_row) = self
+                    .silent_reads
+                    .iter()
+                    .enumerate()
+                    .max_by_key(|(_, n)| **n)
+                    .unwrap_or((0, &0));
+                // The bus named the first servo it missed; the longest silent one matters more.
+                let longest = if self.chain_error_index(&e) == Some(index) {
+                    self.chain_error(e)
+                } else {
+                    self.joint_error(
+                        index,
+                        BusError::Timeout {
+                            id: self.ids[index],
+                        },
+                    )
+                };
+                Some(Unanswered {
+                    count: self.answers.iter().filter(|a| a.is_none()).count(),
+                    longest,
+                    in_row,
+                })
+            }
+        };
         for (index, (angle, bytes)) in out_rad
             .iter_mut()
             .zip(self.read_buf.chunks_exact(4))
             .enumerate()
         {
-            let ticks = Ticks(i32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]));
-            *angle = self.map.to_joint_rad(index, ticks);
+            *angle = if self.answers[index].is_some() {
+                let ticks = Ticks(i32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]));
+                self.map.to_joint_rad(index, ticks)
+            } else {
+                f32::NAN
+            };
         }
-        self.check_alerts(|_, _| {})
+        self.check_alerts(|_, _| {})?;
+        Ok(unanswered)
     }
 
     /// Reads the Hardware Error Status of every servo whose last answer had its alert bit set,
@@ -375,7 +472,11 @@ impl<B: ServoBus> ServoChain<B> {
     ) -> Result<(), ChainError> {
         let mut fault = None;
         let mut next = 0;
-        while let Some(offset) = self.alerts[next..].iter().position(|&alert| alert) {
+        if self.answers.contains(&Some(true)) {
+            // A fault is worth its time, whatever the cycle's read was given.
+            self.bus.give_up_at(None);
+        }
+        while let Some(offset) = self.answers[next..].iter().position(|&a| a == Some(true)) {
             let index = next + offset;
             next = index + 1;
             let mut error = [0u8];

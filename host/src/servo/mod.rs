@@ -2,8 +2,9 @@
 //!
 //! - [`ServoBus`]: the small trait of a chain of servos (ping, read, write, Sync Write, Sync
 //!   Read, reboot), with [`DynamixelBus`] over a serial port (a U2D2 or the simulator's
-//!   pseudo-terminal, on the `dynamixel2` crate) and [`VirtualServoBus`] (the simulator's
-//!   servos in memory) side by side;
+//!   pseudo-terminal: instructions written by the `dynamixel2` crate, answers read with
+//!   deadlines of the wire's time) and [`VirtualServoBus`] (the simulator's servos in memory)
+//!   side by side;
 //! - [`ServoMap`]: a robot's servo map from TOML: IDs, models, offsets, directions, limits;
 //! - [`ServoChain`]: the robot's servos managed safely over any bus: every command passes the
 //!   safety limiter, torque comes on without a jump and goes off on drop and on hardware errors;
@@ -17,7 +18,7 @@ pub mod scan;
 mod virtual_bus;
 
 pub use bus::{BusError, PingReply, ServoBus};
-pub use chain::{ChainError, MAX_JOINTS, ServoChain, ServoState};
+pub use chain::{ChainError, MAX_JOINTS, ServoChain, ServoState, Unanswered};
 pub use config::{
     ConfigError, LimiterModeName, LimiterSettings, ServoConfig, ServoJoint, ServoMap,
 };

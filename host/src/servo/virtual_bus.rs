@@ -154,23 +154,32 @@ impl ServoBus for VirtualServoBus {
         length: u16,
         ids: &[u8],
         out: &mut [u8],
-        alerts: &mut [bool],
+        answers: &mut [Option<bool>],
     ) -> Result<(), BusError> {
-        check_sync_read(length, ids, out, alerts)?;
+        check_sync_read(length, ids, out, answers)?;
+        answers.iter_mut().for_each(|a| *a = None);
         self.transact(|b| encode::sync_read(b, address, length, ids))?;
         let stride = usize::from(length);
+        let mut failure = None;
         for (i, &id) in ids.iter().enumerate() {
-            let packet = self.answer(id)?;
-            if packet.params.len() != stride {
-                return Err(BusError::Corrupt {
-                    id,
-                    detail: format!("{} bytes read, {stride} asked", packet.params.len()),
-                });
-            }
+            let packet = match self.answer(id) {
+                Ok(packet) if packet.params.len() == stride => packet,
+                Ok(packet) => {
+                    failure.get_or_insert(BusError::Corrupt {
+                        id,
+                        detail: format!("{} bytes read, {stride} asked", packet.params.len()),
+                    });
+                    continue;
+                }
+                Err(e) => {
+                    failure.get_or_insert(e);
+                    continue;
+                }
+            };
             out[i * stride..(i + 1) * stride].copy_from_slice(&packet.params);
-            alerts[i] = alert(packet);
+            answers[i] = Some(alert(packet));
         }
-        Ok(())
+        failure.map_or(Ok(()), Err)
     }
 
     fn reboot(&mut self, id: u8) -> Result<(), BusError> {

@@ -450,6 +450,10 @@ pub struct BenchArgs {
     /// --pieces).
     #[arg(long)]
     pub beats: bool,
+    /// With --conduct: each piece conducted again with this fault scenario (TOML, as `conductor
+    /// sim serve --faults`), its control cycles and beat alignment beside the clean run's.
+    #[arg(long, requires = "conduct")]
+    pub faults: Option<PathBuf>,
     /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
     #[arg(long, requires = "piece_benches")]

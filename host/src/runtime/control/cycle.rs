@@ -1,26 +1,32 @@
-//! One cycle's state read: retried within the cycle when a reply was lost or corrupt, a
-//! servo's hardware fault told apart, and the cycles without an answer counted in a row.
+//! One cycle's state read. It is never retried within its cycle (a retry costs a whole Sync
+//! Read, and the cycle its period): a servo that did not answer has its angle missing this
+//! cycle, the loop goes on with what it commanded, and the cycles without any answer are
+//! counted in a row. A servo's hardware fault is told apart.
 
-use crate::servo::{BusError, ChainError};
+use crate::servo::{ChainError, Unanswered};
 
 /// How one cycle's read went.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum CycleRead {
-    /// Read, after `retries` failed attempts (the last of which said `after`).
-    Read {
-        /// Failed attempts before the good one.
-        retries: u32,
-        /// What the last failed attempt said (empty without one).
-        after: String,
-    },
-    /// A servo reported a hardware fault (no read this cycle).
-    Fault(String),
-    /// No read this cycle.
-    Missed {
-        /// Cycles in a row without a read, this one included.
+    /// Every servo answered.
+    Read,
+    /// Some servos did not answer (their angles are missing this cycle).
+    Partial {
+        /// How many did not.
+        missing: usize,
+        /// Reads in a row the longest silent of them has missed, this one included.
         in_row: u32,
-        /// What the last attempt said.
-        last: String,
+        /// Which servo that is, and why.
+        why: String,
+    },
+    /// A servo reported a hardware fault.
+    Fault(String),
+    /// No servo answered.
+    Missed {
+        /// Cycles in a row without any answer, this one included.
+        in_row: u32,
+        /// Why.
+        why: String,
     },
 }
 
@@ -31,53 +37,33 @@ pub struct StateReads {
 }
 
 impl StateReads {
-    /// Reads with `read` up to `attempts` times (at least once): a lost or corrupt reply is
-    /// tried again, any other failure ends the cycle's attempts.
-    pub fn read(
-        &mut self,
-        attempts: u32,
-        mut read: impl FnMut() -> Result<(), ChainError>,
-    ) -> CycleRead {
-        let mut last = String::new();
-        for attempt in 0..attempts.max(1) {
-            match read() {
-                Ok(()) => {
-                    self.missed_in_row = 0;
-                    return CycleRead::Read {
-                        retries: attempt,
-                        after: last,
-                    };
-                }
-                Err(e @ ChainError::Hardware { .. }) => {
-                    self.missed_in_row += 1;
-                    return CycleRead::Fault(crate::error_chain(&e));
-                }
-                Err(e) => {
-                    let retryable = matches!(
-                        &e,
-                        ChainError::Bus {
-                            source: BusError::Timeout { .. } | BusError::Corrupt { .. },
-                            ..
-                        }
-                    );
-                    last = crate::error_chain(&e);
-                    if !retryable {
-                        break;
-                    }
-                }
+    /// Classifies this cycle's read (`result` of [`crate::servo::ServoChain::read_positions`]).
+    pub fn read(&mut self, result: Result<Option<Unanswered>, ChainError>) -> CycleRead {
+        let read = match result {
+            Ok(None) => CycleRead::Read,
+            Ok(Some(unanswered)) => CycleRead::Partial {
+                missing: unanswered.count,
+                in_row: unanswered.in_row,
+                why: crate::error_chain(&unanswered.longest),
+            },
+            Err(e @ ChainError::Hardware { .. }) => CycleRead::Fault(crate::error_chain(&e)),
+            Err(e) => {
+                self.missed_in_row += 1;
+                return CycleRead::Missed {
+                    in_row: self.missed_in_row,
+                    why: crate::error_chain(&e),
+                };
             }
-        }
-        self.missed_in_row += 1;
-        CycleRead::Missed {
-            in_row: self.missed_in_row,
-            last,
-        }
+        };
+        self.missed_in_row = 0;
+        read
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::servo::BusError;
 
     fn lost(id: u8) -> ChainError {
         ChainError::Bus {
@@ -88,87 +74,56 @@ mod tests {
     }
 
     #[test]
-    fn a_lost_reply_is_retried_within_the_cycle() {
+    fn cycles_without_any_answer_are_counted_in_a_row_and_any_answer_resets_them() {
         let mut reads = StateReads::default();
-        let mut failures = 2;
-        let outcome = reads.read(3, || {
-            if failures > 0 {
-                failures -= 1;
-                Err(lost(4))
-            } else {
-                Ok(())
-            }
-        });
-        let CycleRead::Read { retries, after } = outcome else {
-            panic!("read on the third attempt: {outcome:?}");
-        };
-        assert_eq!(retries, 2);
-        assert!(after.contains("servo 4"), "{after}");
-        assert_eq!(
-            reads.read(1, || Ok(())),
-            CycleRead::Read {
-                retries: 0,
-                after: String::new()
-            }
-        );
-    }
-
-    #[test]
-    fn missed_cycles_are_counted_in_a_row_and_a_read_resets_them() {
-        let mut reads = StateReads::default();
-        let mut calls = 0;
-        let missed = reads.read(3, || {
-            calls += 1;
-            Err(lost(2))
-        });
-        assert_eq!(calls, 3, "every attempt tried");
-        assert!(
-            matches!(missed, CycleRead::Missed { in_row: 1, .. }),
-            "{missed:?}"
-        );
+        assert_eq!(reads.read(Ok(None)), CycleRead::Read);
         assert!(matches!(
-            reads.read(0, || Err(lost(2))),
-            CycleRead::Missed { in_row: 2, .. }
+            reads.read(Err(lost(2))),
+            CycleRead::Missed { in_row: 1, .. }
         ));
-        assert!(matches!(reads.read(1, || Ok(())), CycleRead::Read { .. }));
+        let CycleRead::Missed { in_row: 2, why } = reads.read(Err(lost(2))) else {
+            panic!("two in a row");
+        };
+        assert!(
+            why.contains("servo 2") && why.contains("did not answer"),
+            "{why}"
+        );
+        // One servo answering is an answer: the run hears the robot.
+        let partial = reads.read(Ok(Some(Unanswered {
+            count: 3,
+            longest: lost(4),
+            in_row: 5,
+        })));
+        let CycleRead::Partial {
+            missing: 3,
+            in_row: 5,
+            why,
+        } = partial
+        else {
+            panic!("partial: {partial:?}");
+        };
+        assert!(why.contains("servo 4"), "{why}");
         assert!(matches!(
-            reads.read(1, || Err(lost(2))),
+            reads.read(Err(lost(2))),
             CycleRead::Missed { in_row: 1, .. }
         ));
     }
 
     #[test]
-    fn a_hardware_fault_or_a_dead_port_is_not_retried() {
+    fn a_hardware_fault_is_named_and_is_not_a_lost_answer() {
         let mut reads = StateReads::default();
-        let mut calls = 0;
-        let fault = reads.read(3, || {
-            calls += 1;
-            Err(ChainError::Hardware {
-                joint: "right_elbow".into(),
-                id: 4,
-                faults: "overload".into(),
-            })
-        });
-        assert_eq!(calls, 1);
+        let fault = reads.read(Err(ChainError::Hardware {
+            joint: "right_elbow".into(),
+            id: 4,
+            faults: "overload".into(),
+        }));
         let CycleRead::Fault(why) = fault else {
             panic!("a fault: {fault:?}");
         };
-        assert!(why.contains("overload"), "{why}");
-        calls = 0;
-        let dead = reads.read(3, || {
-            calls += 1;
-            Err(ChainError::Chain(BusError::Io(std::io::Error::other(
-                "unplugged",
-            ))))
-        });
-        assert_eq!(
-            calls, 1,
-            "only a lost or corrupt reply is worth another try"
-        );
-        // The fault's cycle had no read either: two in a row.
-        assert!(
-            matches!(dead, CycleRead::Missed { in_row: 2, .. }),
-            "{dead:?}"
-        );
+        assert!(why.contains("overload") && why.contains("servo 4"), "{why}");
+        assert!(matches!(
+            reads.read(Err(lost(2))),
+            CycleRead::Missed { in_row: 1, .. }
+        ));
     }
 }

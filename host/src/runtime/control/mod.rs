@@ -8,7 +8,7 @@
 //! - [`clock`]: the music's present, and the pace of the cycles;
 //! - [`stop`]: the reasons to stop of itself (Ctrl-C, duration, end of music, watchdog);
 //! - [`ramp`]: the soft start and the soft stop;
-//! - [`cycle`]: the state read, retried within its cycle;
+//! - [`cycle`]: the state read, whole, partial or missed;
 //! - telemetry: each cycle to the recorder ([`crate::record::telemetry`]) and the status line.
 
 pub mod clock;
@@ -113,8 +113,8 @@ pub struct ControlCounters {
     pub cycles: u64,
     /// Cycles that ended after their deadline.
     pub overruns: u64,
-    /// Reads that failed and were retried within their cycle.
-    pub retried_reads: u64,
+    /// Cycles in which some servos did not answer the state read (their angles missing).
+    pub partial_reads: u64,
     /// Cycles without a state read.
     pub failed_reads: u64,
     /// Keypoint frames received.
@@ -190,6 +190,9 @@ pub struct ControlLoop<'a, B: ServoBus> {
     /// Where the loop shows how far it is.
     pub status: Arc<LiveStatus>,
 }
+
+/// What a cycle keeps for itself after its state read: telemetry and the pacing, s.
+const READ_RESERVE: Duration = Duration::from_millis(1);
 
 impl ControlCounters {
     fn count_limits(&mut self, report: &LimitReport) {
@@ -314,7 +317,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
         let mut reads = StateReads::default();
         let mut pacer = Pacer::new(
             Duration::from_secs_f64(1.0 / self.config.rates.control_hz),
-            loop_start,
+            Instant::now(),
         );
         let mut counters = ControlCounters::default();
         let mut scratch = (
@@ -399,20 +402,24 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 }
             };
             counters.count_limits(&report);
-            // The soft stop does not wait on a servo that does not answer.
-            let attempts = if ramps.phase() == Phase::Stopping {
-                1
-            } else {
-                1 + safety.bus_retries
-            };
-            match reads.read(attempts, || self.chain.read_positions(&mut measured)) {
-                CycleRead::Read { retries, after } => {
-                    if retries > 0 {
-                        counters.retried_reads += 1;
-                        event(
-                            format!("state read retried {retries}× after: {after}"),
-                            true,
-                        );
+            // The read gives up in time for the cycle to end on time: a lost answer costs
+            // this cycle its angles, not the next cycle its start.
+            let give_up = pacer.cycle_end().checked_sub(READ_RESERVE);
+            self.chain.bus_mut().give_up_at(give_up);
+            let read = self.chain.read_positions(&mut measured);
+            self.chain.bus_mut().give_up_at(None);
+            match reads.read(read) {
+                CycleRead::Read => {}
+                CycleRead::Partial { in_row, why, .. } => {
+                    counters.partial_reads += 1;
+                    // One servo silent for good (a cable pulled) ends the run like all of them.
+                    if ramps.phase() != Phase::Stopping
+                        && stopping.is_none()
+                        && in_row >= safety.max_failed_cycles
+                    {
+                        stopping = Some(StopReason::ServoFault(format!(
+                            "{in_row} control cycles without its answer: {why}"
+                        )));
                     }
                 }
                 CycleRead::Fault(why) => {
@@ -420,7 +427,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                     counters.failed_reads += 1;
                     stopping.get_or_insert(StopReason::ServoFault(why));
                 }
-                CycleRead::Missed { in_row, last } => {
+                CycleRead::Missed { in_row, why } => {
                     measured.iter_mut().for_each(|m| *m = f32::NAN);
                     counters.failed_reads += 1;
                     if ramps.phase() != Phase::Stopping
@@ -428,7 +435,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                         && in_row >= safety.max_failed_cycles
                     {
                         stopping = Some(StopReason::ServoFault(format!(
-                            "{in_row} control cycles without an answer; last: {last}"
+                            "{in_row} control cycles without an answer; last: {why}"
                         )));
                     }
                 }

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use conductor_models::dataset::BeatTimes;
+use conductor_sim::Scenario;
 
 use conductor_host::audio::demo;
 use conductor_host::audio::load_for_features;
@@ -103,10 +104,12 @@ pub fn pieces_in(dir: &Path) -> Result<Vec<BenchPiece>, BenchConductError> {
     Ok(pieces)
 }
 
-/// Conducts each piece on the default configuration; returns each run's report.
+/// Conducts each piece on `config` (with `faults` injected by the simulator); returns each
+/// run's report.
 pub fn run(
     pieces: &[BenchPiece],
     config: &ConductConfig,
+    faults: Option<&Scenario>,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<(String, ConductReport)>, BenchConductError> {
     let mut out = Vec::new();
@@ -123,12 +126,49 @@ pub fn run(
             record: None,
             duration_s: None,
             status: Arc::default(),
-            faults: None,
+            faults: faults.cloned(),
             stop: Arc::new(AtomicBool::new(false)),
         })?;
         out.push((piece.name.clone(), report));
     }
     Ok(out)
+}
+
+/// The control cycles and the robot's beat alignment of each piece, clean and under wire
+/// faults, side by side (the goal under 1 % of each fault: ≤ 2 % of cycles late, the cycle count
+/// within 1 % of the clean run's, the robot's beat F within 0.05).
+pub fn faults_report(
+    clean: &[(String, ConductReport)],
+    faulted: &[(String, ConductReport)],
+) -> String {
+    let mut s = String::from(
+        "under wire faults      cycles (clean / faulted / ratio)   late cycles % (clean / faulted)   reads missing servos / none, %   robot beat F (clean / faulted)   stop\n",
+    );
+    for ((name, c), (_, f)) in clean.iter().zip(faulted) {
+        let (cc, fc) = (&c.outcome.counters, &f.outcome.counters);
+        let percent = |n: u64, of: u64| 100.0 * n as f64 / of.max(1) as f64;
+        let robot_f = |r: &ConductReport| {
+            r.beats
+                .as_ref()
+                .and_then(|b| b.measured.as_ref())
+                .map_or_else(|| "—".into(), |m| format!("{:.2}", m.f_measure))
+        };
+        s += &format!(
+            "{:<22} {:>6} / {:>6} / {:>5.3}            {:>5.1} / {:<5.1}                   {:>5.1} / {:<5.1}                      {:>4} / {:<4}                   {}\n",
+            name.chars().take(22).collect::<String>(),
+            cc.cycles,
+            fc.cycles,
+            fc.cycles as f64 / cc.cycles.max(1) as f64,
+            percent(cc.overruns, cc.cycles),
+            percent(fc.overruns, fc.cycles),
+            percent(fc.partial_reads, fc.cycles),
+            percent(fc.failed_reads, fc.cycles),
+            robot_f(c),
+            robot_f(f),
+            f.outcome.stop,
+        );
+    }
+    s
 }
 
 fn ms(v: Option<f64>) -> String {

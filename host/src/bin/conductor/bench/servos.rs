@@ -106,7 +106,7 @@ fn time_cycles(
         records.extend_from_slice(&2048i32.to_le_bytes());
     }
     let mut positions = vec![0u8; 4 * ids.len()];
-    let mut alerts = vec![false; ids.len()];
+    let mut answers = vec![None; ids.len()];
     let mut failure = None;
     let timing = time_runs(runs, || {
         let cycle = bus
@@ -117,7 +117,7 @@ fn time_cycles(
                     4,
                     ids,
                     &mut positions,
-                    &mut alerts,
+                    &mut answers,
                 )
             });
         if let Err(e) = cycle {

@@ -42,10 +42,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
             None => vec![bench::conduct::demo_piece()?],
         };
         let config = ConductConfig::default();
-        let results = bench::conduct::run(&pieces, &config, |name| {
+        let faults = args
+            .faults
+            .as_deref()
+            .map(|path| -> Result<_> {
+                let scenario = super::sim::read_scenario(path)?;
+                scenario
+                    .validate()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                Ok(scenario)
+            })
+            .transpose()?;
+        let results = bench::conduct::run(&pieces, &config, None, |name| {
             eprintln!("conducting {name} …");
         })?;
         say_raw!("{}", bench::conduct::report(&results));
+        if let Some(scenario) = faults {
+            let faulted = bench::conduct::run(&pieces, &config, Some(&scenario), |name| {
+                eprintln!("conducting {name} with the faults …");
+            })?;
+            say_raw!("\n{}", bench::conduct::faults_report(&results, &faulted));
+        }
         return Ok(());
     }
     if args.listen {

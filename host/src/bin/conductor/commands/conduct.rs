@@ -264,12 +264,12 @@ fn summary(report: &ConductReport) {
         }
     );
     eprintln!(
-        "{} cycles ({} overruns), {} keypoint frames ({} rejected), {} reads retried, {} cycles without a read, {} telemetry messages dropped; limits held back {} cycles, ranges clipped {}",
+        "{} cycles ({} overruns), {} keypoint frames ({} rejected), {} reads with servos missing, {} cycles without a read, {} telemetry messages dropped; limits held back {} cycles, ranges clipped {}",
         c.cycles,
         c.overruns,
         c.frames,
         c.rejected(),
-        c.retried_reads,
+        c.partial_reads,
         c.failed_reads,
         report.telemetry_dropped,
         c.motion_limited_cycles,

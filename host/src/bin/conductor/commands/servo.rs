@@ -222,6 +222,7 @@ fn move_joint(
         chain.command(&targets, MOVE_PERIOD_S, &mut commands)?;
         // Positions (and, through the alert bit, hardware errors) every cycle; the full state
         // (current, voltage, temperature) at 2 Hz.
+        // A servo that missed this read has NaN, which has not arrived: the next read decides.
         chain.read_positions(&mut positions)?;
         if step.is_multiple_of(50) {
             chain.read_state(&mut states)?;
