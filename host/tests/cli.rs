@@ -8,28 +8,13 @@ fn conductor() -> Command {
 
 fn write_tone_wav(path: &std::path::Path, seconds: f64) {
     let rate = 22_050u32;
-    let n = (seconds * rate as f64) as usize;
-    let mut bytes = Vec::new();
-    let data_len = (n * 2) as u32;
-    bytes.extend_from_slice(b"RIFF");
-    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
-    bytes.extend_from_slice(b"WAVEfmt ");
-    bytes.extend_from_slice(&16u32.to_le_bytes());
-    bytes.extend_from_slice(&1u16.to_le_bytes());
-    bytes.extend_from_slice(&1u16.to_le_bytes());
-    bytes.extend_from_slice(&rate.to_le_bytes());
-    bytes.extend_from_slice(&(rate * 2).to_le_bytes());
-    bytes.extend_from_slice(&2u16.to_le_bytes());
-    bytes.extend_from_slice(&16u16.to_le_bytes());
-    bytes.extend_from_slice(b"data");
-    bytes.extend_from_slice(&data_len.to_le_bytes());
-    for i in 0..n {
-        let v = (0.3
-            * (2.0 * std::f64::consts::PI * 440.0 * i as f64 / rate as f64).sin()
-            * 32767.0) as i16;
-        bytes.extend_from_slice(&v.to_le_bytes());
-    }
-    std::fs::write(path, bytes).expect("write wav");
+    let n = (seconds * f64::from(rate)) as usize;
+    let tone: Vec<f32> = (0..n)
+        .map(|i| {
+            (0.3 * (2.0 * std::f64::consts::PI * 440.0 * i as f64 / f64::from(rate)).sin()) as f32
+        })
+        .collect();
+    conductor_models::wav::write_pcm16(path, &tone, 1, rate).expect("write wav");
 }
 
 #[test]

@@ -520,3 +520,145 @@ impl<B: ServoBus> Drop for ServoChain<B> {
         }
     }
 }
+
+/// The chain's own behaviour on the simulator's servos in memory. The wire, the limiter and the
+/// fault paths over a real pseudo-terminal are in `host/tests/servo_pty.rs`.
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use conductor_sim::{Faults, Rng, VirtualBus, VirtualServo};
+
+    use super::*;
+    use crate::servo::VirtualServoBus;
+
+    const MAP: &str = r#"
+[[joint]]
+name = "right_shoulder_pitch"
+id = 1
+model = "XM430-W210"
+min_deg = -30
+max_deg = 30
+max_velocity_deg_s = 120
+max_acceleration_deg_s2 = 1500
+
+[[joint]]
+name = "right_elbow"
+id = 2
+model = "XM430-W210"
+min_deg = 0
+max_deg = 90
+max_velocity_deg_s = 120
+max_acceleration_deg_s2 = 1500
+
+[[joint]]
+name = "head_pan"
+id = 3
+model = "XM430-W210"
+min_deg = -45
+max_deg = 45
+max_velocity_deg_s = 90
+max_acceleration_deg_s2 = 1000
+"#;
+
+    fn three_servos(faults: Faults, seed: u64) -> Result<ServoChain<VirtualServoBus>, ChainError> {
+        let model = Model::by_name("XM430-W210").expect("known");
+        let mut servos = VirtualBus::new(
+            [(1, 2048), (2, 2400), (3, 1900)]
+                .into_iter()
+                .map(|(id, ticks)| VirtualServo::new(model, id, Ticks(ticks)))
+                .collect(),
+        );
+        servos.faults = faults;
+        servos.set_rng(Rng::new(seed));
+        let map = ServoMap::parse(MAP, Path::new("test.toml")).expect("valid map");
+        ServoChain::connect(VirtualServoBus::new(servos), map)
+    }
+
+    #[test]
+    fn a_silent_servo_is_nan_in_the_cycle_s_read_and_counted_in_a_row() {
+        let mut chain = three_servos(Faults::default(), 1).expect("connects");
+        chain.enable_torque().expect("torque on");
+        let mut angles = [0.0f32; 3];
+        assert!(chain.read_positions(&mut angles).expect("reads").is_none());
+        assert!(angles.iter().all(|a| a.is_finite()));
+
+        chain.bus_mut().servos().faults.silent = vec![2];
+        for expected_in_row in 1..=3 {
+            let missing = chain
+                .read_positions(&mut angles)
+                .expect("two of three answered")
+                .expect("one did not");
+            assert_eq!((missing.count, missing.in_row), (1, expected_in_row));
+            assert!(
+                matches!(missing.longest, ChainError::Bus { id: 2, .. }),
+                "{}",
+                missing.longest
+            );
+            assert!(angles[1].is_nan() && angles[0].is_finite() && angles[2].is_finite());
+        }
+        chain.bus_mut().servos().faults.silent.clear();
+        assert!(chain.read_positions(&mut angles).expect("reads").is_none());
+        chain.bus_mut().servos().faults.silent = vec![2];
+        let missing = chain.read_positions(&mut angles).expect("reads");
+        assert_eq!(
+            missing.map(|m| m.in_row),
+            Some(1),
+            "an answer resets the count"
+        );
+
+        // No servo answering is not a reading at all.
+        chain.bus_mut().servos().faults.silent = vec![1, 2, 3];
+        assert!(matches!(
+            chain.read_positions(&mut angles),
+            Err(ChainError::Bus { id: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn start_up_rides_out_lost_answers_and_names_a_servo_that_never_answers() {
+        // A quarter of all answers lost: every ping, read and write of the start-up still
+        // gets through in its three attempts (for this seed), and the torque comes on at the
+        // present pose.
+        let lossy = Faults {
+            drop_rate: 0.25,
+            ..Faults::default()
+        };
+        let mut chain = three_servos(lossy, 7).expect("connects through the losses");
+        let present = chain.enable_torque().expect("torque on through the losses");
+        let expected = [
+            0.0f32,
+            (2400.0 - 2048.0) * 360.0 / 4096.0,
+            (1900.0 - 2048.0) * 360.0 / 4096.0,
+        ];
+        for (got, want) in present.iter().zip(expected) {
+            assert!(
+                (got.to_degrees() - want).abs() < 0.1,
+                "{got} rad vs {want}°"
+            );
+        }
+        let servos = chain.bus_mut().servos();
+        assert!(servos.servos().iter().all(VirtualServo::torque_on));
+
+        let gone = Faults {
+            silent: vec![2],
+            ..Faults::default()
+        };
+        let err = three_servos(gone, 1).err().expect("servo 2 never answers");
+        assert!(
+            matches!(
+                &err,
+                ChainError::Bus {
+                    id: 2,
+                    source: BusError::Timeout { .. },
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains("\"right_elbow\" (servo 2)"),
+            "{err}"
+        );
+    }
+}
