@@ -22,7 +22,7 @@
 //! watchdog_s = 0.5           # a stage silent this long stops the run
 //! max_keypoint_step = 0.2    # image units a keypoint may move in one 30 Hz frame
 //! keypoint_smoothing_s = 0.05  # centred Gaussian on the keypoints (0: none)
-//! max_failed_cycles = 10     # consecutive cycles without a servo's answer before stopping
+//! max_failed_cycles = 25     # consecutive cycles without a servo's answer before stopping
 //!
 //! [limits]                   # tighten the servo map's limits (never loosen)
 //! velocity_scale = 1.0       # of each joint's maximum speed
@@ -176,7 +176,7 @@ impl Default for Safety {
             watchdog_s: 0.5,
             max_keypoint_step: 0.2,
             keypoint_smoothing_s: 0.05,
-            max_failed_cycles: 10,
+            max_failed_cycles: 25,
         }
     }
 }

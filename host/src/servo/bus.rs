@@ -89,8 +89,8 @@ pub trait ServoBus {
     fn reboot(&mut self, id: u8) -> Result<(), BusError>;
 
     /// Answers still awaited at `at` are given up for lost (a control cycle that must end
-    /// then), though each is given at least its own wire time and a small margin; `None`
-    /// waits for each its due time and the port's margin. Buses that never wait ignore it.
+    /// then), though each is given at least its own wire time and how late the port's answers
+    /// usually come; `None` waits for each its due time and the ROBOTIS SDK's 34 ms. Buses that never wait ignore it.
     fn give_up_at(&mut self, at: Option<std::time::Instant>) {
         let _ = at;
     }

@@ -100,7 +100,7 @@ pub struct ServoChain<B: ServoBus> {
 
 /// Attempts of a ping, a read or a write at start-up: a lost or garbled answer there should not
 /// end a run that has not begun.
-const START_ATTEMPTS: usize = 3;
+const START_ATTEMPTS: usize = 5;
 
 /// Runs `transfer` until it succeeds, up to [`START_ATTEMPTS`] times while its answer is lost
 /// or garbled; any other error is returned at once.
@@ -262,22 +262,23 @@ impl<B: ServoBus> ServoChain<B> {
     /// limiter from that pose.
     /// Returns the present joint angles, rad.
     pub fn enable_torque(&mut self) -> Result<Vec<f32>, ChainError> {
-        let mut states = vec![ServoState::default(); self.ids.len()];
-        let mut attempt = 1;
-        while let Err(e) = self.read_state(&mut states) {
-            let lost = matches!(
-                e,
-                ChainError::Bus {
-                    source: BusError::Timeout { .. } | BusError::Corrupt { .. },
-                    ..
-                }
+        // Servo by servo, each tried again on a lost answer: one Sync Read would need every
+        // servo's answer at once, which a lossy wire rarely gives.
+        let mut present = Vec::with_capacity(self.ids.len());
+        for index in 0..self.ids.len() {
+            let id = self.ids[index];
+            let mut bytes = [0u8; 4];
+            let bus = &mut self.bus;
+            let alert = with_retries(|| bus.read(id, address::PRESENT_POSITION, &mut bytes))
+                .map_err(|e| self.joint_error(index, e))?;
+            self.answers[index] = Some(alert);
+            present.push(
+                self.map
+                    .to_joint_rad(index, Ticks(i32::from_le_bytes(bytes))),
             );
-            if !lost || attempt == START_ATTEMPTS {
-                return Err(e);
-            }
-            attempt += 1;
         }
-        let present: Vec<f32> = states.iter().map(|s| s.position_rad).collect();
+        // A servo already in fault is not switched on.
+        self.check_alerts(|_, _| {})?;
         for (index, &angle) in present.iter().enumerate() {
             let id = self.ids[index];
             let (velocity_rad_s, acceleration_rad_s2) = self.map.profile(index);
@@ -480,8 +481,8 @@ impl<B: ServoBus> ServoChain<B> {
             let index = next + offset;
             next = index + 1;
             let mut error = [0u8];
-            self.bus
-                .read(self.ids[index], address::HARDWARE_ERROR_STATUS, &mut error)
+            let (bus, id) = (&mut self.bus, self.ids[index]);
+            with_retries(|| bus.read(id, address::HARDWARE_ERROR_STATUS, &mut error))
                 .map_err(|e| self.joint_error(index, e))?;
             let error = HardwareError(error[0]);
             record(index, error);
@@ -618,7 +619,7 @@ max_acceleration_deg_s2 = 1000
     #[test]
     fn start_up_rides_out_lost_answers_and_names_a_servo_that_never_answers() {
         // A quarter of all answers lost: every ping, read and write of the start-up still
-        // gets through in its three attempts (for this seed), and the torque comes on at the
+        // gets through in its five attempts (for this seed), and the torque comes on at the
         // present pose.
         let lossy = Faults {
             drop_rate: 0.25,

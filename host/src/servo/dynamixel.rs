@@ -7,8 +7,9 @@
 //! and a half 100 Hz cycles); and dynamixel2 0.9.1 subtracts 2 from a status packet's length
 //! field unchecked, which panics on a short header (see `host/tests/dynamixel2_short_status.rs`).
 //! Here an answer is awaited for its wire time and the same 34 ms, or until a control cycle
-//! must end ([`ServoBus::give_up_at`]; never before its wire time and 1.5 ms), a Sync Read
-//! keeps the answers that came, and a malformed packet is an error like any other.
+//! must end ([`ServoBus::give_up_at`]; never before its wire time and how late this port's
+//! answers come, learnt in [`super::latency`]), a Sync Read keeps the answers that came, and a
+//! malformed packet is an error like any other.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -21,6 +22,7 @@ use firmware_shared::dynamixel::{
 use serial2::SerialPort;
 
 use super::bus::{BusError, PingReply, ServoBus, check_sync_read};
+use super::latency::{REPLY_MARGIN, ReplyLatency};
 
 /// Bytes of the driver's write buffer: a Sync Write to 32 servos of 4 bytes, stuffed.
 const BUFFER_BYTES: usize = 1024;
@@ -30,11 +32,6 @@ const PACKET_BYTES: usize = 1024;
 const STATUS_OVERHEAD: usize = 11;
 /// The longest a servo waits before it answers: Return Delay Time 254 × 2 µs.
 const MAX_RETURN_DELAY: Duration = Duration::from_micros(508);
-/// How long after its bytes are due an answer is awaited: the ROBOTIS SDK's allowance for a
-/// USB adapter's latency timer (16 ms by default on FTDI chips).
-const REPLY_MARGIN: Duration = Duration::from_millis(34);
-/// The least margin a caller's deadline leaves an answer (a pseudo-terminal's scheduling).
-const MIN_MARGIN: Duration = Duration::from_micros(1_500);
 
 /// Servos on a serial port: a USB adapter such as the U2D2, or the simulator's pseudo-terminal.
 pub struct DynamixelBus {
@@ -46,6 +43,7 @@ pub struct DynamixelBus {
     events: VecDeque<Result<Packet<PACKET_BYTES>, ParseError>>,
     received: Vec<u8>,
     give_up_at: Option<Instant>,
+    latency: ReplyLatency,
     path: PathBuf,
 }
 
@@ -68,6 +66,7 @@ impl DynamixelBus {
             events: VecDeque::new(),
             received: vec![0; 256],
             give_up_at: None,
+            latency: ReplyLatency::new(),
             path: path.to_path_buf(),
         })
     }
@@ -131,13 +130,17 @@ impl DynamixelBus {
     ) -> Result<Option<Packet<PACKET_BYTES>>, (u8, ParseError)> {
         let mut deadline = due + REPLY_MARGIN;
         if let Some(at) = self.give_up_at {
-            // The caller's cycle may cut the margin, never the answer's own time.
-            deadline = deadline.min(at.max(due + MIN_MARGIN));
+            // The caller's cycle may cut the margin, never below how late this port answers.
+            deadline = deadline.min(at.max(due + self.latency.floor()));
         }
         loop {
             while let Some(event) = self.events.pop_front() {
                 match event {
-                    Ok(packet) if packet.is_status() => return Ok(Some(packet)),
+                    Ok(packet) if packet.is_status() => {
+                        self.latency
+                            .record(Instant::now().saturating_duration_since(due));
+                        return Ok(Some(packet));
+                    }
                     Ok(_) => {} // an instruction echoed by a half-duplex adapter
                     Err(e) => return Err((parse_error_id(&e), e)),
                 }

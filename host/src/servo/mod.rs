@@ -14,6 +14,7 @@ mod bus;
 mod chain;
 mod config;
 mod dynamixel;
+mod latency;
 pub mod scan;
 mod virtual_bus;
 

@@ -45,13 +45,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let faults = args
             .faults
             .as_deref()
-            .map(|path| -> Result<_> {
-                let scenario = super::sim::read_scenario(path)?;
-                scenario
-                    .validate()
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-                Ok(scenario)
-            })
+            .map(super::sim::read_checked_scenario)
             .transpose()?;
         let results = bench::conduct::run(&pieces, &config, None, |name| {
             eprintln!("conducting {name} …");

@@ -16,7 +16,6 @@ use conductor_host::runtime::{
     ConductConfig, ConductInput, ConductReport, ConductRun, conduct, config::ConductConfigError,
 };
 use conductor_models::dataset::BeatTimes;
-use conductor_sim::Scenario;
 
 use crate::cli::{ConductArgs, ConfigCommand, ConfigOverrides, RenderArgs};
 
@@ -118,13 +117,7 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
     let faults = args
         .faults
         .as_deref()
-        .map(|path| -> Result<Scenario> {
-            let scenario = super::sim::read_scenario(path)?;
-            scenario
-                .validate()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            Ok(scenario)
-        })
+        .map(super::sim::read_checked_scenario)
         .transpose()?;
     let input = match (&args.audio, &args.mic) {
         (_, Some(device)) => ConductInput::Mic {

@@ -20,11 +20,20 @@ pub fn run(command: SimCommand) -> Result<()> {
 }
 
 /// A fault scenario file, read as written (check it with [`Scenario::validate`]).
-pub fn read_scenario(path: &Path) -> Result<Scenario> {
+fn read_scenario(path: &Path) -> Result<Scenario> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading the fault scenario {}", path.display()))?;
     toml::from_str::<Scenario>(&text)
         .with_context(|| format!("{}: not a fault scenario", path.display()))
+}
+
+/// Reads a fault scenario and checks its values (rates within 0–1, events with their servo).
+pub fn read_checked_scenario(path: &Path) -> Result<Scenario> {
+    let scenario = read_scenario(path)?;
+    scenario
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(scenario)
 }
 
 fn scenario(args: &SimServeArgs) -> Result<Scenario> {
