@@ -151,7 +151,12 @@ impl DynamixelBus {
             else {
                 return Ok(None);
             };
-            if self.reader.set_read_timeout(left).is_err() {
+            // serial2 waits whole milliseconds (rounded down): under one it would not wait at
+            // all and this loop would spin a core through every Sync Read, so the last fraction
+            // is slept in steps of 0.2 ms between reads that do not wait.
+            let short = left < Duration::from_millis(1);
+            let timeout = if short { Duration::ZERO } else { left };
+            if self.reader.set_read_timeout(timeout).is_err() {
                 return Ok(None);
             }
             match self.reader.read(&mut self.received) {
@@ -164,7 +169,12 @@ impl DynamixelBus {
                     if matches!(
                         e.kind(),
                         std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock
-                    ) => {}
+                    ) =>
+                {
+                    if short {
+                        std::thread::sleep(left.min(Duration::from_micros(200)));
+                    }
+                }
                 Err(_) => return Ok(None),
             }
         }
