@@ -121,10 +121,11 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         assert!(n * 50 <= cycles, "{key}: {n} of {cycles} cycles");
     }
     assert_eq!(report["telemetry_dropped"], 0, "{report}");
-    // A late cycle now and then (the machine is shared), never a habit.
+    // A late cycle now and then, never a habit: this debug build on a shared machine runs
+    // 1–6 % late (the release build 0.3–1.3 %, `conductor bench --conduct`).
     let overruns = counters["overruns"].as_u64().expect("overruns");
     assert!(
-        overruns * 20 <= cycles,
+        overruns * 10 <= cycles,
         "{overruns} of {cycles} cycles late"
     );
     // The limiter shapes the strokes (speed and acceleration) in some cycles; the range only

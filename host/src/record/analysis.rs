@@ -173,6 +173,9 @@ pub fn hand_height(
     let rate = 1.0 / period;
     let scale = image_units_per_m(retargeter)?;
     let mut q = retargeter.rest().to_vec();
+    // A servo that missed a cycle's read keeps its last reading (10 ms old): its joint does not
+    // jump back to rest, and the other joints' readings of that cycle are kept.
+    let mut read = vec![false; hinge_of_servo.len()];
     let mut samples: Vec<(f64, f64)> = Vec::new();
     for s in control
         .iter()
@@ -183,11 +186,15 @@ pub fn hand_height(
             Angles::Commanded => &s.commanded_rad,
             Angles::Measured => &s.measured_rad,
         };
-        if values[..s.joints].iter().any(|v| !v.is_finite()) {
-            continue;
+        for ((&h, &v), read) in hinge_of_servo.iter().zip(values).zip(&mut read) {
+            if v.is_finite() {
+                q[h] = f64::from(v);
+                *read = true;
+            }
         }
-        for (&h, &v) in hinge_of_servo.iter().zip(values) {
-            q[h] = f64::from(v);
+        let fresh = values[..s.joints].iter().any(|v| v.is_finite());
+        if !fresh || read.iter().any(|r| !r) {
+            continue;
         }
         let [(_, wrist), _] = retargeter.arm_points(&q);
         samples.push((s.audio_s, -wrist.z * scale));
@@ -295,6 +302,7 @@ pub struct LatencyBudget {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::servo::MAX_JOINTS;
 
     #[test]
     fn the_uniform_grid_interpolates_and_holds_the_first_value() {
@@ -304,5 +312,83 @@ mod tests {
         assert_eq!(grid[0], 1.0);
         assert!((grid[1] - 2.0).abs() < 1e-9);
         assert!((grid[2] - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_servo_that_misses_reads_does_not_move_the_measured_hand() {
+        let robot = crate::robot::find("conductor").expect("bundled");
+        let map = robot.servos.clone().expect("a servo map");
+        let hinge_of_servo: Vec<usize> = map
+            .joints()
+            .iter()
+            .map(|j| {
+                robot
+                    .model
+                    .hinge_index(&j.name)
+                    .expect("a joint of the robot")
+            })
+            .collect();
+        let method = conductor_kinematics::retarget::Method::BoneDirection;
+        let mut retargeter = Retargeter::new(robot.model.clone(), method).expect("retargets");
+        let rest = retargeter.rest().to_vec();
+        let n = hinge_of_servo.len();
+        // Every joint swinging at 1.5 Hz about its rest angle, read at 100 Hz for 4 s.
+        let sample = |k: usize| {
+            let t = k as f64 / 100.0;
+            let mut s = ControlSample {
+                audio_s: t,
+                keypoints_s: t,
+                wall_s: t,
+                phase: Phase::Running,
+                joints: n,
+                targets_rad: [f32::NAN; MAX_JOINTS],
+                commanded_rad: [f32::NAN; MAX_JOINTS],
+                measured_rad: [f32::NAN; MAX_JOINTS],
+                position_limited: 0,
+                motion_limited: 0,
+                work_s: 0.0,
+            };
+            for (j, &h) in hinge_of_servo.iter().enumerate() {
+                let swing = 0.3 * (2.0 * std::f64::consts::PI * 1.5 * t).sin();
+                s.measured_rad[j] = (rest[h] + swing) as f32;
+            }
+            s
+        };
+        let whole: Vec<ControlSample> = (0..400).map(sample).collect();
+        // Some servo misses its read in 19 cycles of 20 (a cycle that threw those away would
+        // keep one in twenty), and one cycle in twenty hears no servo at all.
+        let lossy: Vec<ControlSample> = (0..400)
+            .map(|k| {
+                let mut s = sample(k);
+                if k % 20 == 10 {
+                    s.measured_rad[..n].fill(f32::NAN);
+                } else if k % 20 != 0 {
+                    s.measured_rad[k % n] = f32::NAN;
+                }
+                s
+            })
+            .collect();
+        let height = |control: &[ControlSample], retargeter: &mut Retargeter| {
+            hand_height(control, Angles::Measured, retargeter, &hinge_of_servo)
+                .expect("a hand height")
+        };
+        let (rate, clean) = height(&whole, &mut retargeter);
+        let (_, held) = height(&lossy, &mut retargeter);
+        assert!((rate - 100.0).abs() < 1e-6, "{rate}");
+        assert_eq!(clean.len(), held.len());
+        let range = clean.iter().copied().fold(f64::MIN, f64::max)
+            - clean.iter().copied().fold(f64::MAX, f64::min);
+        let worst = clean
+            .iter()
+            .zip(&held)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // A reading 10 ms old, or a cycle interpolated: under a tenth of the stroke.
+        assert!(range > 0.02, "the hand hardly moved: {range}");
+        assert!(worst < 0.1 * range, "{worst} of a {range} stroke");
+        assert_eq!(
+            ictus_times_in(&clean, rate).len(),
+            ictus_times_in(&held, rate).len()
+        );
     }
 }
