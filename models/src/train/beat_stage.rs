@@ -25,7 +25,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::run::{RunDir, read_json, write_json};
-use super::{TrainError, step_seed};
+use super::{TrainError, load_trained, save_trained, step_seed};
 use crate::beat_network::BeatNetwork;
 use crate::beats::{self, Activation, Evidence};
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
@@ -448,29 +448,19 @@ impl BeatTrainer {
     }
 
     fn save(&self, run: &RunDir) -> Result<(), TrainError> {
-        let path = run.file(BEAT_NETWORK_FILE);
-        self.net
-            .clone()
-            .save_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file(OPTIMIZER_FILE);
-        self.optim
-            .save(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))
+        save_trained(
+            run,
+            &self.net,
+            BEAT_NETWORK_FILE,
+            &self.optim,
+            OPTIMIZER_FILE,
+        )
     }
 
     fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
-        let path = run.file(BEAT_NETWORK_FILE);
-        self.net = self
-            .net
-            .clone()
-            .try_load_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file(OPTIMIZER_FILE);
-        self.optim = std::mem::replace(&mut self.optim, AdamConfig::new().init())
-            .load(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        Ok(())
+        let fresh = AdamConfig::new().init();
+        let (net, optim) = (&mut self.net, &mut self.optim);
+        load_trained(run, net, BEAT_NETWORK_FILE, optim, OPTIMIZER_FILE, fresh)
     }
 }
 

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::data::Pieces;
 use super::gradient_penalty::gradient_penalty;
 use super::run::{RunDir, write_json};
-use super::{TrainError, step_seed};
+use super::{TrainError, load_trained, save_trained, step_seed};
 use crate::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, NOISE_DIM};
 use crate::dataset::{Split, windows};
 use crate::discriminator::Discriminator;
@@ -410,50 +410,41 @@ impl GanTrainer {
 
     /// Writes the networks and the optimisers' states into the run's folder.
     pub fn save(&self, run: &RunDir) -> Result<(), TrainError> {
-        let saves = [
-            (
-                GENERATOR_FILE,
-                self.generator.clone().save_file(run.file(GENERATOR_FILE)),
-            ),
-            (
-                CRITIC_FILE,
-                self.critic.clone().save_file(run.file(CRITIC_FILE)),
-            ),
-            (
-                GENERATOR_OPTIMIZER,
-                self.optim_g.save(run.file(GENERATOR_OPTIMIZER)),
-            ),
-            (
-                CRITIC_OPTIMIZER,
-                self.optim_d.save(run.file(CRITIC_OPTIMIZER)),
-            ),
-        ];
-        for (name, saved) in saves {
-            saved.map_err(|e| TrainError::checkpoint(&run.file(name), e))?;
-        }
-        Ok(())
+        save_trained(
+            run,
+            &self.generator,
+            GENERATOR_FILE,
+            &self.optim_g,
+            GENERATOR_OPTIMIZER,
+        )?;
+        save_trained(
+            run,
+            &self.critic,
+            CRITIC_FILE,
+            &self.optim_d,
+            CRITIC_OPTIMIZER,
+        )
     }
 
     /// Reads them back.
     pub fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
-        let fail =
-            |name: &str, e: burn::store::RecordError| TrainError::checkpoint(&run.file(name), e);
-        self.generator = self
-            .generator
-            .clone()
-            .try_load_file(run.file(GENERATOR_FILE))
-            .map_err(|e| fail(GENERATOR_FILE, e))?;
-        self.critic = self
-            .critic
-            .clone()
-            .try_load_file(run.file(CRITIC_FILE))
-            .map_err(|e| fail(CRITIC_FILE, e))?;
-        self.optim_g = std::mem::replace(&mut self.optim_g, rmsprop())
-            .load(run.file(GENERATOR_OPTIMIZER))
-            .map_err(|e| fail(GENERATOR_OPTIMIZER, e))?;
-        self.optim_d = std::mem::replace(&mut self.optim_d, rmsprop())
-            .load(run.file(CRITIC_OPTIMIZER))
-            .map_err(|e| fail(CRITIC_OPTIMIZER, e))?;
-        Ok(())
+        let (generator, optim_g) = (&mut self.generator, &mut self.optim_g);
+        load_trained(
+            run,
+            generator,
+            GENERATOR_FILE,
+            optim_g,
+            GENERATOR_OPTIMIZER,
+            rmsprop(),
+        )?;
+        let (critic, optim_d) = (&mut self.critic, &mut self.optim_d);
+        load_trained(
+            run,
+            critic,
+            CRITIC_FILE,
+            optim_d,
+            CRITIC_OPTIMIZER,
+            rmsprop(),
+        )
     }
 }

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::data::Pieces;
 use super::pairs::{Negatives, Pairs, build_pairs, window_seconds_needed};
 use super::run::RunDir;
-use super::{TrainError, step_seed};
+use super::{TrainError, load_trained, save_trained, step_seed};
 use crate::m2snet::M2SNet;
 
 /// What an M²S-Net run is asked to do.
@@ -217,29 +217,13 @@ impl M2SNetTrainer {
 
     /// Writes the network and the optimiser's state into the run's folder.
     pub fn save(&self, run: &RunDir) -> Result<(), TrainError> {
-        let path = run.file(M2SNET_FILE);
-        self.net
-            .clone()
-            .save_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file(OPTIMIZER_FILE);
-        self.optim
-            .save(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))
+        save_trained(run, &self.net, M2SNET_FILE, &self.optim, OPTIMIZER_FILE)
     }
 
     /// Reads them back.
     pub fn load(&mut self, run: &RunDir) -> Result<(), TrainError> {
-        let path = run.file(M2SNET_FILE);
-        self.net = self
-            .net
-            .clone()
-            .try_load_file(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        let path = run.file(OPTIMIZER_FILE);
-        self.optim = std::mem::replace(&mut self.optim, AdamConfig::new().init())
-            .load(&path)
-            .map_err(|e| TrainError::checkpoint(&path, e))?;
-        Ok(())
+        let fresh = AdamConfig::new().init();
+        let (net, optim) = (&mut self.net, &mut self.optim);
+        load_trained(run, net, M2SNET_FILE, optim, OPTIMIZER_FILE, fresh)
     }
 }

@@ -78,6 +78,45 @@ impl TrainError {
     }
 }
 
+/// Writes a network to `net_file` and its optimiser's state to `optim_file` in the run's folder.
+fn save_trained<M: burn::module::Module + Clone>(
+    run: &RunDir,
+    net: &M,
+    net_file: &str,
+    optim: &burn::optim::ModuleOptimizer,
+    optim_file: &str,
+) -> Result<(), TrainError> {
+    let path = run.file(net_file);
+    net.clone()
+        .save_file(&path)
+        .map_err(|e| TrainError::checkpoint(&path, e))?;
+    let path = run.file(optim_file);
+    optim
+        .save(&path)
+        .map_err(|e| TrainError::checkpoint(&path, e))
+}
+
+/// Reads back what [`save_trained`] wrote; `fresh` holds the optimiser's place while it loads.
+fn load_trained<M: burn::module::Module + Clone>(
+    run: &RunDir,
+    net: &mut M,
+    net_file: &str,
+    optim: &mut burn::optim::ModuleOptimizer,
+    optim_file: &str,
+    fresh: burn::optim::ModuleOptimizer,
+) -> Result<(), TrainError> {
+    let path = run.file(net_file);
+    *net = net
+        .clone()
+        .try_load_file(&path)
+        .map_err(|e| TrainError::checkpoint(&path, e))?;
+    let path = run.file(optim_file);
+    *optim = std::mem::replace(optim, fresh)
+        .load(&path)
+        .map_err(|e| TrainError::checkpoint(&path, e))?;
+    Ok(())
+}
+
 /// The seed of step `step` of a run seeded `seed`: every step draws afresh, so a resumed run
 /// draws what the uninterrupted one would have.
 pub fn step_seed(seed: u64, step: usize) -> u64 {
