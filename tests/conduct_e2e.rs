@@ -4,10 +4,12 @@
 //! end with the torque off; the arm's measured motion follows the commanded one; the metrics
 //! (beat alignment, limit hits, dropped frames, latency) are in the report; the arrays, the
 //! MCAP log (its channels and JSON schemas), the beat plot; and the page, opened in headless
-//! Chromium, draws frames of both views.
+//! Chromium, draws frames of both views. And the same demo through the live path (played in
+//! real time as a microphone would hear it), its strokes locked live to the predicted beats.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Mutex;
 
 use conductor_models::npy;
 use conductor_tests::conductor_binary;
@@ -71,6 +73,10 @@ fn page_selftest(browser: &Path, page: &Path) -> serde_json::Value {
     })
 }
 
+/// The runs take turns: each is a real-time run of the control loop, the simulator and the
+/// network on a machine of two cores.
+static REAL_TIME: Mutex<()> = Mutex::new(());
+
 /// The robot's ictus lands within 40 ms of the beat, median (the servo lag is led by 50 ms).
 fn measured_offset_ok(measured: &serde_json::Value) -> bool {
     measured["median_offset_s"]
@@ -80,6 +86,7 @@ fn measured_offset_ok(measured: &serde_json::Value) -> bool {
 
 #[test]
 fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page() {
+    let _turn = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let work = tempfile::tempdir().expect("temp");
     let out = Command::new(conductor_binary())
         .arg("conduct")
@@ -250,4 +257,76 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
             assert_eq!(drawn["keypoint_frames"], 960);
         }
     }
+}
+
+#[test]
+fn conduct_live_strikes_on_the_beats_it_predicts_not_after_them() {
+    let _turn = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let work = tempfile::tempdir().expect("temp");
+    let dir = work.path().join("live");
+    let out = Command::new(conductor_binary())
+        .args(["conduct", "--live", "--record"])
+        .arg(&dir)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("report.json")).expect("report.json"),
+    )
+    .expect("JSON");
+    assert_eq!(
+        report["outcome"]["stop"]["kind"], "end-of-music",
+        "{stderr}"
+    );
+    assert!(
+        report["input"]
+            .as_str()
+            .is_some_and(|i| i.ends_with("played in real time")),
+        "{}",
+        report["input"]
+    );
+    let counters = &report["outcome"]["counters"];
+    // The lock's frames, from when the network's first frame and the tracker's first estimate
+    // are in (about half a second) to the end of the music: none rejected.
+    let frames = counters["frames"].as_u64().expect("frames");
+    assert!((900..=970).contains(&frames), "{frames} frames");
+    for key in [
+        "rejected_not_finite",
+        "rejected_out_of_image",
+        "rejected_jump",
+    ] {
+        assert_eq!(counters[key], 0, "{key}: {counters}");
+    }
+    // Live, the tracker is causal and starts knowing nothing: its first beats come a few
+    // seconds in. Against the demo's known beats, one stroke per beat at every stage, and the
+    // robot's hand on the beat: the network's own frames come 0.5 s after their audio, so a
+    // lock that did not predict would strike that late.
+    let beats = &report["beats"];
+    assert_eq!(report["beats_reference"], "known");
+    let f = |stage: &str| beats[stage]["f_measure"].as_f64().expect("F");
+    for stage in ["keypoints", "targets", "commanded", "measured"] {
+        let ratio = beats[stage]["tempo_ratio"].as_f64().expect("tempo ratio");
+        assert!((0.95..=1.05).contains(&ratio), "{stage}: {}", beats[stage]);
+    }
+    assert!(f("keypoints") >= 0.85, "{}", beats["keypoints"]);
+    assert!(f("measured") >= 0.85, "{}", beats["measured"]);
+    assert!(
+        measured_offset_ok(&beats["measured"]),
+        "the robot's hand is off the beat: {}",
+        beats["measured"]
+    );
+    // The causal tracker's beats are in the report, and the latency budget has the lock's
+    // lead, which covers the servos' lag and the smoothing: nothing is left uncompensated.
+    let tracked = report["tracked_beats"]["beats"].as_array().expect("beats");
+    assert!(
+        (35..=55).contains(&tracked.len()),
+        "{} beats",
+        tracked.len()
+    );
+    assert_eq!(report["tracked_beats"]["mode"], "online");
+    let latency = &report["latency"];
+    let lead = latency["beat_lead_s"].as_f64().expect("lead");
+    assert!((0.15..0.5).contains(&lead), "lead {lead} s");
+    assert!(latency["residual_s"].as_f64().expect("residual").abs() < 0.1);
 }

@@ -68,6 +68,8 @@ pub struct Listener {
     seed: u64,
     noise: Vec<f32>,
     mel_frames: Vec<MelFrame>,
+    /// A copy of every mel frame, for a beat tracker on the same features (when kept).
+    heard: Option<Vec<MelFrame>>,
     pending: Vec<f32>,
     frames_in: usize,
     /// Wall time of each pulse's inference, s.
@@ -96,6 +98,7 @@ impl Listener {
             seed,
             noise: Vec::new(),
             mel_frames: Vec::new(),
+            heard: None,
             pending: Vec::new(),
             frames_in: 0,
             inference_s: Vec::new(),
@@ -108,6 +111,19 @@ impl Listener {
         &self.pulsed
     }
 
+    /// Keeps a copy of every mel frame from now on, for [`Listener::take_heard`].
+    pub fn keep_heard(&mut self) {
+        self.heard.get_or_insert_with(Vec::new);
+    }
+
+    /// Appends the mel frames computed since the last call (none unless
+    /// [`Listener::keep_heard`]).
+    pub fn take_heard(&mut self, out: &mut Vec<MelFrame>) {
+        if let Some(heard) = &mut self.heard {
+            out.append(heard);
+        }
+    }
+
     /// Feeds samples at [`SAMPLE_RATE_HZ`]; appends the keypoint frames they complete.
     pub fn feed(
         &mut self,
@@ -117,6 +133,9 @@ impl Listener {
         let started = Instant::now();
         self.mel.push(samples, &mut self.mel_frames);
         self.features_s.push(started.elapsed().as_secs_f64());
+        if let Some(heard) = &mut self.heard {
+            heard.extend_from_slice(&self.mel_frames);
+        }
         self.run_pulses(out)
     }
 

@@ -283,17 +283,24 @@ pub struct LatencyBudget {
     pub processing_s: Option<f64>,
     /// Live input: the margin the loop keeps behind the newest frame.
     pub live_margin_s: Option<f64>,
+    /// Live input locked to the beats: how far past the newest heard frame the strokes are
+    /// played onto the predicted beats (covering the features' window, the scheduling, the
+    /// smoothing, the margin and the servos' lag); the network's latency is then off the beat's
+    /// path.
+    pub beat_lead_s: Option<f64>,
     /// One control cycle's work (interpolation, retargeting, limiter, Sync Write, Sync Read),
     /// median; the write's share of it is inside the servo lag.
     pub control_work_s: f64,
     /// The servos' response, measured from the commands as sent to the angles read back
     /// (the Sync Write's wire time included).
     pub servo_lag_s: Option<f64>,
-    /// The whole delay from a sound to the robot's motion, without compensation.
+    /// The whole delay from a sound to the robot's motion (with the beat lock, to its
+    /// strokes), without compensation.
     pub total_s: f64,
     /// How much of it the loop compensates: for a file, everything but the servo lag runs
-    /// ahead of the play-out, and the commands lead by the configured servo lag; live, only
-    /// the servo lag is predicted.
+    /// ahead of the play-out, and the commands lead by the configured servo lag; live with the
+    /// beat lock, the predicted beats lead likewise; live without it, only the servo lag is
+    /// predicted.
     pub compensated_s: f64,
     /// What is left: total − compensated (positive: the robot is late).
     pub residual_s: f64,

@@ -12,7 +12,7 @@
 //! control_hz = 100.0         # the control loop (Sync Write + Sync Read each cycle)
 //!
 //! [sync]
-//! mode = "beats"             # strokes locked to the tracked beats (files), or "none"
+//! mode = "beats"             # strokes locked to the tracked beats, or "none"
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -138,9 +138,9 @@ impl Default for Sync {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum SyncMode {
-    /// Each stroke of the right hand moved onto a beat of the music, tracked over the whole
-    /// file (`conductor_models::beats`); the network's shape and size kept. Microphone input
-    /// keeps the network's timing (the live lock is not built yet).
+    /// Each stroke of the right hand moved onto a beat of the music (`conductor_models::beats`),
+    /// the network's shape and size kept: for a file, the beats tracked over the whole file;
+    /// live, the network's latest strokes onto the beats the causal tracker predicts.
     #[default]
     Beats,
     /// The network's own timing.

@@ -15,9 +15,9 @@ use crate::robot::SimulatedRobotError;
 use crate::robot::{self, Robot, RobotError};
 use crate::servo::{BusError, ChainError, DynamixelBus, ServoChain, ServoMap};
 
-use super::config::{BusChoice, ConductConfig, ConductConfigError};
+use super::config::{BusChoice, ConductConfig, ConductConfigError, SyncMode};
 use super::control::{AudioClock, ControlLoop, ControlOutcome, LiveStatus};
-use super::stage::{self, MicStageError, StageTimings};
+use super::stage::{self, LiveInput, LiveStageError, StageTimings};
 use crate::record::analysis::{self, Beats, LatencyBudget, Tracking};
 use crate::record::output::{self, RecordedRobot};
 use crate::record::recording::{Recorder, RecordingError};
@@ -34,6 +34,9 @@ pub enum ConductInput {
         label: String,
         /// Its beats, s, when known (for the beat alignment).
         beats: Option<Vec<f64>>,
+        /// Played in real time through the live path, as a microphone would hear it (causal
+        /// features and beat tracking, the live lock), instead of read ahead.
+        live: bool,
     },
     /// A microphone: the default input, or the one named.
     Mic {
@@ -105,9 +108,9 @@ pub enum ConductError {
     /// The model.
     #[error(transparent)]
     Model(#[from] InferenceError),
-    /// The microphone.
+    /// The live input.
     #[error(transparent)]
-    Mic(#[from] MicStageError),
+    Live(#[from] LiveStageError),
     /// Retargeting.
     #[error(transparent)]
     Retarget(#[from] RetargetError),
@@ -277,17 +280,42 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let model_lookahead_s = pulsed.delay_s();
     let retargeter = Retargeter::new(robot.model.clone(), config.method.method())?;
 
-    let (stage, frames, clock, input_label) = match &run.input {
-        ConductInput::File { samples, label, .. } => {
-            let (stage, frames) =
-                stage::start_file(pulsed, samples.clone(), config.seed, config.sync.mode)
-                    .map_err(ConductError::Thread)?;
-            (stage, frames, AudioClock::File, label.clone())
+    // Live input locked to the beats plays them this far ahead of the music heard.
+    let live_lead_s = (config.sync.mode == SyncMode::Beats).then(|| live_lock_lead_s(config));
+    // Read ahead, or live: the source and, for a file, its name.
+    let live = match &run.input {
+        ConductInput::File {
+            samples,
+            label,
+            live: false,
+            ..
+        } => Err((samples.clone(), label.clone())),
+        ConductInput::File {
+            samples,
+            label,
+            live: true,
+            ..
+        } => Ok((
+            LiveInput::File(samples.clone()),
+            Some(format!("{label}, played in real time")),
+        )),
+        ConductInput::Mic { device } => Ok((LiveInput::Mic(device.clone()), None)),
+    };
+    let (stage, frames, clock, input_label) = match live {
+        Err((samples, label)) => {
+            let (stage, frames) = stage::start_file(pulsed, samples, config.seed, config.sync.mode)
+                .map_err(ConductError::Thread)?;
+            (stage, frames, AudioClock::File, label)
         }
-        ConductInput::Mic { device } => {
+        Ok((input, label)) => {
             let (stage, frames, started, name) =
-                stage::start_mic(pulsed, device.clone(), config.seed)?;
-            (stage, frames, AudioClock::Live { started }, name)
+                stage::start_live(pulsed, input, config.seed, live_lead_s)?;
+            (
+                stage,
+                frames,
+                AudioClock::Live { started },
+                label.unwrap_or(name),
+            )
         }
     };
 
@@ -332,9 +360,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             },
             _,
         ) => Some((beats.as_slice(), "known")),
-        (ConductInput::File { beats: None, .. }, Some(track)) => {
-            Some((track.beats.as_slice(), "tracked"))
-        }
+        (_, Some(track)) => Some((track.beats.as_slice(), "tracked")),
         _ => None,
     };
     let beats = reference.and_then(|(beats, _)| {
@@ -354,6 +380,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let latency = latency_budget(
         config,
         &clock,
+        live_lead_s,
         &timings,
         model_lookahead_s,
         &collected.control,
@@ -402,9 +429,28 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     Ok(report)
 }
 
+/// Time the scheduling of the live lock's frames is given, s (the drain's blocks, the tracker).
+const LIVE_LOCK_SLACK_S: f64 = 0.05;
+
+/// How far ahead of the newest heard frame the live lock plays the predicted beats, s: what a
+/// stroke must be known that far ahead for — the features' window past the heard frame and the
+/// scheduling, the timeline's smoothing, the loop's margin and the servos' lag.
+fn live_lock_lead_s(config: &ConductConfig) -> f64 {
+    use conductor_models::contract::{N_FFT, SAMPLE_RATE_HZ};
+    let reach_s =
+        super::timeline::KeypointTimeline::with_smoothing(config.safety.keypoint_smoothing_s)
+            .reach_s();
+    (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ)
+        + LIVE_LOCK_SLACK_S
+        + reach_s
+        + config.sync.live_margin_s
+        + config.sync.servo_lag_s
+}
+
 fn latency_budget(
     config: &ConductConfig,
     clock: &AudioClock,
+    live_lead_s: Option<f64>,
     timings: &StageTimings,
     model_lookahead_s: f64,
     control: &[crate::record::telemetry::ControlSample],
@@ -417,17 +463,25 @@ fn latency_budget(
     let control_work_s = crate::inference::median_p99(&work).0;
     let servo_lag_s = tracking.map(|t| t.servo_lag_s);
     let live = matches!(clock, AudioClock::Live { .. });
+    let beat_lead_s = live_lead_s.filter(|_| live);
     let processing_s = live.then(|| crate::inference::median_p99(&timings.processing_s).0);
     let live_margin_s = live.then_some(config.sync.live_margin_s);
     let servo = servo_lag_s.unwrap_or(config.sync.servo_lag_s);
-    let total_s = features_window_s
-        + model_lookahead_s
-        + processing_s.unwrap_or(inference_s)
-        + live_margin_s.unwrap_or(0.0)
-        + servo;
+    let total_s = match beat_lead_s {
+        // The strokes' timing is the tracker's: the network's latency is off the beat's path.
+        Some(_) => features_window_s + LIVE_LOCK_SLACK_S + live_margin_s.unwrap_or(0.0) + servo,
+        None => {
+            features_window_s
+                + model_lookahead_s
+                + processing_s.unwrap_or(inference_s)
+                + live_margin_s.unwrap_or(0.0)
+                + servo
+        }
+    };
     // A file: everything before the control loop runs ahead of the play-out, and the commands
-    // lead by the configured lag. Live: only the lead is taken off.
-    let compensated_s = if live {
+    // lead by the configured lag; live with the beat lock likewise, by predicting the beats.
+    // Live without it: only the lead is taken off.
+    let compensated_s = if live && beat_lead_s.is_none() {
         config.sync.servo_lag_s
     } else {
         total_s - servo + config.sync.servo_lag_s
@@ -439,6 +493,7 @@ fn latency_budget(
         inference_p99_s,
         processing_s,
         live_margin_s,
+        beat_lead_s,
         control_work_s,
         servo_lag_s,
         total_s,

@@ -40,7 +40,7 @@ pub const LOCK_HORIZON_S: f64 =
 /// A cycle whose rise is less than this share of the median one around it is not played.
 const WEAK_STROKE_SHARE: f64 = 0.5;
 /// The longest network cycle that counts as one stroke, s (a beat at 30 BPM).
-const MAX_CYCLE_S: f64 = 2.0;
+pub(super) const MAX_CYCLE_S: f64 = 2.0;
 
 /// Where each output frame's pose comes from.
 #[derive(Clone, Copy, Debug)]
@@ -88,9 +88,11 @@ impl Segment {
     }
 }
 
-type Frame = [f32; MOTION_VALUES_PER_FRAME];
+/// One frame's keypoint values.
+pub(super) type Frame = [f32; MOTION_VALUES_PER_FRAME];
 
-fn wrist_y() -> usize {
+/// The right wrist's height (downwards) among a frame's values.
+pub(super) fn wrist_y() -> usize {
     2 * Joint::RightWrist.index() + 1
 }
 
@@ -116,7 +118,7 @@ fn pose_at(motion: &Motion, t: f64) -> Frame {
     out
 }
 
-fn smoothstep(u: f64) -> f32 {
+pub(super) fn smoothstep(u: f64) -> f32 {
     let u = u.clamp(0.0, 1.0);
     (u * u * (3.0 - 2.0 * u)) as f32
 }
@@ -222,7 +224,7 @@ pub fn lock_to_beats(motion: &Motion, beats_s: &[f64], beats_in_bar: &[usize]) -
 /// [`WEAK_STROKE_SHARE`] as high as the median cycle within [`LOCAL_WINDOW_S`] of it: the hand's
 /// rise between its two ictus. A shallow dip between two strokes is a wiggle of the hand, not a
 /// beat; stretched over a whole beat it would give no ictus at all.
-fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
+pub(super) fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
     let fps = f64::from(MOTION_FRAME_HZ);
     let ictus = ictus_times_in(y, fps);
     let at = |t: f64| ((t * fps).round() as usize).min(y.len().saturating_sub(1));

@@ -10,12 +10,17 @@
 //!   confident or silent), or decoded whole by Viterbi for files;
 //! - [`metre`]: which beat of the bar each beat is, from the accents.
 //!
+//! On them, the lock of the network's strokes onto the beats: [`lock`] for a file (the whole
+//! piece known) and [`live`] for a stream (the network's latest strokes onto the predicted
+//! beats, ahead of the music heard).
+//!
 //! The trackers also follow the activations of a trained beat network ([`Evidence::Network`];
 //! the network is `conductor-train`'s, run by the host with tract), whose activations count as
 //! madmom counts its networks'. The runtime still tracks onsets: music whose beats are not
 //! marked by onsets (a legato line, rubato) gives them weak evidence, which the confidence says.
 
 pub mod activation;
+pub mod live;
 pub mod lock;
 pub mod metre;
 pub mod offline;
@@ -29,6 +34,7 @@ use crate::MelSpectrogram;
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
 
 pub use activation::{Activation, OnsetActivation};
+pub use live::LiveLock;
 pub use lock::{LOCK_HORIZON_S, lock_to_beats};
 pub use online::{BeatEstimate, OnlineTracker};
 pub use rendered::render_beats;

@@ -15,8 +15,8 @@ mod strength;
 pub mod welch;
 
 pub use beats::{
-    BeatAlignment, ICTUS_MIN_SPACING_S, ICTUS_TOLERANCE_S, align_ictus, beat_alignment,
-    ictus_times_in, ictus_times_s,
+    BeatAlignment, ICTUS_MIN_DEPTH, ICTUS_MIN_SPACING_S, ICTUS_TOLERANCE_S, align_ictus,
+    beat_alignment, ictus_times_in, ictus_times_s,
 };
 pub use onsets::beat_onset_contrast;
 pub use rhythm::{RDE_BINS, rhythm_density_error};

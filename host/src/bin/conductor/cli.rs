@@ -77,8 +77,8 @@ pub struct ConfigOverrides {
     /// The servos' response lag the commands lead by, s.
     #[arg(long)]
     pub servo_lag_s: Option<f64>,
-    /// `beats`: every stroke locked to a beat of the music, tracked over the whole file (the
-    /// default); `none`: the network's own timing.
+    /// `beats`: every stroke locked to a beat of the music, tracked over the whole file, or
+    /// live predicted by the causal tracker (the default); `none`: the network's own timing.
     #[arg(long, value_enum)]
     pub sync: Option<conductor_host::runtime::config::SyncMode>,
     /// The generator's noise seed.
@@ -107,6 +107,10 @@ pub struct ConductArgs {
     /// devices`); runs until Ctrl-C or --duration.
     #[arg(long, num_args = 0..=1)]
     pub mic: Option<Option<String>>,
+    /// Play the file (or the demo) in real time through the live path, as a microphone would
+    /// hear it: causal features, beats predicted by the causal tracker, the live lock.
+    #[arg(long, conflicts_with = "mic")]
+    pub live: bool,
     /// The file's beats (beats.json), for the beat alignment; default: NAME.beats.json or
     /// beats.json beside the file.
     #[arg(long, conflicts_with = "mic")]
@@ -454,6 +458,11 @@ pub struct BenchArgs {
     /// sim serve --faults`), its control cycles and beat alignment beside the clean run's.
     #[arg(long, requires = "conduct")]
     pub faults: Option<PathBuf>,
+    /// With --conduct: each piece conducted again through the live path (played in real time
+    /// as a microphone would hear it, the strokes locked live to the predicted beats), its beat
+    /// alignment beside the file path's.
+    #[arg(long, requires = "conduct")]
+    pub live: bool,
     /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
     #[arg(long, requires = "piece_benches")]

@@ -104,12 +104,13 @@ pub fn pieces_in(dir: &Path) -> Result<Vec<BenchPiece>, BenchConductError> {
     Ok(pieces)
 }
 
-/// Conducts each piece on `config` (with `faults` injected by the simulator); returns each
-/// run's report.
+/// Conducts each piece on `config` (with `faults` injected by the simulator; `live`: played in
+/// real time through the live path); returns each run's report.
 pub fn run(
     pieces: &[BenchPiece],
     config: &ConductConfig,
     faults: Option<&Scenario>,
+    live: bool,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<(String, ConductReport)>, BenchConductError> {
     let mut out = Vec::new();
@@ -122,6 +123,7 @@ pub fn run(
                 samples: piece.samples.clone(),
                 label: piece.name.clone(),
                 beats: Some(piece.beats.clone()),
+                live,
             },
             record: None,
             duration_s: None,
@@ -166,6 +168,46 @@ pub fn faults_report(
             robot_f(c),
             robot_f(f),
             f.outcome.stop,
+        );
+    }
+    s
+}
+
+/// The robot's beat alignment of each piece through the file path and the live path, side by
+/// side (the goal: the live path's F within 0.05 of the file path's).
+pub fn live_report(file: &[(String, ConductReport)], live: &[(String, ConductReport)]) -> String {
+    let measured = |r: &ConductReport| r.beats.as_ref().and_then(|b| b.measured.clone());
+    let mut s = String::from(
+        "live path              robot beat F (file / live / difference)   tempo ratio (file / live)   median ictus − beat, ms (file / live)\n",
+    );
+    for ((name, f), (_, l)) in file.iter().zip(live) {
+        let (mf, ml) = (measured(f), measured(l));
+        let fm = |m: &Option<conductor_models::metrics::BeatAlignment>| {
+            m.as_ref()
+                .map_or_else(|| "—".into(), |m| format!("{:.2}", m.f_measure))
+        };
+        let ratio = |m: &Option<conductor_models::metrics::BeatAlignment>| {
+            m.as_ref()
+                .and_then(|m| m.tempo_ratio)
+                .map_or_else(|| "—".into(), |r| format!("{r:.2}"))
+        };
+        let difference = match (&mf, &ml) {
+            (Some(a), Some(b)) => format!("{:+.2}", b.f_measure - a.f_measure),
+            _ => "—".into(),
+        };
+        let offset = |m: &Option<conductor_models::metrics::BeatAlignment>| {
+            ms(m.as_ref().and_then(|m| m.median_offset_s))
+        };
+        s += &format!(
+            "{:<22} {:>5} / {:>5} / {:>5}                     {:>5} / {:<5}               {:>6} / {:<6}\n",
+            name.chars().take(22).collect::<String>(),
+            fm(&mf),
+            fm(&ml),
+            difference,
+            ratio(&mf),
+            ratio(&ml),
+            offset(&mf),
+            offset(&ml),
         );
     }
     s

@@ -47,15 +47,21 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .as_deref()
             .map(super::sim::read_checked_scenario)
             .transpose()?;
-        let results = bench::conduct::run(&pieces, &config, None, |name| {
+        let results = bench::conduct::run(&pieces, &config, None, false, |name| {
             eprintln!("conducting {name} …");
         })?;
         say_raw!("{}", bench::conduct::report(&results));
         if let Some(scenario) = faults {
-            let faulted = bench::conduct::run(&pieces, &config, Some(&scenario), |name| {
+            let faulted = bench::conduct::run(&pieces, &config, Some(&scenario), false, |name| {
                 eprintln!("conducting {name} with the faults …");
             })?;
             say_raw!("\n{}", bench::conduct::faults_report(&results, &faulted));
+        }
+        if args.live {
+            let live = bench::conduct::run(&pieces, &config, None, true, |name| {
+                eprintln!("conducting {name} through the live path …");
+            })?;
+            say_raw!("\n{}", bench::conduct::live_report(&results, &live));
         }
         return Ok(());
     }

@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use conductor_host::audio::demo;
 use conductor_host::audio::load_for_features;
 use conductor_host::render;
-use conductor_host::runtime::config::{BusChoice, ModelChoice, SyncMode};
+use conductor_host::runtime::config::{BusChoice, ModelChoice};
 use conductor_host::runtime::control::LiveStatus;
 use conductor_host::runtime::{
     ConductConfig, ConductInput, ConductReport, ConductRun, conduct, config::ConductConfigError,
@@ -133,6 +133,7 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
                 samples: Arc::new(samples),
                 label: path.display().to_string(),
                 beats,
+                live: args.live,
             }
         }
         (None, None) => {
@@ -141,6 +142,7 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
                 samples: Arc::new(samples),
                 label: demo::DEMO_NAME.to_string(),
                 beats: Some(beats),
+                live: args.live,
             }
         }
     };
@@ -160,12 +162,6 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         }
         ConductInput::Mic { .. } => None,
     };
-    if matches!(input, ConductInput::Mic { .. }) && config.sync.mode == SyncMode::Beats {
-        eprintln!(
-            "note: from a microphone the strokes keep the network's timing: the live beat lock \
-             is not built yet (`conductor beats --online` shows what the causal tracker hears)"
-        );
-    }
     if let ConductInput::File { label, .. } = &input {
         eprintln!(
             "conducting {label} on {} over {} (Ctrl-C stops softly)",

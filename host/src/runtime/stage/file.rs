@@ -1,62 +1,27 @@
-//! The listening stage's thread: audio to stamped keypoint frames for the control loop.
-//!
-//! A file is read as fast as inference goes (its play-out is known, so the frames are ready
-//! before their music plays); a microphone is captured in real time through its ring.
+//! The listening stage on a file: read as fast as inference goes (its play-out is known, so
+//! the frames are ready before their music plays), the strokes locked to the beats tracked over
+//! the whole file.
 
-use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
 
 use conductor_models::beats::{BeatTrack, LOCK_HORIZON_S, lock_to_beats, track_offline};
 use conductor_models::contract::{
-    MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, SAMPLE_RATE_HZ, mel_frames_for_samples,
+    MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, mel_frames_for_samples,
 };
-use conductor_models::{MelExtractor, Motion, Reference};
+use conductor_models::{MelExtractor, Motion};
 
-use crate::audio::{Drained, MicSource, drain};
-use crate::inference::{
-    InferenceError, KeypointStream, Listener, PulsedGenerator, StampedKeypoints, file_reference,
-};
-
-use super::config::SyncMode;
-use super::control::StageMessage;
-use super::listening::Resampled;
-
-/// What the stage measured.
-#[derive(Clone, Debug, Default)]
-pub struct StageTimings {
-    /// Inference of each 30 Hz frame, s.
-    pub inference_s: Vec<f64>,
-    /// Live input: from the last sample each frame needed being captured to the frame being
-    /// ready, s.
-    pub processing_s: Vec<f64>,
-    /// Samples the input ring could not hold (live input).
-    pub overrun_samples: u64,
-    /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
-    pub tracked_beats: Option<BeatTrack>,
-}
-
-/// The running stage.
-pub struct Stage {
-    thread: JoinHandle<StageTimings>,
-    done: Arc<AtomicBool>,
-}
-
-impl Stage {
-    /// Asks the stage to stop and waits for it.
-    pub fn finish(self) -> StageTimings {
-        self.done.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap_or_default()
-    }
-}
+use super::{Stage, StageTimings, timings};
+use crate::inference::{Listener, PulsedGenerator, StampedKeypoints, file_reference};
+use crate::runtime::config::SyncMode;
+use crate::runtime::control::StageMessage;
 
 /// Block of samples fed at a time.
 const BLOCK: usize = 4096;
 
-/// Starts the stage on a file's samples (at [`SAMPLE_RATE_HZ`]). With [`SyncMode::Beats`] the
+/// Starts the stage on a file's samples (at
+/// [`SAMPLE_RATE_HZ`](conductor_models::contract::SAMPLE_RATE_HZ)). With [`SyncMode::Beats`] the
 /// file's beats are tracked first (offline, over the whole file) and each frame is locked to them
 /// once the network's motion [`LOCK_HORIZON_S`] past it is known.
 pub fn start_file(
@@ -208,103 +173,4 @@ fn stream_file(
         return Some(StageMessage::Failed(crate::error_chain(&e)));
     }
     send(&mut frames, true).then_some(StageMessage::Ended)
-}
-
-fn timings(listener: &dyn KeypointStream, processing_s: Vec<f64>, overruns: u64) -> StageTimings {
-    StageTimings {
-        inference_s: listener.inference_s().to_vec(),
-        processing_s,
-        overrun_samples: overruns,
-        tracked_beats: None,
-    }
-}
-
-/// Why the microphone stage could not start.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct MicStageError(String);
-
-/// Starts the stage on a microphone (the default input, or `device`): the device is opened on
-/// the stage's thread (audio streams stay on the thread that made them). Returns when it is
-/// capturing, with the instant of its audio time 0.
-pub fn start_mic(
-    pulsed: PulsedGenerator,
-    device: Option<String>,
-    seed: u64,
-) -> Result<(Stage, Receiver<StageMessage>, Instant, String), MicStageError> {
-    let (sender, receiver) = channel();
-    let (ready_tx, ready_rx) = channel::<Result<(Instant, String), String>>();
-    let done = Arc::new(AtomicBool::new(false));
-    let thread = {
-        let done = done.clone();
-        std::thread::Builder::new()
-            .name("listening".into())
-            .spawn(move || run_mic(pulsed, device, seed, &sender, &ready_tx, &done))
-            .map_err(|e| MicStageError(format!("cannot start the listening thread: {e}")))?
-    };
-    match ready_rx.recv() {
-        Ok(Ok((started, name))) => Ok((Stage { thread, done }, receiver, started, name)),
-        Ok(Err(message)) => {
-            let _ = thread.join();
-            Err(MicStageError(message))
-        }
-        Err(_) => Err(MicStageError("the listening thread ended at start".into())),
-    }
-}
-
-fn run_mic(
-    pulsed: PulsedGenerator,
-    device: Option<String>,
-    seed: u64,
-    sender: &Sender<StageMessage>,
-    ready: &Sender<Result<(Instant, String), String>>,
-    done: &AtomicBool,
-) -> StageTimings {
-    let (mic, mut samples, resampler) =
-        match MicSource::open_resampled(device.as_deref(), 2.0, SAMPLE_RATE_HZ) {
-            Ok(opened) => opened,
-            Err(e) => {
-                let _ = ready.send(Err(crate::error_chain(&e)));
-                return StageTimings::default();
-            }
-        };
-    let started = mic.started();
-    let _ = ready.send(Ok((
-        started,
-        format!("{} ({} Hz, {} ch)", mic.device, mic.rate_hz, mic.channels),
-    )));
-    let mut listener = Resampled::new(
-        resampler,
-        Listener::new(pulsed, Reference::default(), None, seed),
-    );
-    let mut frames = Vec::new();
-    let mut processing = Vec::new();
-    let stats = mic.stats();
-    let drained = drain(
-        &mut samples,
-        stats,
-        done,
-        |block| -> Result<_, InferenceError> {
-            listener.feed(block, &mut frames)?;
-            for f in frames.drain(..) {
-                let heard = started + Duration::from_secs_f64(f.needed_audio_s);
-                processing.push(f.ready.saturating_duration_since(heard).as_secs_f64());
-                if sender.send(StageMessage::Frame(f)).is_err() {
-                    // Nobody listens any more.
-                    return Ok(ControlFlow::Break(()));
-                }
-            }
-            Ok(ControlFlow::Continue(()))
-        },
-    );
-    let failure = match drained {
-        Ok(Drained::Ended) => Some("the input device stopped (unplugged?)".to_string()),
-        Ok(Drained::Stopped) => None,
-        Err(e) => Some(crate::error_chain(&e)),
-    };
-    if let Some(message) = failure {
-        let _ = sender.send(StageMessage::Failed(message));
-    }
-    let overruns = stats.overrun_samples.load(Ordering::Relaxed);
-    timings(&listener, processing, overruns)
 }
