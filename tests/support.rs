@@ -2,6 +2,8 @@
 //! files made on the fly.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
@@ -94,4 +96,82 @@ pub fn conductor_binary() -> PathBuf {
             binary
         })
         .clone()
+}
+
+/// A PulseAudio server of the test's own (in a temporary runtime folder) with one null sink,
+/// `stage`, whose monitor records what is played into it: sound without hardware. cpal reaches it
+/// through ALSA's pulse plugin (`alsa:pulse`). Killed when dropped.
+pub struct SoundServer {
+    runtime_dir: tempfile::TempDir,
+}
+
+impl SoundServer {
+    /// Starts one; without `pulseaudio` on PATH, says so and gives `None` (under `CI=true`,
+    /// where CI installs it, fails instead).
+    pub fn start(test: &str) -> Option<Self> {
+        let found = Command::new("pulseaudio").arg("--version").output().is_ok();
+        if !found {
+            assert!(
+                !std::env::var("CI").is_ok_and(|v| v == "true"),
+                "{test}: no pulseaudio on PATH and CI=true (.ci/run installs it)"
+            );
+            eprintln!(
+                "SKIPPED {test}: no pulseaudio (apt-get install pulseaudio pulseaudio-utils libasound2-plugins)"
+            );
+            return None;
+        }
+        let server = Self {
+            runtime_dir: tempfile::tempdir().expect("a runtime folder"),
+        };
+        let started = server
+            .command("pulseaudio")
+            .args([
+                "-D",
+                "--exit-idle-time=-1",
+                "-n",
+                "--load=module-native-protocol-unix",
+                "--load=module-null-sink sink_name=stage",
+            ])
+            .output()
+            .expect("pulseaudio runs");
+        assert!(
+            started.status.success(),
+            "{test}: pulseaudio did not start: {}",
+            String::from_utf8_lossy(&started.stderr)
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !server
+            .command("pactl")
+            .arg("info")
+            .output()
+            .is_ok_and(|o| o.status.success())
+        {
+            assert!(
+                Instant::now() < deadline,
+                "{test}: pulseaudio does not answer"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        Some(server)
+    }
+
+    /// `program`, talking to this server (and playing into `stage` by default).
+    pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut command = Command::new(program);
+        command
+            .env("XDG_RUNTIME_DIR", self.runtime_dir.path())
+            .env("PULSE_SINK", "stage");
+        command
+    }
+
+    /// Stops the server (as when the sound server dies under a running program).
+    pub fn kill(&self) {
+        let _ = self.command("pulseaudio").arg("--kill").output();
+    }
+}
+
+impl Drop for SoundServer {
+    fn drop(&mut self) {
+        self.kill();
+    }
 }

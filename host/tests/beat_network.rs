@@ -70,3 +70,31 @@ fn a_file_that_is_not_a_beat_network_is_refused_naming_it() {
         "{err}"
     );
 }
+
+#[test]
+fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
+    let (_, known) = demo();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/demo");
+    let dir = tempfile::tempdir().expect("temp dir");
+    for online in [false, true] {
+        let out = dir.path().join(format!("beats-{online}.json"));
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"));
+        command
+            .arg("beats")
+            .arg(root.join("bach-bwv101.7.flac"))
+            .arg("--network")
+            .arg("-o")
+            .arg(&out);
+        if online {
+            command.arg("--online");
+        }
+        let run = command.output().expect("runs");
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{stderr}");
+        let track: conductor_models::beats::BeatTrack =
+            serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON");
+        assert_eq!(track.mode, if online { "online" } else { "offline" });
+        let found = align_ictus(&track.beats, 32.0, &known);
+        assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
+    }
+}

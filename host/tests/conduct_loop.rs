@@ -91,6 +91,7 @@ fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
         config,
         duration_s: None,
         status: Default::default(),
+        playback: None,
     };
     let outcome = control
         .run(

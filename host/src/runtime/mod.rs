@@ -21,4 +21,4 @@ pub mod timeline;
 
 pub use config::ConductConfig;
 pub use control::StopReason;
-pub use run::{ConductError, ConductInput, ConductReport, ConductRun, conduct};
+pub use run::{ConductError, ConductInput, ConductReport, ConductRun, Playback, conduct};

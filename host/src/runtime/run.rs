@@ -8,6 +8,7 @@ use std::sync::atomic::AtomicBool;
 use conductor_kinematics::retarget::{RetargetError, Retargeter};
 use conductor_sim::{PtyServos, Scenario};
 
+use crate::audio::{PlaybackError, Player};
 use crate::inference::InferenceError;
 use crate::inference::PulsedGenerator;
 use crate::inference::model_file::{Bundled, ModelFile};
@@ -45,6 +46,34 @@ pub enum ConductInput {
     },
 }
 
+/// Whether a file's music is played aloud while the robot conducts it (read ahead; live input
+/// is not played).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Playback {
+    /// Not played (headless runs, `--no-play`).
+    Off,
+    /// Through the default output; without one the run goes on in silence, and says why.
+    Default,
+    /// Through the output device named; without it, the run does not start.
+    Device(String),
+}
+
+/// How the music was played (`report.json`'s `playback`).
+#[derive(Debug, serde::Serialize)]
+pub struct PlaybackReport {
+    /// The output device, when the music was played.
+    pub device: Option<String>,
+    /// Why it was not played, when asked to be.
+    pub silent_because: Option<String>,
+    /// The device's latency from a callback to its first frame played, s (the loop follows what
+    /// is heard, this much after what is taken).
+    pub latency_s: Option<f64>,
+    /// Whether every sample was handed to the device.
+    pub played_to_end: bool,
+    /// Whether the device failed during the run (the loop then ran on by the wall clock).
+    pub failed: bool,
+}
+
 /// A run's settings.
 pub struct ConductRun<'a> {
     /// The effective configuration.
@@ -63,6 +92,8 @@ pub struct ConductRun<'a> {
     pub faults: Option<Scenario>,
     /// Set by Ctrl-C.
     pub stop: Arc<AtomicBool>,
+    /// Whether a file is played aloud.
+    pub playback: Playback,
 }
 
 /// Why a run could not start (once it runs, faults end it softly and are in its report).
@@ -111,6 +142,9 @@ pub enum ConductError {
     /// The live input.
     #[error(transparent)]
     Live(#[from] LiveStageError),
+    /// The output device asked for.
+    #[error(transparent)]
+    Playback(#[from] PlaybackError),
     /// Retargeting.
     #[error(transparent)]
     Retarget(#[from] RetargetError),
@@ -147,6 +181,10 @@ pub struct ConductReport {
     pub beats_reference: Option<String>,
     /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
     pub tracked_beats: Option<conductor_models::beats::BeatTrack>,
+    /// How the music was played, when it was to be.
+    pub playback: Option<PlaybackReport>,
+    /// Live input: samples its ring could not hold (0 when the stage kept up).
+    pub input_overrun_samples: Option<u64>,
     /// The latency budget.
     pub latency: LatencyBudget,
     /// Why the recording is incomplete, if it is.
@@ -319,6 +357,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         }
     };
 
+    let (player, silent_because) = open_player(&run.input, &run.playback)?;
     let (telemetry, receiver) = telemetry_channel(8192);
     let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
     let mut control = ControlLoop {
@@ -329,8 +368,10 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         config: config.clone(),
         duration_s: run.duration_s,
         status: run.status.clone(),
+        playback: player.as_ref().map(Player::clock),
     };
     let outcome = control.run(&frames, clock, &run.stop, &telemetry);
+    let playback = playback_report(player, silent_because, &run.playback);
     run.status
         .done
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -401,6 +442,9 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         beats,
         beats_reference,
         tracked_beats: timings.tracked_beats.clone(),
+        playback,
+        input_overrun_samples: matches!(clock, AudioClock::Live { .. })
+            .then_some(timings.overrun_samples),
         latency,
         recording_error: recording_error.map(|e| crate::error_chain(&e)),
         simulated_load: load,
@@ -427,6 +471,51 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         }
     }
     Ok(report)
+}
+
+/// The player for a file read ahead, as `playback` asks; without a default output, none and
+/// why.
+fn open_player(
+    input: &ConductInput,
+    playback: &Playback,
+) -> Result<(Option<Player>, Option<String>), PlaybackError> {
+    let ConductInput::File {
+        samples,
+        live: false,
+        ..
+    } = input
+    else {
+        return Ok((None, None));
+    };
+    match playback {
+        Playback::Off => Ok((None, None)),
+        Playback::Device(name) => Ok((Some(Player::open(Some(name), samples)?), None)),
+        Playback::Default => match Player::open(None, samples) {
+            Ok(player) => Ok((Some(player), None)),
+            Err(e) => Ok((None, Some(crate::error_chain(&e)))),
+        },
+    }
+}
+
+/// How the music was played; stops it.
+fn playback_report(
+    player: Option<Player>,
+    silent_because: Option<String>,
+    asked: &Playback,
+) -> Option<PlaybackReport> {
+    if *asked == Playback::Off {
+        return None;
+    }
+    let clock = player.as_ref().map(Player::clock);
+    Some(PlaybackReport {
+        device: player
+            .as_ref()
+            .map(|p| format!("{} ({} Hz, {} ch)", p.device, p.rate_hz, p.channels)),
+        silent_because,
+        latency_s: clock.as_ref().and_then(|c| c.latency_s()),
+        played_to_end: clock.as_ref().is_some_and(|c| c.ended()),
+        failed: clock.as_ref().is_some_and(|c| c.failed()),
+    })
 }
 
 /// Time the scheduling of the live lock's frames is given, s (the drain's blocks, the tracker).

@@ -43,7 +43,7 @@ pub enum Command {
     /// Listen to a file played in real time, or to a microphone: streaming features and the
     /// pulsed generator, with live status and the keypoints recorded.
     Listen(ListenArgs),
-    /// List the audio input devices.
+    /// List the audio input and output devices.
     Devices,
     /// Compare a generated motion with the true one: the paper's MSE, RDE, SCE, SD and SDP, and
     /// with --beats the beat alignment of both; prints JSON.
@@ -111,6 +111,13 @@ pub struct ConductArgs {
     /// hear it: causal features, beats predicted by the causal tracker, the live lock.
     #[arg(long, conflicts_with = "mic")]
     pub live: bool,
+    /// Play the music through this output device (see `conductor devices`) instead of the
+    /// default one.
+    #[arg(long, conflicts_with_all = ["mic", "live", "no_play"])]
+    pub output: Option<String>,
+    /// Conduct in silence: do not play the music (headless runs).
+    #[arg(long)]
+    pub no_play: bool,
     /// The file's beats (beats.json), for the beat alignment; default: NAME.beats.json or
     /// beats.json beside the file.
     #[arg(long, conflicts_with = "mic")]

@@ -1,8 +1,10 @@
 //! The music's present as the control loop sees it, and the pace of its cycles.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::AudioClock;
+use crate::audio::PlaybackClock;
 
 /// The times of one control cycle, s of audio.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -17,13 +19,17 @@ pub struct MusicTimes {
 }
 
 /// Where the music is at each cycle. With a file, the music starts when the soft start that
-/// the first keypoint frame begins has ended; with live input, the input's clock is the music's.
+/// the first keypoint frame begins has ended; played aloud, it then follows what the audience
+/// hears (the output device's clock); with live input, the input's clock is the music's.
 #[derive(Clone, Debug)]
 pub struct MusicClock {
     clock: AudioClock,
     soft_start_s: f64,
     lead_s: f64,
     ramp_start: Option<Instant>,
+    playback: Option<Arc<PlaybackClock>>,
+    /// The last audio time given for a played file, and when.
+    last: Option<(f64, Instant)>,
 }
 
 impl MusicClock {
@@ -34,7 +40,18 @@ impl MusicClock {
             soft_start_s,
             lead_s,
             ramp_start: None,
+            playback: None,
+            last: None,
         }
+    }
+
+    /// A file's music played through `playback`: started so that its first sample is heard as
+    /// the soft start ends, then timed by what the device has played. Where the device has not
+    /// called back since the start, or has failed, the time runs on from the last one; it never
+    /// goes back.
+    pub fn with_playback(mut self, playback: Arc<PlaybackClock>) -> Self {
+        self.playback = Some(playback);
+        self
     }
 
     /// The times at `now`; `has_frames` says whether a keypoint frame has arrived (the first
@@ -49,6 +66,10 @@ impl MusicClock {
                 let audio_s = self.ramp_start.map_or(-self.soft_start_s, |r| {
                     now.saturating_duration_since(r).as_secs_f64() - self.soft_start_s
                 });
+                let audio_s = match &self.playback {
+                    Some(playback) => self.played(playback.clone(), audio_s, now),
+                    None => audio_s,
+                };
                 (audio_s, audio_s)
             }
             AudioClock::Live { started } => {
@@ -61,6 +82,28 @@ impl MusicClock {
             play_s,
             keypoints_s: play_s + self.lead_s,
         }
+    }
+
+    /// The audio time of a played file at `now`, `ramp_s` by the soft start's clock.
+    fn played(&mut self, playback: Arc<PlaybackClock>, ramp_s: f64, now: Instant) -> f64 {
+        if !playback.started() && self.ramp_start.is_some() {
+            // The device's first sample is heard its latency after it is taken.
+            if ramp_s >= -playback.latency_s().unwrap_or(0.0) {
+                playback.start();
+            }
+        }
+        let audio_s = if playback.started() {
+            playback.heard_s(now).unwrap_or_else(|| {
+                self.last.map_or(ramp_s, |(a, t)| {
+                    a + now.saturating_duration_since(t).as_secs_f64()
+                })
+            })
+        } else {
+            ramp_s
+        };
+        let audio_s = self.last.map_or(audio_s, |(a, _)| audio_s.max(a));
+        self.last = Some((audio_s, now));
+        audio_s
     }
 
     /// When the soft start began (the first frame's arrival), if it has.
@@ -156,6 +199,33 @@ mod tests {
         let loop_start = started + 500 * MS;
         let start = clock.music_start_s(loop_start).expect("live");
         assert!((start + 0.5).abs() < 1e-9, "{start}");
+    }
+
+    #[test]
+    fn a_played_file_starts_its_sound_a_latency_early_and_then_follows_the_device() {
+        let t0 = Instant::now();
+        let device = Arc::new(PlaybackClock::new(48_000));
+        // The device calls back before the start: 40 ms from a callback to its sound.
+        device.publish(0, t0, 40 * MS, false);
+        let mut clock = MusicClock::new(AudioClock::File, 1.0, 0.05).with_playback(device.clone());
+        clock.tick(t0, true, 0.0);
+        clock.tick(t0 + 900 * MS, true, 0.0);
+        assert!(!device.started(), "100 ms before the ramp's end");
+        clock.tick(t0 + 970 * MS, true, 0.0);
+        assert!(device.started(), "within the latency of the ramp's end");
+        // No callback since the start: the time runs on from the last.
+        let before = clock.tick(t0 + 980 * MS, true, 0.0);
+        assert!((before.audio_s + 0.02).abs() < 1e-9, "{before:?}");
+        // The device took 0.5 s of music before its callback at 1.5 s: heard at 1.51 s is
+        // 0.5 + 0.01 − 0.04.
+        device.publish(24_000, t0 + 1_500 * MS, 40 * MS, true);
+        let heard = clock.tick(t0 + 1_510 * MS, true, 0.0);
+        assert!((heard.audio_s - 0.47).abs() < 1e-9, "{heard:?}");
+        assert_eq!(heard.play_s, heard.audio_s);
+        // A callback that would send the music back is not followed.
+        device.publish(23_000, t0 + 1_520 * MS, 40 * MS, true);
+        let held = clock.tick(t0 + 1_520 * MS, true, 0.0);
+        assert_eq!(held.audio_s, heard.audio_s);
     }
 
     #[test]

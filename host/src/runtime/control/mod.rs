@@ -189,6 +189,8 @@ pub struct ControlLoop<'a, B: ServoBus> {
     pub duration_s: Option<f64>,
     /// Where the loop shows how far it is.
     pub status: Arc<LiveStatus>,
+    /// A file's music played aloud: its clock times the loop (see [`MusicClock::with_playback`]).
+    pub playback: Option<Arc<crate::audio::PlaybackClock>>,
 }
 
 /// What a cycle keeps for itself after its state read: telemetry and the pacing, s.
@@ -308,6 +310,9 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             self.config.sync.live_margin_s,
         );
         let mut music = MusicClock::new(clock, safety.soft_start_s, self.config.sync.servo_lag_s);
+        if let Some(playback) = &self.playback {
+            music = music.with_playback(playback.clone());
+        }
         let policy = StopPolicy {
             duration_s: self.duration_s,
             watchdog_s: safety.watchdog_s,

@@ -12,7 +12,9 @@ use conductor_sim::Scenario;
 use conductor_host::audio::demo;
 use conductor_host::audio::load_for_features;
 use conductor_host::inference::median_p99;
-use conductor_host::runtime::{ConductConfig, ConductInput, ConductReport, ConductRun, conduct};
+use conductor_host::runtime::{
+    ConductConfig, ConductInput, ConductReport, ConductRun, Playback, conduct,
+};
 
 /// A piece to conduct.
 #[derive(Clone, Debug)]
@@ -130,6 +132,7 @@ pub fn run(
             status: Arc::default(),
             faults: faults.cloned(),
             stop: Arc::new(AtomicBool::new(false)),
+            playback: Playback::Off,
         })?;
         out.push((piece.name.clone(), report));
     }

@@ -13,7 +13,8 @@ use conductor_host::render;
 use conductor_host::runtime::config::{BusChoice, ModelChoice};
 use conductor_host::runtime::control::LiveStatus;
 use conductor_host::runtime::{
-    ConductConfig, ConductInput, ConductReport, ConductRun, conduct, config::ConductConfigError,
+    ConductConfig, ConductInput, ConductReport, ConductRun, Playback, conduct,
+    config::ConductConfigError,
 };
 use conductor_models::dataset::BeatTimes;
 
@@ -182,6 +183,11 @@ pub fn conduct_command(args: &ConductArgs) -> Result<()> {
         status: status.clone(),
         faults,
         stop,
+        playback: match (&args.output, args.no_play) {
+            (_, true) => Playback::Off,
+            (Some(device), false) => Playback::Device(device.clone()),
+            (None, false) => Playback::Default,
+        },
     });
     status.done.store(true, Ordering::Relaxed);
     if let Some(printer) = printer {
@@ -264,6 +270,27 @@ fn summary(report: &ConductReport) {
         c.motion_limited_cycles,
         c.position_limited_cycles
     );
+    if let Some(p) = &report.playback {
+        match (&p.device, &p.silent_because) {
+            (Some(device), _) => eprintln!(
+                "music played on {device}{}{}",
+                p.latency_s.map_or_else(String::new, |l| format!(
+                    ", {:.0} ms output latency",
+                    l * 1e3
+                )),
+                if p.failed {
+                    "; the device failed during the run (the loop ran on by the wall clock)"
+                } else {
+                    ""
+                }
+            ),
+            (None, Some(why)) => eprintln!(
+                "warning: the music was not played: {why} (--no-play conducts in silence without \
+                 this warning)"
+            ),
+            (None, None) => {}
+        }
+    }
     if let Some(t) = &report.tracking {
         eprintln!(
             "servo lag {:.1} ms; tracking error {:.4} rad RMS over a motion of {:.3} rad RMS",

@@ -216,20 +216,28 @@ fn summary(
     );
 }
 
-/// `conductor devices`: the input devices.
+/// `conductor devices`: the input devices (what `--mic` takes), then the output devices (what
+/// `conduct --output` takes).
 pub fn devices() -> Result<()> {
-    let devices = conductor_host::audio::input_devices()?;
-    if devices.is_empty() {
-        say!("no input devices");
-    }
-    for d in devices {
-        say!(
-            "{}{}  {}  ({})",
-            d.id,
-            if d.default { " [default]" } else { "" },
-            d.name,
-            d.config
-        );
+    let inputs: Vec<_> = conductor_host::audio::input_devices()?
+        .into_iter()
+        .map(|d| (d.id, d.default, d.name, d.config))
+        .collect();
+    let outputs: Vec<_> = conductor_host::audio::output_devices()?
+        .into_iter()
+        .map(|d| (d.id, d.default, d.name, d.config))
+        .collect();
+    for (what, devices) in [("input", inputs), ("output", outputs)] {
+        say!("{what} devices:");
+        if devices.is_empty() {
+            say!("  none");
+        }
+        for (id, default, name, config) in devices {
+            say!(
+                "  {id}{}  {name}  ({config})",
+                if default { " [default]" } else { "" }
+            );
+        }
     }
     Ok(())
 }
