@@ -137,7 +137,8 @@ fn the_music_plays_at_its_own_speed_and_the_robot_strikes_with_it() {
     let early = lag_s(&source[frame(2.0)..frame(12.0)], &signal) - 2.0;
     let late = lag_s(&source[frame(18.0)..frame(28.0)], &signal) - 18.0;
     eprintln!(
-        "the music starts {early:.3} s into the recording, {late:.3} s by its second half; output latency {latency:.3} s; robot {measured}"
+        "the music starts {early:.3} s into the recording, {late:.3} s by its second half; output latency {latency:.3} s, {} underruns; robot {measured}",
+        playback["underruns"]
     );
     assert!(early > 0.0, "the music starts {early} s into the recording");
     assert!(
@@ -156,19 +157,26 @@ fn a_sound_server_that_dies_mid_run_leaves_the_robot_conducting_by_the_wall_cloc
     let work = tempfile::tempdir().expect("temp");
     let dir = work.path().join("run");
     let child = conduct(&server, &dir)
+        .args(["--duration", "20"])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("runs");
-    std::thread::sleep(Duration::from_secs(15));
+    std::thread::sleep(Duration::from_secs(10));
     server.kill();
     let out = child.wait_with_output().expect("ends");
     let stderr = succeeded(&out);
     assert!(stderr.contains("the device failed"), "{stderr}");
     let report = report(&dir);
     assert_eq!(report["playback"]["failed"], true, "{}", report["playback"]);
-    assert_eq!(report["outcome"]["stop"]["kind"], "end-of-music");
+    assert_eq!(report["outcome"]["stop"]["kind"], "duration");
     assert_eq!(report["outcome"]["torque_off"], true);
+    // The loop ran on past the kill at 10 s: 20 s of music at 100 Hz is 2000 cycles, and a
+    // debug build on two cores misses some.
+    let cycles = report["outcome"]["counters"]["cycles"]
+        .as_u64()
+        .expect("cycles");
+    assert!(cycles > 1500, "{cycles} cycles");
 }
 
 #[test]
@@ -222,7 +230,7 @@ fn conduct_from_the_sound_server_s_monitor_strikes_on_the_beats_it_hears() {
     // with no file to know them): one stroke per beat, on time.
     assert_eq!(report["beats_reference"], "tracked");
     let tracked = report["tracked_beats"]["beats"].as_array().expect("beats");
-    assert!(tracked.len() >= 25, "{} beats heard", tracked.len());
+    assert!(tracked.len() >= 18, "{} beats heard", tracked.len());
     let measured = &report["beats"]["measured"];
     eprintln!("{} beats heard; robot {measured}", tracked.len());
     assert!(

@@ -6,11 +6,12 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
+use cpal::traits::{DeviceTrait, StreamTrait};
 use cpal::{FromSample, SampleFormat, SizedSample};
 use ringbuf::HeapRb;
 use ringbuf::traits::{Producer, Split};
 
+use super::devices::{self, AudioDevice, Direction};
 use super::resample::{ResampleError, StreamingResampler};
 use super::source::{SampleReceiver, SourceStats};
 
@@ -41,47 +42,9 @@ pub enum MicError {
     },
 }
 
-/// An input device as `conductor devices` lists it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct InputDevice {
-    /// Its ID (what `--mic` takes; its description works too).
-    pub id: String,
-    /// What the audio system calls it.
-    pub name: String,
-    /// Whether it is the system's default input.
-    pub default: bool,
-    /// Its default configuration, e.g. "48000 Hz, 2 ch, F32", or why it has none.
-    pub config: String,
-}
-
 /// The input devices of the default audio host.
-pub fn input_devices() -> Result<Vec<InputDevice>, MicError> {
-    let host = cpal::default_host();
-    let default = host.default_input_device().map(|d| d.to_string());
-    let devices = host
-        .input_devices()
-        .map_err(|e| MicError::NoDevice(format!("cannot list input devices: {e}")))?;
-    Ok(devices
-        .map(|d| {
-            let name = d.to_string();
-            let id = d.id().map_or_else(|_| name.clone(), |id| id.to_string());
-            let config = match d.default_input_config() {
-                Ok(c) => format!(
-                    "{} Hz, {} ch, {:?}",
-                    c.sample_rate(),
-                    c.channels(),
-                    c.sample_format()
-                ),
-                Err(e) => format!("unavailable: {e}"),
-            };
-            InputDevice {
-                default: default.as_deref() == Some(name.as_str()),
-                id,
-                name,
-                config,
-            }
-        })
-        .collect())
+pub fn input_devices() -> Result<Vec<AudioDevice>, MicError> {
+    devices::list(Direction::Input).map_err(MicError::NoDevice)
 }
 
 /// A running capture; dropping it stops the stream.
@@ -118,33 +81,7 @@ impl MicSource {
     /// Opens `name` (or the default input) at its default configuration with a ring of
     /// `ring_s` seconds.
     pub fn open(name: Option<&str>, ring_s: f64) -> Result<(Self, SampleReceiver), MicError> {
-        let host = cpal::default_host();
-        let device = match name {
-            None => host.default_input_device().ok_or_else(|| {
-                MicError::NoDevice("no default input device (see `conductor devices`)".into())
-            })?,
-            Some(name) => {
-                let mut devices = host
-                    .input_devices()
-                    .map_err(|e| MicError::NoDevice(format!("cannot list input devices: {e}")))?;
-                let matches = |d: &cpal::Device| {
-                    d.to_string() == name || d.id().is_ok_and(|id| id.to_string() == name)
-                };
-                devices.find(matches).ok_or_else(|| {
-                    let known: Vec<String> = input_devices()
-                        .map(|l| l.into_iter().map(|d| d.id).collect())
-                        .unwrap_or_default();
-                    MicError::NoDevice(format!(
-                        "no input device named \"{name}\" (available: {})",
-                        if known.is_empty() {
-                            "none".into()
-                        } else {
-                            known.join(", ")
-                        }
-                    ))
-                })?
-            }
-        };
+        let device = devices::find(name, Direction::Input).map_err(MicError::NoDevice)?;
         let device_name = device.to_string();
         let unavailable = |reason: String| MicError::Unavailable {
             device: device_name.clone(),
@@ -237,7 +174,12 @@ where
                 stats.overrun_samples.fetch_add(lost, Ordering::Relaxed);
             }
         },
-        move |_| errors.ended.store(true, Ordering::Release),
+        move |error| {
+            // A glitch the backend recovers from is not the end of the capture.
+            if !devices::stream_survives(&error) {
+                errors.ended.store(true, Ordering::Release);
+            }
+        },
         None,
     )
 }

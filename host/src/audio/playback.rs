@@ -7,11 +7,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
+use cpal::traits::{DeviceTrait, StreamTrait};
 use cpal::{FromSample, SampleFormat, SizedSample};
 
 use conductor_models::contract::SAMPLE_RATE_HZ;
 
+use super::devices::{self, AudioDevice, Direction};
 use super::resample::{ResampleError, resample_mono};
 
 /// Why the music cannot be played.
@@ -41,47 +42,9 @@ pub enum PlaybackError {
     },
 }
 
-/// An output device as `conductor devices` lists it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct OutputDevice {
-    /// Its ID (what `--output` takes; its description works too).
-    pub id: String,
-    /// What the audio system calls it.
-    pub name: String,
-    /// Whether it is the system's default output.
-    pub default: bool,
-    /// Its default configuration, e.g. "48000 Hz, 2 ch, F32", or why it has none.
-    pub config: String,
-}
-
 /// The output devices of the default audio host.
-pub fn output_devices() -> Result<Vec<OutputDevice>, PlaybackError> {
-    let host = cpal::default_host();
-    let default = host.default_output_device().map(|d| d.to_string());
-    let devices = host
-        .output_devices()
-        .map_err(|e| PlaybackError::NoDevice(format!("cannot list output devices: {e}")))?;
-    Ok(devices
-        .map(|d| {
-            let name = d.to_string();
-            OutputDevice {
-                id: d.id().map_or_else(|_| name.clone(), |id| id.to_string()),
-                default: default.as_deref() == Some(name.as_str()),
-                config: d.default_output_config().map_or_else(
-                    |e| format!("no default configuration: {e}"),
-                    |c| {
-                        format!(
-                            "{} Hz, {} ch, {:?}",
-                            c.sample_rate(),
-                            c.channels(),
-                            c.sample_format()
-                        )
-                    },
-                ),
-                name,
-            }
-        })
-        .collect())
+pub fn output_devices() -> Result<Vec<AudioDevice>, PlaybackError> {
+    devices::list(Direction::Output).map_err(PlaybackError::NoDevice)
 }
 
 /// What the audience hears, as the output callback last saw it; shared between the callback
@@ -103,6 +66,8 @@ pub struct PlaybackClock {
     latency_ns: AtomicU64,
     ended: AtomicBool,
     failed: AtomicBool,
+    /// Glitches the device recovered from (buffer underruns).
+    underruns: AtomicU64,
 }
 
 impl PlaybackClock {
@@ -118,6 +83,7 @@ impl PlaybackClock {
             latency_ns: AtomicU64::new(u64::MAX),
             ended: AtomicBool::new(false),
             failed: AtomicBool::new(false),
+            underruns: AtomicU64::new(0),
         }
     }
 
@@ -185,6 +151,12 @@ impl PlaybackClock {
         self.failed.load(Ordering::Acquire)
     }
 
+    /// Glitches the device recovered from (buffer underruns: the sound missed a moment, and
+    /// the clock runs that much ahead of it).
+    pub fn underruns(&self) -> u64 {
+        self.underruns.load(Ordering::Relaxed)
+    }
+
     /// The callback's part: `position` frames taken before this buffer, at `now`, with
     /// `latency`.
     pub(crate) fn publish(&self, position: u64, now: Instant, latency: Duration, started: bool) {
@@ -217,33 +189,7 @@ impl Player {
     /// at [`SAMPLE_RATE_HZ`]) resampled to its rate; the device plays silence until
     /// [`PlaybackClock::start`].
     pub fn open(name: Option<&str>, music: &[f32]) -> Result<Self, PlaybackError> {
-        let host = cpal::default_host();
-        let device = match name {
-            None => host.default_output_device().ok_or_else(|| {
-                PlaybackError::NoDevice("no default output device (see `conductor devices`)".into())
-            })?,
-            Some(name) => {
-                let mut devices = host.output_devices().map_err(|e| {
-                    PlaybackError::NoDevice(format!("cannot list output devices: {e}"))
-                })?;
-                let matches = |d: &cpal::Device| {
-                    d.to_string() == name || d.id().is_ok_and(|id| id.to_string() == name)
-                };
-                devices.find(matches).ok_or_else(|| {
-                    let known: Vec<String> = output_devices()
-                        .map(|l| l.into_iter().map(|d| d.id).collect())
-                        .unwrap_or_default();
-                    PlaybackError::NoDevice(format!(
-                        "no output device named \"{name}\" (available: {})",
-                        if known.is_empty() {
-                            "none".into()
-                        } else {
-                            known.join(", ")
-                        }
-                    ))
-                })?
-            }
-        };
+        let device = devices::find(name, Direction::Output).map_err(PlaybackError::NoDevice)?;
         let device_name = device.to_string();
         let unavailable = |reason: String| PlaybackError::Unavailable {
             device: device_name.clone(),
@@ -342,7 +288,15 @@ where
                 clock.ended.store(true, Ordering::Release);
             }
         },
-        move |_| errors.failed.store(true, Ordering::Release),
+        move |error| {
+            if devices::stream_survives(&error) {
+                if error.kind() == cpal::ErrorKind::Xrun {
+                    errors.underruns.fetch_add(1, Ordering::Relaxed);
+                }
+            } else {
+                errors.failed.store(true, Ordering::Release);
+            }
+        },
         None,
     )
 }
@@ -357,7 +311,8 @@ mod tests {
         let now = Instant::now();
         assert_eq!(clock.heard_s(now), None, "no callback yet");
         clock.publish(0, now, Duration::from_millis(30), false);
-        assert_eq!(clock.latency_s(), Some(0.03));
+        let latency = clock.latency_s().expect("called back");
+        assert!((latency - 0.03).abs() < 1e-12, "{latency}");
         assert_eq!(clock.heard_s(now), None, "not started");
         clock.start();
         clock.publish(48_000, now, Duration::from_millis(30), true);

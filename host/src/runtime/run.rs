@@ -72,6 +72,8 @@ pub struct PlaybackReport {
     pub played_to_end: bool,
     /// Whether the device failed during the run (the loop then ran on by the wall clock).
     pub failed: bool,
+    /// Glitches the device recovered from (buffer underruns).
+    pub underruns: u64,
 }
 
 /// A run's settings.
@@ -515,6 +517,7 @@ fn playback_report(
         latency_s: clock.as_ref().and_then(|c| c.latency_s()),
         played_to_end: clock.as_ref().is_some_and(|c| c.ended()),
         failed: clock.as_ref().is_some_and(|c| c.failed()),
+        underruns: clock.as_ref().map_or(0, |c| c.underruns()),
     })
 }
 

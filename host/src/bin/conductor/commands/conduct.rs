@@ -273,11 +273,15 @@ fn summary(report: &ConductReport) {
     if let Some(p) = &report.playback {
         match (&p.device, &p.silent_because) {
             (Some(device), _) => eprintln!(
-                "music played on {device}{}{}",
+                "music played on {device}{}{}{}",
                 p.latency_s.map_or_else(String::new, |l| format!(
                     ", {:.0} ms output latency",
                     l * 1e3
                 )),
+                match p.underruns {
+                    0 => String::new(),
+                    n => format!(", {n} underruns (the sound missed a moment)"),
+                },
                 if p.failed {
                     "; the device failed during the run (the loop ran on by the wall clock)"
                 } else {
