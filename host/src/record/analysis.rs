@@ -283,10 +283,10 @@ pub struct LatencyBudget {
     pub processing_s: Option<f64>,
     /// Live input: the margin the loop keeps behind the newest frame.
     pub live_margin_s: Option<f64>,
-    /// Live input locked to the beats: how far past the newest heard frame the strokes are
-    /// played onto the predicted beats (covering the features' window, the scheduling, the
-    /// smoothing, the margin and the servos' lag); the network's latency is then off the beat's
-    /// path.
+    /// Live input locked to the beats: how far ahead of the input's clock the strokes are
+    /// played onto the predicted beats (covering their way to the loop, the smoothing, the
+    /// margin and the servos' lag); the features' window and the network's latency are then off
+    /// the beat's path.
     pub beat_lead_s: Option<f64>,
     /// One control cycle's work (interpolation, retargeting, limiter, Sync Write, Sync Read),
     /// median; the write's share of it is inside the servo lag.

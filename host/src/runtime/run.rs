@@ -521,22 +521,18 @@ fn playback_report(
     })
 }
 
-/// Time the scheduling of the live lock's frames is given, s (the drain's blocks, the tracker).
+/// Time the live lock's frames are given to reach the loop, s (the drain's blocks, the tracker,
+/// the channel).
 const LIVE_LOCK_SLACK_S: f64 = 0.05;
 
-/// How far ahead of the newest heard frame the live lock plays the predicted beats, s: what a
-/// stroke must be known that far ahead for — the features' window past the heard frame and the
-/// scheduling, the timeline's smoothing, the loop's margin and the servos' lag.
+/// How far ahead of the input's clock the live lock plays the predicted beats, s: what a
+/// stroke must be known that far ahead for — its way to the loop, the timeline's smoothing,
+/// the loop's margin and the servos' lag.
 fn live_lock_lead_s(config: &ConductConfig) -> f64 {
-    use conductor_models::contract::{N_FFT, SAMPLE_RATE_HZ};
     let reach_s =
         super::timeline::KeypointTimeline::with_smoothing(config.safety.keypoint_smoothing_s)
             .reach_s();
-    (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ)
-        + LIVE_LOCK_SLACK_S
-        + reach_s
-        + config.sync.live_margin_s
-        + config.sync.servo_lag_s
+    LIVE_LOCK_SLACK_S + reach_s + config.sync.live_margin_s + config.sync.servo_lag_s
 }
 
 fn latency_budget(
@@ -560,8 +556,9 @@ fn latency_budget(
     let live_margin_s = live.then_some(config.sync.live_margin_s);
     let servo = servo_lag_s.unwrap_or(config.sync.servo_lag_s);
     let total_s = match beat_lead_s {
-        // The strokes' timing is the tracker's: the network's latency is off the beat's path.
-        Some(_) => features_window_s + LIVE_LOCK_SLACK_S + live_margin_s.unwrap_or(0.0) + servo,
+        // The strokes' timing is the tracker's prediction on the input's clock: the features'
+        // window and the network's latency are off the beat's path.
+        Some(_) => LIVE_LOCK_SLACK_S + live_margin_s.unwrap_or(0.0) + servo,
         None => {
             features_window_s
                 + model_lookahead_s

@@ -42,7 +42,7 @@ const RING_S: f64 = 2.0;
 
 /// Starts the stage on live input (a device is opened on the stage's thread: audio streams stay
 /// on the thread that made them). With `lock_lead_s`, the strokes are locked to the predicted
-/// beats and sent that far ahead of the music heard (at least the servos' lag, the timeline's
+/// beats and sent that far ahead of the input's clock (at least the servos' lag, the timeline's
 /// smoothing and the loop's margin). Returns when it is capturing, with the instant of its audio
 /// time 0 and the input's name.
 pub fn start_live(
@@ -156,7 +156,7 @@ fn run_live(
     let started = source.started();
     // A microphone has no loudest band known ahead: the default reference, for a file too.
     let mut listener = Listener::new(pulsed, Reference::default(), None, seed);
-    let mut beats = lock_lead_s.map(LiveBeats::new);
+    let mut beats = lock_lead_s.map(|lead_s| LiveBeats::new(lead_s, started));
     if beats.is_some() {
         listener.keep_heard();
     }
@@ -217,6 +217,8 @@ struct LiveBeats {
     tracker: BeatStream,
     lock: LiveLock,
     lead_s: f64,
+    /// The input's audio time 0.
+    started: Instant,
     heard: Vec<MelFrame>,
     poses: Vec<(usize, [f32; MOTION_VALUES_PER_FRAME])>,
     activations: Vec<Activation>,
@@ -225,11 +227,12 @@ struct LiveBeats {
 }
 
 impl LiveBeats {
-    fn new(lead_s: f64) -> Self {
+    fn new(lead_s: f64, started: Instant) -> Self {
         Self {
             tracker: BeatStream::new(),
             lock: LiveLock::new(),
             lead_s,
+            started,
             heard: Vec::new(),
             poses: Vec::new(),
             activations: Vec::new(),
@@ -238,7 +241,9 @@ impl LiveBeats {
     }
 
     /// Follows the mel frames the listener computed and takes the network's `frames`; sends the
-    /// lock's frames up to the lead past the music heard. Returns false when nobody listens.
+    /// lock's frames up to the lead past the input's clock — not past the newest frame heard, so
+    /// that a device's capture latency or a scheduling delay lengthens the prediction rather
+    /// than making the hand late. Returns false when nobody listens.
     fn take(
         &mut self,
         listener: &mut Listener,
@@ -259,8 +264,9 @@ impl LiveBeats {
         let Some(heard_s) = self.heard_s else {
             return true;
         };
+        let now_s = self.started.elapsed().as_secs_f64();
         self.lock
-            .poses_until(heard_s + self.lead_s, &mut self.poses);
+            .poses_until(heard_s.max(now_s) + self.lead_s, &mut self.poses);
         let ready = Instant::now();
         // The newest mel frame needed half an STFT window past its centre.
         let needed_audio_s = heard_s + (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ);
