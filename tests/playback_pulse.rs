@@ -168,6 +168,7 @@ fn a_sound_server_that_dies_mid_run_leaves_the_robot_conducting_by_the_wall_cloc
     let stderr = succeeded(&out);
     assert!(stderr.contains("the device failed"), "{stderr}");
     let report = report(&dir);
+    eprintln!("playback after the kill: {}", report["playback"]);
     assert_eq!(report["playback"]["failed"], true, "{}", report["playback"]);
     assert_eq!(report["outcome"]["stop"]["kind"], "duration");
     assert_eq!(report["outcome"]["torque_off"], true);

@@ -114,3 +114,15 @@ pub fn stream_survives(error: &cpal::Error) -> bool {
         cpal::ErrorKind::Xrun | cpal::ErrorKind::RealtimeDenied | cpal::ErrorKind::DeviceChanged
     )
 }
+
+/// Whether a stream's error says the device or its host is gone, or the stream must be rebuilt:
+/// it will not call back again. (Other errors may pass; a backend reports a dead sound server as
+/// an I/O error, too, so the silence of its callbacks tells the rest.)
+pub fn stream_ends(error: &cpal::Error) -> bool {
+    matches!(
+        error.kind(),
+        cpal::ErrorKind::DeviceNotAvailable
+            | cpal::ErrorKind::HostUnavailable
+            | cpal::ErrorKind::StreamInvalidated
+    )
+}

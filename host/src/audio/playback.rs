@@ -68,7 +68,15 @@ pub struct PlaybackClock {
     failed: AtomicBool,
     /// Glitches the device recovered from (buffer underruns).
     underruns: AtomicU64,
+    /// Other errors the device reported.
+    errors: AtomicU64,
+    /// The first of them (written by cpal's error callback, not the audio callback).
+    first_error: std::sync::Mutex<Option<String>>,
 }
+
+/// A started device that has not called back for this long has stopped, s (its callbacks come
+/// every few to few tens of milliseconds).
+const STALLED_S: f64 = 0.5;
 
 impl PlaybackClock {
     /// A clock of a device at `rate_hz` that has not called back yet.
@@ -84,6 +92,8 @@ impl PlaybackClock {
             ended: AtomicBool::new(false),
             failed: AtomicBool::new(false),
             underruns: AtomicU64::new(0),
+            errors: AtomicU64::new(0),
+            first_error: std::sync::Mutex::new(None),
         }
     }
 
@@ -146,9 +156,27 @@ impl PlaybackClock {
         self.ended.load(Ordering::Acquire)
     }
 
-    /// Whether the device failed (unplugged, the sound server gone).
+    /// Whether the device failed (unplugged, the sound server gone): it said it is gone, or,
+    /// started, it has not called back for [`STALLED_S`] (backends also report a dead server as
+    /// an I/O error, which they report for a passing glitch too).
     pub fn failed(&self) -> bool {
-        self.failed.load(Ordering::Acquire)
+        if self.failed.load(Ordering::Acquire) {
+            return true;
+        }
+        let callback_ns = self.callback_ns.load(Ordering::Acquire);
+        callback_ns != 0 && {
+            let callback = self.base + Duration::from_nanos(callback_ns);
+            Instant::now()
+                .saturating_duration_since(callback)
+                .as_secs_f64()
+                > STALLED_S
+        }
+    }
+
+    /// Errors the device reported other than underruns, and the first of them.
+    pub fn errors(&self) -> (u64, Option<String>) {
+        let first = self.first_error.lock().ok().and_then(|f| f.clone());
+        (self.errors.load(Ordering::Relaxed), first)
     }
 
     /// Glitches the device recovered from (buffer underruns: the sound missed a moment, and
@@ -288,13 +316,18 @@ where
                 clock.ended.store(true, Ordering::Release);
             }
         },
-        move |error| {
-            if devices::stream_survives(&error) {
-                if error.kind() == cpal::ErrorKind::Xrun {
-                    errors.underruns.fetch_add(1, Ordering::Relaxed);
+        move |error| match error.kind() {
+            cpal::ErrorKind::Xrun => {
+                errors.underruns.fetch_add(1, Ordering::Relaxed);
+            }
+            kind => {
+                errors.errors.fetch_add(1, Ordering::Relaxed);
+                if let Ok(mut first) = errors.first_error.lock() {
+                    first.get_or_insert_with(|| format!("{kind:?}: {error}"));
                 }
-            } else {
-                errors.failed.store(true, Ordering::Release);
+                if devices::stream_ends(&error) {
+                    errors.failed.store(true, Ordering::Release);
+                }
             }
         },
         None,

@@ -72,6 +72,10 @@ pub struct PlaybackReport {
     pub played_to_end: bool,
     /// Whether the device failed during the run (the loop then ran on by the wall clock).
     pub failed: bool,
+    /// Errors the device reported other than underruns (some pass, some are its end).
+    pub device_errors: u64,
+    /// The first of them.
+    pub first_device_error: Option<String>,
     /// Glitches the device recovered from (buffer underruns).
     pub underruns: u64,
 }
@@ -505,10 +509,12 @@ fn playback_report(
     silent_because: Option<String>,
     asked: &Playback,
 ) -> Option<PlaybackReport> {
-    if *asked == Playback::Off {
+    // Not asked for, or nothing to play (live input).
+    if *asked == Playback::Off || (player.is_none() && silent_because.is_none()) {
         return None;
     }
     let clock = player.as_ref().map(Player::clock);
+    let errors = clock.as_ref().map_or((0, None), |c| c.errors());
     Some(PlaybackReport {
         device: player
             .as_ref()
@@ -517,6 +523,8 @@ fn playback_report(
         latency_s: clock.as_ref().and_then(|c| c.latency_s()),
         played_to_end: clock.as_ref().is_some_and(|c| c.ended()),
         failed: clock.as_ref().is_some_and(|c| c.failed()),
+        device_errors: errors.0,
+        first_device_error: errors.1,
         underruns: clock.as_ref().map_or(0, |c| c.underruns()),
     })
 }
