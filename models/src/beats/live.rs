@@ -1,12 +1,12 @@
-//! The lock on live input: the network's latest strokes played onto the beats the causal
+//! The lock on live input: the network's recent strokes played onto the beats the causal
 //! tracker predicts, ahead of the music heard, so that the hand arrives on the beat.
 //!
 //! Offline, [`lock_to_beats`](super::lock_to_beats) knows the whole piece; live, only the past
 //! is known. So each beat interval, as it begins, takes a settled stroke cycle of the network's
-//! recent motion (one ictus to the next, with [`SETTLED_S`] of motion past its end; the one
-//! nearest the beat's length, the newer if alike) and plays it stretched or squeezed over the
-//! interval to the predicted beat. The interval's end follows the
-//! tracker's prediction as it is refined, and the phase never goes back: what is left of the
+//! recent motion (one ictus to the next, with [`SETTLED_S`] of motion past its end; the one that
+//! fits best: nearest the beat's length, arriving as low as the network's strokes usually do,
+//! recent) and plays it stretched or squeezed over the interval to the predicted beat. The
+//! interval's end follows the tracker's prediction as it is refined, and the phase never goes back: what is left of the
 //! cycle is spread over what is left of the interval. A new interval meets the pose where the
 //! last one arrived by an offset that fades out over it (no jump, and the ictus, where the offset
 //! is gone, stays on the beat). A stroke arriving on a downbeat is [`DOWNBEAT_GAIN`] deeper.
