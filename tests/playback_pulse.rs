@@ -36,11 +36,21 @@ fn succeeded(out: &Output) -> String {
     stderr
 }
 
-/// Ends a recorder as Ctrl-C would, so that it finishes its file.
+/// Ends a recorder as Ctrl-C would, so that it finishes its file (killed if it does not end
+/// within 5 s, or if there is no `kill` to send the signal).
 fn interrupt(mut child: Child) {
-    let _ = Command::new("kill")
+    let sent = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
-        .status();
+        .status()
+        .is_ok_and(|s| s.success());
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while sent && std::time::Instant::now() < deadline {
+        if child.try_wait().is_ok_and(|status| status.is_some()) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = child.kill();
     let _ = child.wait();
 }
 
