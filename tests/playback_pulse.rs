@@ -180,6 +180,11 @@ fn a_sound_server_that_dies_mid_run_leaves_the_robot_conducting_by_the_wall_cloc
     let report = report(&dir);
     eprintln!("playback after the kill: {}", report["playback"]);
     assert_eq!(report["playback"]["failed"], true, "{}", report["playback"]);
+    // Its errors are not a core's worth of spinning: at most one per 10 ms of the 10 s left.
+    let errors = report["playback"]["device_errors"]
+        .as_u64()
+        .expect("errors");
+    assert!(errors < 5_000, "{errors} device errors");
     assert_eq!(report["outcome"]["stop"]["kind"], "duration");
     assert_eq!(report["outcome"]["torque_off"], true);
     // The loop ran on past the kill at 10 s: 20 s of music at 100 Hz is 2000 cycles, and a

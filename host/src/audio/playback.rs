@@ -328,6 +328,11 @@ where
                 if devices::stream_ends(&error) {
                     errors.failed.store(true, Ordering::Release);
                 }
+                // The worker of a dead device (the sound server gone) reports its error in a
+                // tight loop, a core's worth: at most one a millisecond (a passing error loses
+                // a millisecond of a period of tens), once the device has failed one in 10 ms.
+                let pause_ms = if errors.failed() { 10 } else { 1 };
+                std::thread::sleep(Duration::from_millis(pause_ms));
             }
         },
         None,
