@@ -345,8 +345,11 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         )),
         ConductInput::Mic { device } => Ok((LiveInput::Mic(device.clone()), None)),
     };
+    // A file read ahead is played aloud as asked; live input is not.
+    let mut player = (None, None);
     let (stage, frames, clock, input_label) = match live {
         Err((samples, label)) => {
+            player = open_player(&samples, &run.playback)?;
             let (stage, frames) = stage::start_file(pulsed, samples, config.seed, config.sync.mode)
                 .map_err(ConductError::Thread)?;
             (stage, frames, AudioClock::File, label)
@@ -363,7 +366,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         }
     };
 
-    let (player, silent_because) = open_player(&run.input, &run.playback)?;
+    let (player, silent_because) = player;
     let (telemetry, receiver) = telemetry_channel(8192);
     let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
     let mut control = ControlLoop {
@@ -377,7 +380,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         playback: player.as_ref().map(Player::clock),
     };
     let outcome = control.run(&frames, clock, &run.stop, &telemetry);
-    let playback = playback_report(player, silent_because, &run.playback);
+    let playback = playback_report(player, silent_because);
     run.status
         .done
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -479,20 +482,12 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     Ok(report)
 }
 
-/// The player for a file read ahead, as `playback` asks; without a default output, none and
-/// why.
+/// The player for a file read ahead (`samples`), as `playback` asks; without a default output,
+/// none and why.
 fn open_player(
-    input: &ConductInput,
+    samples: &[f32],
     playback: &Playback,
 ) -> Result<(Option<Player>, Option<String>), PlaybackError> {
-    let ConductInput::File {
-        samples,
-        live: false,
-        ..
-    } = input
-    else {
-        return Ok((None, None));
-    };
     match playback {
         Playback::Off => Ok((None, None)),
         Playback::Device(name) => Ok((Some(Player::open(Some(name), samples)?), None)),
@@ -507,10 +502,9 @@ fn open_player(
 fn playback_report(
     player: Option<Player>,
     silent_because: Option<String>,
-    asked: &Playback,
 ) -> Option<PlaybackReport> {
-    // Not asked for, or nothing to play (live input).
-    if *asked == Playback::Off || (player.is_none() && silent_because.is_none()) {
+    // Neither played nor asked to be (`--no-play`, live input).
+    if player.is_none() && silent_because.is_none() {
         return None;
     }
     let clock = player.as_ref().map(Player::clock);

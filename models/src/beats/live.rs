@@ -21,7 +21,8 @@ use crate::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME};
 use crate::metrics::{ICTUS_MIN_DEPTH, ICTUS_MIN_SPACING_S};
 
 use super::lock::{
-    DOWNBEAT_GAIN, Frame, MAX_CYCLE_S, SUPPLIED_DEPTH, smoothstep, stroke_cycles, wrist_y,
+    DOWNBEAT_GAIN, Frame, MAX_CYCLE_S, SUPPLIED_DEPTH, StrokeCycle, interpolate, smoothstep,
+    stroke_cycles, wrist_y,
 };
 use super::online::BeatEstimate;
 
@@ -287,22 +288,18 @@ impl LiveLock {
             v.sort_by(f64::total_cmp);
             v.get(v.len() / 2).copied()
         };
-        let rise = |&(a, b): &(f64, f64)| {
-            let top = y[at(a)..=at(b)].iter().copied().fold(f64::MAX, f64::min);
-            y[at(a)].min(y[at(b)]) - top
-        };
-        let typical_rise = median(cycles.iter().map(rise).collect())?;
-        let arrival = median(cycles.iter().map(|c| y[at(c.1)]).collect())?;
-        let cost = |&(a, b): &(f64, f64)| {
-            ((b - a) / period_s).ln().abs()
-                + ARRIVAL_COST * (y[at(b)] - arrival).abs() / typical_rise.max(ICTUS_MIN_DEPTH)
-                + AGE_COST_PER_S * (newest_s - b)
+        let typical_rise = median(cycles.iter().map(|c| c.rise).collect())?;
+        let arrival = median(cycles.iter().map(|c| y[at(c.to_s)]).collect())?;
+        let cost = |c: &StrokeCycle| {
+            ((c.to_s - c.from_s) / period_s).ln().abs()
+                + ARRIVAL_COST * (y[at(c.to_s)] - arrival).abs() / typical_rise.max(ICTUS_MIN_DEPTH)
+                + AGE_COST_PER_S * (newest_s - c.to_s)
         };
         cycles
             .into_iter()
-            .filter(|&(_, b)| (SETTLED_S..=FRESH_S).contains(&(newest_s - b)))
+            .filter(|c| (SETTLED_S..=FRESH_S).contains(&(newest_s - c.to_s)))
             .min_by(|x, y| cost(x).total_cmp(&cost(y)))
-            .map(|(a, b)| (first_s + a, first_s + b))
+            .map(|c| (first_s + c.from_s, first_s + c.to_s))
     }
 
     /// The pose of `stroke` at `phase`, its offset faded in.
@@ -346,14 +343,8 @@ impl LiveLock {
 
     /// The network's motion at `t_s`, linear between frames, held beyond either end.
     fn network_at(&self, t_s: f64) -> Frame {
-        let last = self.motion.len().saturating_sub(1);
-        let position =
-            (t_s * f64::from(MOTION_FRAME_HZ) - self.first_index as f64).clamp(0.0, last as f64);
-        let a = position.floor() as usize;
-        let b = (a + 1).min(last);
-        let w = (position - a as f64) as f32;
-        let (fa, fb) = (self.motion[a], self.motion[b]);
-        std::array::from_fn(|i| fa[i] + w * (fb[i] - fa[i]))
+        let position = t_s * f64::from(MOTION_FRAME_HZ) - self.first_index as f64;
+        interpolate(self.motion.len(), position, |k| self.motion[k])
     }
 
     fn newest(&self) -> Frame {

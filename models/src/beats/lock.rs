@@ -99,23 +99,23 @@ pub(super) fn wrist_y() -> usize {
 /// The motion at time `t` s, linear between frames, held beyond either end.
 fn pose_at(motion: &Motion, t: f64) -> Frame {
     let values = motion.as_flat();
-    let frames = motion.frames();
-    let mut out = [0.0; MOTION_VALUES_PER_FRAME];
+    interpolate(motion.frames(), t * f64::from(MOTION_FRAME_HZ), |k| {
+        std::array::from_fn(|i| values[k * MOTION_VALUES_PER_FRAME + i])
+    })
+}
+
+/// The pose at `position` (a fractional frame index) of `frames` frames, each got by `frame`:
+/// linear between frames, held beyond either end; zeros when there are none.
+pub(super) fn interpolate(frames: usize, position: f64, frame: impl Fn(usize) -> Frame) -> Frame {
     if frames == 0 {
-        return out;
+        return [0.0; MOTION_VALUES_PER_FRAME];
     }
-    let position = (t * f64::from(MOTION_FRAME_HZ)).clamp(0.0, (frames - 1) as f64);
+    let position = position.clamp(0.0, (frames - 1) as f64);
     let a = position.floor() as usize;
     let b = (a + 1).min(frames - 1);
     let w = (position - a as f64) as f32;
-    let (fa, fb) = (
-        &values[a * MOTION_VALUES_PER_FRAME..(a + 1) * MOTION_VALUES_PER_FRAME],
-        &values[b * MOTION_VALUES_PER_FRAME..(b + 1) * MOTION_VALUES_PER_FRAME],
-    );
-    for ((o, x), y) in out.iter_mut().zip(fa).zip(fb) {
-        *o = x + w * (y - x);
-    }
-    out
+    let (fa, fb) = (frame(a), frame(b));
+    std::array::from_fn(|i| fa[i] + w * (fb[i] - fa[i]))
 }
 
 pub(super) fn smoothstep(u: f64) -> f32 {
@@ -220,11 +220,22 @@ pub fn lock_to_beats(motion: &Motion, beats_s: &[f64], beats_in_bar: &[usize]) -
     Motion::from_flat(out).unwrap_or_else(|| motion.clone())
 }
 
+/// One stroke of the hand: from an ictus to the next.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct StrokeCycle {
+    /// Its first ictus, s from the motion's first frame.
+    pub from_s: f64,
+    /// The next ictus, s.
+    pub to_s: f64,
+    /// How far the hand rose between them, image units.
+    pub rise: f64,
+}
+
 /// The network's strokes as cycles from one ictus to the next (none inside), each at least
 /// [`WEAK_STROKE_SHARE`] as high as the median cycle within [`LOCAL_WINDOW_S`] of it: the hand's
 /// rise between its two ictus. A shallow dip between two strokes is a wiggle of the hand, not a
 /// beat; stretched over a whole beat it would give no ictus at all.
-pub(super) fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
+pub(super) fn stroke_cycles(y: &[f64]) -> Vec<StrokeCycle> {
     let fps = f64::from(MOTION_FRAME_HZ);
     let ictus = ictus_times_in(y, fps);
     let at = |t: f64| ((t * fps).round() as usize).min(y.len().saturating_sub(1));
@@ -250,7 +261,11 @@ pub(super) fn stroke_cycles(y: &[f64]) -> Vec<(f64, f64)> {
         let mut rises: Vec<f64> = cycles[from..to].iter().map(|c| c.2).collect();
         rises.sort_by(f64::total_cmp);
         if rise >= WEAK_STROKE_SHARE * rises[rises.len() / 2] {
-            kept.push((a, b));
+            kept.push(StrokeCycle {
+                from_s: a,
+                to_s: b,
+                rise,
+            });
         }
     }
     kept
@@ -313,10 +328,13 @@ fn beat_grid(beats: &[f64], in_bar: &[usize], span_s: f64) -> (Vec<(f64, usize)>
 
 /// The segment for the beat interval `[start_s, end_s)`: the network's cycle whose ends lie
 /// nearest the two beats, or a supplied stroke where none lies within reach.
-fn choose(cycles: &[(f64, f64)], start_s: f64, end_s: f64) -> Segment {
+fn choose(cycles: &[StrokeCycle], start_s: f64, end_s: f64) -> Segment {
     cycles
         .iter()
-        .map(|&(a, b)| ((a - start_s).abs() + (b - end_s).abs(), a, b))
+        .map(|c| {
+            let cost = (c.from_s - start_s).abs() + (c.to_s - end_s).abs();
+            (cost, c.from_s, c.to_s)
+        })
         .filter(|(cost, _, _)| *cost <= 2.0 * MAX_SOURCE_DISTANCE_S)
         .min_by(|x, y| x.0.total_cmp(&y.0))
         .map_or(Segment::Supplied { start_s, end_s }, |(_, from_s, to_s)| {
