@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-/// A robot description that cannot be loaded. Each names the file, and for MJCF the element
+/// A robot description that cannot be loaded. Each names the file, and where it can the element
 /// and its line.
 #[derive(Debug, thiserror::Error)]
 pub enum DescriptionError {
@@ -36,18 +36,26 @@ pub enum DescriptionError {
         /// What is wrong.
         message: String,
     },
-    /// A URDF file is wrong (urdf-rs does not report lines; the message names the element).
-    #[error("{}: {message}", path.display())]
-    Urdf {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
     /// Neither MJCF nor URDF.
     #[error("{}: not a robot description (expected an MJCF <mujoco> or a URDF <robot> file)", path.display())]
     UnknownFormat {
         /// The file.
         path: PathBuf,
     },
+}
+
+/// An error at `node` of the document read from `path`, with its line and column.
+pub(crate) fn element_error(
+    path: &std::path::Path,
+    node: roxmltree::Node<'_, '_>,
+    message: impl Into<String>,
+) -> DescriptionError {
+    let pos = node.document().text_pos_at(node.range().start);
+    DescriptionError::Element {
+        path: path.to_path_buf(),
+        line: pos.row,
+        column: pos.col,
+        element: node.tag_name().name().to_string(),
+        message: message.into(),
+    }
 }

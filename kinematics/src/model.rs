@@ -1,6 +1,6 @@
 //! One kinematic tree for every robot description: bodies joined by hinges.
 
-use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// Mass properties of a body, in its own frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,6 +105,9 @@ pub struct RobotModel {
     pub sites: Vec<Site>,
     /// Gravity and time step.
     pub physics: PhysicsOptions,
+    /// The body the description lets move freely (a free joint, a floating base), welded here
+    /// where the description puts it: conductor's robots stand fixed.
+    pub floating_base: Option<String>,
 }
 
 impl RobotModel {
@@ -219,6 +222,42 @@ impl RobotModel {
     }
 }
 
+/// Principal moments (not negative) and axes of a symmetric inertia tensor.
+pub(crate) fn principal_axes(
+    inertia: &Matrix3<f64>,
+) -> Option<(Vector3<f64>, UnitQuaternion<f64>)> {
+    let eigen = inertia.symmetric_eigen();
+    let scale = inertia.abs().max().max(f64::MIN_POSITIVE);
+    if eigen.eigenvalues.iter().any(|&v| v < -1e-12 * scale) {
+        return None;
+    }
+    let mut axes = eigen.eigenvectors;
+    if axes.determinant() < 0.0 {
+        axes.column_mut(2).neg_mut();
+    }
+    let rotation = nalgebra::Rotation3::from_matrix_unchecked(axes);
+    Some((
+        eigen.eigenvalues.map(|v| v.max(0.0)),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    ))
+}
+
+/// A rigid body's principal moments are not negative and satisfy the triangle inequality
+/// (MuJoCo checks it too); a description that breaks it has a typo.
+pub(crate) fn check_moments(m: &Vector3<f64>) -> Result<(), String> {
+    let (ix, iy, iz) = (m.x, m.y, m.z);
+    if ix < 0.0 || iy < 0.0 || iz < 0.0 {
+        return Err("inertias must not be negative".into());
+    }
+    let tolerance = 1e-12 * (ix + iy + iz);
+    if ix + iy + tolerance < iz || iy + iz + tolerance < ix || iz + ix + tolerance < iy {
+        return Err(format!(
+            "diaginertia {ix} {iy} {iz} breaks A + B ≥ C: no rigid body has it"
+        ));
+    }
+    Ok(())
+}
+
 /// The motion of a hinge at angle `q`: a rotation about its axis through its anchor.
 fn hinge_motion(hinge: &Hinge, q: f64) -> Isometry3<f64> {
     let rotation = UnitQuaternion::from_axis_angle(&hinge.axis, q);
@@ -272,6 +311,7 @@ pub(crate) mod tests {
             hinges: vec![hinge("shoulder", 1), hinge("elbow", 2)],
             sites: Vec::new(),
             physics: PhysicsOptions::default(),
+            floating_base: None,
         }
     }
 

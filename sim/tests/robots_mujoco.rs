@@ -1,0 +1,235 @@
+//! Every robot description the project reads, against MuJoCo 3.17.0 reading the same robot
+//! (feature `mujoco`; `tools/mujoco-setup.sh`): joint ranges, body masses, body positions and
+//! orientations for random joint angles, and the joint-space mass matrix M(q).
+//!
+//! The robots: the two bundled ones, and the real ones in `../shared/robots` (ROBOTIS OP3 and
+//! Unitree G1 from MuJoCo Menagerie, the G1's URDF from Unitree; `$CONDUCTOR_ROBOTS_DIR`
+//! overrides the folder). The project reads each original file, meshes and all; MuJoCo reads
+//! the copy without meshes (it cannot load the originals without their mesh files), and the
+//! project's reading of that copy must equal its reading of the original. A URDF goes through
+//! MuJoCo's own URDF import. A free joint is welded on our side; on MuJoCo's it stays at its
+//! initial pose (qpos0), which is where ours is welded, and M(q) is compared on the hinges (the
+//! hinge block does not depend on whether the base is free).
+
+#![cfg(feature = "mujoco")]
+
+use std::path::{Path, PathBuf};
+
+use conductor_kinematics::RobotModel;
+use conductor_sim::ArmDynamics;
+use mujoco_rs::prelude::*;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `../shared/robots`, or `None` (and a message) outside CI when it is missing.
+fn shared_robots() -> Option<PathBuf> {
+    let dir = std::env::var_os("CONDUCTOR_ROBOTS_DIR")
+        .map_or_else(|| workspace().join("../shared/robots"), PathBuf::from);
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI=true and the robot descriptions are not at {}",
+        dir.display()
+    );
+    eprintln!(
+        "SKIPPED: the real robot descriptions are not at {} (set CONDUCTOR_ROBOTS_DIR)",
+        dir.display()
+    );
+    None
+}
+
+/// A deterministic spread of joint vectors inside the ranges (±π where unlimited).
+fn configurations(model: &RobotModel, count: usize) -> Vec<Vec<f64>> {
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    (0..count)
+        .map(|_| {
+            model
+                .hinges
+                .iter()
+                .map(|h| {
+                    state = state
+                        .wrapping_mul(6_364_136_223_846_793_005)
+                        .wrapping_add(1_442_695_040_888_963_407);
+                    let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+                    let (low, high) = h
+                        .range_rad
+                        .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+                    low + u * (high - low)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Checks `ours` (read from `our_file`) against MuJoCo's reading of `mujoco_file`.
+fn agrees_with_mujoco(label: &str, our_file: &Path, mujoco_file: &Path) {
+    let ours = conductor_kinematics::load(our_file).unwrap_or_else(|e| panic!("{label}: {e}"));
+    if mujoco_file != our_file {
+        let copy = conductor_kinematics::load(mujoco_file).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            ours, copy,
+            "{label}: the copy without meshes reads differently"
+        );
+    }
+    let model = MjModel::from_xml(mujoco_file).unwrap_or_else(|e| panic!("{label}: MuJoCo: {e:?}"));
+    let joint_id = |name: &str| {
+        model
+            .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
+            .unwrap_or_else(|| panic!("{label}: MuJoCo has no joint {name}"))
+    };
+    // Joints and ranges.
+    let hinges = model
+        .jnt_type()
+        .iter()
+        .filter(|t| **t == MjtJoint::mjJNT_HINGE)
+        .count();
+    assert_eq!(ours.dof(), hinges, "{label}: hinge count");
+    for hinge in &ours.hinges {
+        let j = joint_id(&hinge.name);
+        let mujoco_range = model.jnt_limited()[j].then(|| {
+            let [low, high] = model.jnt_range()[j];
+            (low, high)
+        });
+        assert_eq!(
+            hinge.range_rad, mujoco_range,
+            "{label}: range of {}",
+            hinge.name
+        );
+    }
+    // Bodies: every body of ours that MuJoCo has by name (the massless bodies we add for a
+    // second joint in one body, and the URDF's root, which MuJoCo fuses into its world, aside).
+    let bodies: Vec<(usize, usize)> = ours
+        .bodies
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter_map(|(i, b)| {
+            model
+                .name_to_id(MjtObjBase::mjOBJ_BODY, &b.name)
+                .map(|m| (i, m))
+        })
+        .collect();
+    let expected_bodies = ours
+        .bodies
+        .iter()
+        .skip(1)
+        .filter(|b| !b.name.contains('#'))
+        .count();
+    assert_eq!(
+        bodies.len(),
+        expected_bodies,
+        "{label}: bodies found in MuJoCo"
+    );
+    let mut total = 0.0;
+    for &(i, m) in &bodies {
+        let mass = ours.bodies[i].inertial.map_or(0.0, |x| x.mass_kg);
+        total += mass;
+        assert!(
+            (mass - model.body_mass()[m]).abs() <= 1e-12 * mass.max(1.0),
+            "{label}: mass of {}: {mass} vs {}",
+            ours.bodies[i].name,
+            model.body_mass()[m]
+        );
+    }
+    let mut arm = ArmDynamics::new(ours.clone()).unwrap_or_else(|e| panic!("{label}: {e}"));
+    let mut data = MjData::new(&model);
+    let nv = model.nv() as usize;
+    let dofs: Vec<usize> = ours
+        .hinges
+        .iter()
+        .map(|h| model.jnt_dofadr()[joint_id(&h.name)] as usize)
+        .collect();
+    let qpos: Vec<usize> = ours
+        .hinges
+        .iter()
+        .map(|h| model.jnt_qposadr()[joint_id(&h.name)] as usize)
+        .collect();
+    let (mut worst_m, mut worst_pose, mut worst_mass_matrix) = (0.0f64, 0.0f64, 0.0f64);
+    let mut full = vec![0.0; nv * nv];
+    let mut poses = Vec::new();
+    for q in configurations(&ours, 20) {
+        let start = model.qpos0().to_vec();
+        data.qpos_mut().copy_from_slice(&start);
+        for (k, &adr) in qpos.iter().enumerate() {
+            data.qpos_mut()[adr] = q[k];
+        }
+        data.forward();
+        ours.forward(&q, &mut poses);
+        for &(i, m) in &bodies {
+            let position = Vector3::from(data.xpos()[m]);
+            let [w, x, y, z] = data.xquat()[m];
+            let rotation = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+            let d = (poses[i].translation.vector - position).norm();
+            let a = poses[i].rotation.angle_to(&rotation);
+            worst_pose = worst_pose.max(d).max(a);
+            assert!(
+                d < 1e-9 && a < 1e-9,
+                "{label}: {} at {q:?}: {d:e} m, {a:e} rad apart",
+                ours.bodies[i].name
+            );
+        }
+        data.full_m(&mut full).expect("M");
+        let m = arm.mass_matrix(&q).expect("M(q)");
+        let n = ours.dof();
+        let scale = m.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for r in 0..n {
+            for c in 0..n {
+                let theirs = full[dofs[r] * nv + dofs[c]];
+                let d = (m[r * n + c] - theirs).abs();
+                worst_mass_matrix = worst_mass_matrix.max(d / scale);
+                assert!(
+                    d <= 1e-9 * scale,
+                    "{label}: M[{}, {}] = {} vs MuJoCo {theirs}",
+                    ours.hinges[r].name,
+                    ours.hinges[c].name,
+                    m[r * n + c]
+                );
+            }
+        }
+        worst_m = worst_m.max(scale);
+    }
+    eprintln!(
+        "{label}: {} joints, {} bodies, {total:.3} kg; worst pose difference {worst_pose:.1e} \
+         (m or rad), worst M(q) difference {worst_mass_matrix:.1e} of its largest entry \
+         ({worst_m:.3} kg·m²)",
+        ours.dof(),
+        bodies.len()
+    );
+}
+
+#[test]
+fn the_bundled_robots_agree_with_mujoco() {
+    for name in ["conductor", "conductor-3dof"] {
+        let file = workspace().join(format!("models/robots/{name}.xml"));
+        agrees_with_mujoco(name, &file, &file);
+    }
+}
+
+#[test]
+fn the_real_robots_agree_with_mujoco() {
+    let Some(dir) = shared_robots() else { return };
+    for (label, original, copy) in [
+        (
+            "ROBOTIS OP3 (MJCF)",
+            "robotis_op3/op3.xml",
+            "robotis_op3/op3_nomesh.xml",
+        ),
+        (
+            "Unitree G1 (MJCF)",
+            "unitree_g1/g1.xml",
+            "unitree_g1/g1_nomesh.xml",
+        ),
+        (
+            "Unitree G1 (URDF)",
+            "unitree_g1_urdf/g1_29dof_rev_1_0.urdf",
+            "unitree_g1_urdf/g1_29dof_rev_1_0_nomesh.urdf",
+        ),
+    ] {
+        agrees_with_mujoco(label, &dir.join(original), &dir.join(copy));
+    }
+}
