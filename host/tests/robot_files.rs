@@ -1,5 +1,6 @@
-//! Every bundled robot's servo map loads and agrees with its MJCF model: the same joints in the
-//! same order, and no servo range wider than the model's joint range.
+//! Every bundled robot's servo map loads and agrees with its MJCF model: its joints are the
+//! model's, in the model's order (all of them, or the arms and head the robot conducts with),
+//! and no servo range is wider than the model's joint range.
 
 use std::path::PathBuf;
 
@@ -23,9 +24,27 @@ fn every_servo_map_matches_its_model() {
         let map = ServoMap::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let model = conductor_kinematics::load(&robots_dir().join(format!("{robot}.xml")))
             .unwrap_or_else(|e| panic!("{e}"));
-        let joints: Vec<&str> = map.joints().iter().map(|j| j.name.as_str()).collect();
-        assert_eq!(joints, model.joint_names().collect::<Vec<_>>(), "{name}");
-        for (limits, hinge) in map.limits.iter().zip(&model.hinges) {
+        let hinges: Vec<usize> = map
+            .joints()
+            .iter()
+            .map(|j| {
+                model
+                    .hinge_index(&j.name)
+                    .unwrap_or_else(|| panic!("{name}: {}", j.name))
+            })
+            .collect();
+        assert!(
+            hinges.windows(2).all(|w| w[0] < w[1]),
+            "{name}: not in the model's order"
+        );
+        if robot.starts_with("conductor") {
+            assert_eq!(hinges.len(), model.dof(), "{name}: every joint");
+        }
+        for (limits, hinge) in map
+            .limits
+            .iter()
+            .zip(hinges.iter().map(|&h| &model.hinges[h]))
+        {
             let (low, high) = hinge.range_rad.expect("limited");
             assert!(
                 limits.min_rad >= low as f32 - 1e-4 && limits.max_rad <= high as f32 + 1e-4,
@@ -41,7 +60,7 @@ fn every_servo_map_matches_its_model() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 2, "conductor and conductor-3dof");
+    assert_eq!(checked, 3, "conductor, conductor-3dof and robotis-op3");
 }
 
 fn conductor() -> std::process::Command {

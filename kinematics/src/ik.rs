@@ -146,6 +146,13 @@ impl PointIk {
         }
     }
 
+    /// The same solver moving only those of its joints that are in `joints` (the others keep
+    /// their angles): an arm's own joints, not the waist below its shoulder.
+    pub fn restricted_to(mut self, joints: &[usize]) -> Self {
+        self.joints.retain(|h| joints.contains(h));
+        self
+    }
+
     /// The joints it moves.
     pub fn joints(&self) -> &[usize] {
         &self.joints

@@ -213,6 +213,32 @@ impl RobotModel {
             .collect()
     }
 
+    /// The same robot with the hinges in `locked` welded at their angles in `q_rad` (one per
+    /// hinge): what stands still because nothing drives it, as a conducting robot's legs.
+    /// The other hinges keep their order.
+    pub fn with_locked(&self, locked: &[usize], q_rad: &[f64]) -> RobotModel {
+        let mut model = self.clone();
+        let mut renumbered = Vec::with_capacity(self.hinges.len());
+        model.hinges.clear();
+        for (h, hinge) in self.hinges.iter().enumerate() {
+            if locked.contains(&h) {
+                renumbered.push(None);
+            } else {
+                renumbered.push(Some(model.hinges.len()));
+                model.hinges.push(hinge.clone());
+            }
+        }
+        for body in &mut model.bodies {
+            if let Some(h) = body.hinge {
+                body.hinge = renumbered[h];
+                if body.hinge.is_none() {
+                    body.pose_in_parent *= hinge_motion(&self.hinges[h], q_rad[h]);
+                }
+            }
+        }
+        model
+    }
+
     /// Total mass of the bodies that give one, kg.
     pub fn mass_kg(&self) -> f64 {
         self.bodies
@@ -353,6 +379,20 @@ pub(crate) mod tests {
             let column = j.fixed_view::<3, 1>(0, k);
             assert!((column - d).norm() < 1e-8, "joint {k}");
             assert_eq!(j.fixed_view::<3, 1>(3, k), Vector3::y());
+        }
+    }
+
+    #[test]
+    fn a_locked_hinge_holds_its_angle_and_the_rest_move_as_before() {
+        let arm = planar_arm();
+        let locked = arm.with_locked(&[0], &[0.7, 0.0]);
+        assert_eq!(locked.joint_names().collect::<Vec<_>>(), ["elbow"]);
+        assert_eq!(locked.bodies[2].hinge, Some(0));
+        for q2 in [-1.0, 0.0, 0.4] {
+            let full = arm.body_pose(&[0.7, q2], 2);
+            let held = locked.body_pose(&[q2], 2);
+            assert!((full.translation.vector - held.translation.vector).norm() < 1e-12);
+            assert!(full.rotation.angle_to(&held.rotation) < 1e-12);
         }
     }
 

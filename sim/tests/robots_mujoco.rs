@@ -204,7 +204,7 @@ fn agrees_with_mujoco(label: &str, our_file: &Path, mujoco_file: &Path) {
 
 #[test]
 fn the_bundled_robots_agree_with_mujoco() {
-    for name in ["conductor", "conductor-3dof"] {
+    for name in ["conductor", "conductor-3dof", "robotis-op3"] {
         let file = workspace().join(format!("models/robots/{name}.xml"));
         agrees_with_mujoco(name, &file, &file);
     }

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use conductor_kinematics::retarget::{RetargetError, RetargetMap};
 use conductor_kinematics::{DescriptionError, RobotModel};
 
 use crate::servo::{ConfigError, ServoMap};
@@ -17,7 +18,7 @@ pub struct BundledRobot {
 }
 
 /// The robots of `models/robots/`.
-pub const BUNDLED: [BundledRobot; 2] = [
+pub const BUNDLED: [BundledRobot; 3] = [
     BundledRobot {
         name: "conductor",
         description: "the default conducting upper body: two 4-joint arms and a 2-joint head, ten XM430-W210",
@@ -29,6 +30,12 @@ pub const BUNDLED: [BundledRobot; 2] = [
         description: "the 3-joint-per-arm variant (no upper-arm yaw): eight XM430-W210",
         mjcf: include_str!("../../../models/robots/conductor-3dof.xml"),
         servos: include_str!("../../../models/robots/conductor-3dof.servos.toml"),
+    },
+    BundledRobot {
+        name: "robotis-op3",
+        description: "the ROBOTIS OP3 humanoid (MuJoCo Menagerie, Apache-2.0), base welded: 3-joint arms, 2-joint head, legs held; twenty XM430-W350 with its real IDs",
+        mjcf: include_str!("../../../models/robots/robotis-op3.xml"),
+        servos: include_str!("../../../models/robots/robotis-op3.servos.toml"),
     },
 ];
 
@@ -44,6 +51,22 @@ pub enum RobotError {
     /// The servo map is wrong.
     #[error(transparent)]
     Servos(#[from] ConfigError),
+    /// The retarget map given (or beside the description) is wrong, or none can be found.
+    #[error("robot {robot}: {message}")]
+    Map {
+        /// The robot.
+        robot: String,
+        /// What is wrong, with the map's file.
+        message: String,
+    },
+    /// A map file cannot be read.
+    #[error("cannot read the retarget map {}", path.display())]
+    MapRead {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
     /// Neither a bundled name nor an existing file.
     #[error("no robot {given:?}: give a file (MJCF .xml or URDF) or one of: {known}")]
     Unknown {
@@ -54,7 +77,7 @@ pub enum RobotError {
     },
 }
 
-/// A robot: its kinematic model and, where there is one, its servo map.
+/// A robot: its kinematic model, its retarget map and, where there is one, its servo map.
 pub struct Robot {
     /// Where it came from (a bundled name or a path).
     pub origin: String,
@@ -62,6 +85,66 @@ pub struct Robot {
     pub model: RobotModel,
     /// The servo map (bundled, or `NAME.servos.toml` beside a description file).
     pub servos: Option<ServoMap>,
+    /// The retarget map, or why none was found (a robot without arms can still be shown).
+    map: Result<ChosenMap, RetargetError>,
+}
+
+/// The retarget map a robot uses, and where it came from.
+#[derive(Clone, Debug)]
+pub struct ChosenMap {
+    /// The map.
+    pub map: RetargetMap,
+    /// `"found from the description"` or the map file's path.
+    pub origin: String,
+    /// Why each part was chosen (found maps only).
+    pub reasons: Vec<String>,
+}
+
+impl Robot {
+    /// The retarget map, or why the robot cannot be retargeted to.
+    pub fn retarget_map(&self) -> Result<&ChosenMap, RobotError> {
+        self.map.as_ref().map_err(|e| RobotError::Map {
+            robot: self.origin.clone(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Where a description's own retarget map is: `NAME.map.toml` beside `NAME.xml`/`NAME.urdf`.
+pub fn map_beside(description: &Path) -> PathBuf {
+    description.with_extension("map.toml")
+}
+
+/// The map in `path`, checked against `model`.
+fn read_map(path: &Path, model: &RobotModel, robot: &str) -> Result<ChosenMap, RobotError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RobotError::MapRead {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let origin = path.display().to_string();
+    let invalid = |e: RetargetError| RobotError::Map {
+        robot: robot.to_string(),
+        message: format!("{origin}: {e}"),
+    };
+    let map = RetargetMap::parse(&text, &origin).map_err(|e| RobotError::Map {
+        robot: robot.to_string(),
+        message: e.to_string(),
+    })?;
+    map.check(model).map_err(invalid)?;
+    Ok(ChosenMap {
+        map,
+        origin,
+        reasons: Vec::new(),
+    })
+}
+
+/// The map found from the description.
+fn found_map(model: &RobotModel) -> Result<ChosenMap, RetargetError> {
+    RetargetMap::find(model).map(|found| ChosenMap {
+        map: found.map,
+        origin: "found from the description".into(),
+        reasons: found.reasons,
+    })
 }
 
 /// Whether `name` is a bundled robot's name.
@@ -70,8 +153,27 @@ pub fn is_bundled(name: &str) -> bool {
 }
 
 /// The robot `name_or_path` names: a bundled one, or an MJCF/URDF file with its servo map
-/// (`NAME.servos.toml`) beside it, if it has one.
+/// (`NAME.servos.toml`) and retarget map (`NAME.map.toml`) beside it, if it has them.
 pub fn find(name_or_path: &str) -> Result<Robot, RobotError> {
+    find_with_map(name_or_path, None)
+}
+
+/// [`find`], with the retarget map in `map` (a TOML file) rather than beside the description
+/// or found from it.
+pub fn find_with_map(name_or_path: &str, map: Option<&Path>) -> Result<Robot, RobotError> {
+    let mut robot = find_robot(name_or_path, true)?;
+    if let Some(path) = map {
+        robot.map = Ok(read_map(path, &robot.model, &robot.origin)?);
+    }
+    Ok(robot)
+}
+
+/// [`find`] without the servo map (`servos` is `None`): for making one, whatever is beside.
+pub fn find_description(name_or_path: &str) -> Result<Robot, RobotError> {
+    find_robot(name_or_path, false)
+}
+
+fn find_robot(name_or_path: &str, with_servos: bool) -> Result<Robot, RobotError> {
     if let Some(bundled) = BUNDLED.iter().find(|r| r.name == name_or_path) {
         let origin = PathBuf::from(format!("{}.xml (bundled)", bundled.name));
         let model = conductor_kinematics::mjcf::parse(bundled.mjcf, &origin)?;
@@ -81,8 +183,9 @@ pub fn find(name_or_path: &str) -> Result<Robot, RobotError> {
         )?;
         return Ok(Robot {
             origin: bundled.name.to_string(),
+            map: found_map(&model),
             model,
-            servos: Some(servos),
+            servos: with_servos.then_some(servos),
         });
     }
     let path = Path::new(name_or_path);
@@ -98,13 +201,20 @@ pub fn find(name_or_path: &str) -> Result<Robot, RobotError> {
     }
     let model = conductor_kinematics::load(path)?;
     let servo_file = path.with_extension("servos.toml");
-    let servos = servo_file
-        .exists()
+    let servos = (with_servos && servo_file.exists())
         .then(|| ServoMap::load(&servo_file))
         .transpose()?;
+    let origin = path.display().to_string();
+    let beside = map_beside(path);
+    let map = if beside.exists() {
+        Ok(read_map(&beside, &model, &origin)?)
+    } else {
+        found_map(&model)
+    };
     Ok(Robot {
-        origin: path.display().to_string(),
+        origin,
         model,
         servos,
+        map,
     })
 }

@@ -2,7 +2,12 @@
 //! mounted on its simulated body ([`simulated`]).
 
 pub mod bundled;
+pub mod servo_map;
 pub mod simulated;
 
-pub use bundled::{BUNDLED, BundledRobot, Robot, RobotError, find, is_bundled};
+pub use bundled::{
+    BUNDLED, BundledRobot, ChosenMap, Robot, RobotError, find, find_description, find_with_map,
+    is_bundled, map_beside,
+};
+pub use servo_map::{StartingServoMap, StartingServoMapError, starting_servo_map};
 pub use simulated::{SimulatedRobotError, simulate};

@@ -5,6 +5,7 @@
 //! robot = "conductor"        # a bundled robot, or an MJCF/URDF path (servo map beside it)
 //! bus = "sim"                # the simulator on a pseudo-terminal, or a serial port path
 //! model = "bundled"          # the bundled streaming generator, or an ONNX path
+//! map = "robot.map.toml"    # the retarget map (default: NAME.map.toml beside the robot, or found)
 //! method = "bone-direction"  # retargeting: bone-direction | wrist-position | planar
 //! seed = 0                   # the generator's noise seed
 //!
@@ -75,7 +76,8 @@ pub enum ConductConfigError {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum MethodName {
-    /// Upper arm and forearm point where the conductor's do (lifted to 3D).
+    /// Upper arm and forearm point where the conductor's do (lifted to 3D); on arms of three
+    /// joints, the elbow and the wrist in least squares.
     #[default]
     BoneDirection,
     /// The wrist goes where the conductor's is, scaled to the robot's arm length.
@@ -283,6 +285,10 @@ impl From<ModelChoice> for String {
 pub struct ConductConfig {
     /// A bundled robot's name, or an MJCF/URDF path.
     pub robot: String,
+    /// The retarget map (TOML); `None`: `NAME.map.toml` beside the description, or the one
+    /// found from it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<PathBuf>,
     /// The simulator, or a serial port.
     pub bus: BusChoice,
     /// The bus's baud rate, bit/s (default: the servo map's).
@@ -308,6 +314,7 @@ impl Default for ConductConfig {
     fn default() -> Self {
         Self {
             robot: "conductor".into(),
+            map: None,
             bus: BusChoice::Sim,
             baud: None,
             model: ModelChoice::Bundled,
@@ -351,6 +358,9 @@ impl ConductConfig {
         }
         if let ModelChoice::File(file) = &mut self.model {
             *file = resolve(file);
+        }
+        if let Some(map) = &mut self.map {
+            *map = resolve(map);
         }
         let robot = Path::new(&self.robot);
         if !crate::robot::is_bundled(&self.robot) && robot.is_relative() {

@@ -171,6 +171,8 @@ pub struct ConductReport {
     pub bus: String,
     /// The model.
     pub model: String,
+    /// How keypoints became joint angles.
+    pub retarget: RetargetReport,
     /// The music.
     pub input: String,
     /// How it ended, with the loop's counters.
@@ -203,6 +205,15 @@ pub struct ConductReport {
     pub recording: Option<PathBuf>,
 }
 
+/// The retarget map and method a run used.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RetargetReport {
+    /// The map's file, or `"found from the description"`.
+    pub map: String,
+    /// The method, and what it does on these arms.
+    pub method: String,
+}
+
 /// How hard one joint's motor worked (in the simulator).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct JointLoad {
@@ -214,9 +225,12 @@ pub struct JointLoad {
     pub max_torque_nm: Option<f64>,
 }
 
-fn joint_load(sim: &conductor_sim::Simulation, robot: &Robot) -> Vec<JointLoad> {
-    robot
-        .model
+fn joint_load(sim: &conductor_sim::Simulation) -> Vec<JointLoad> {
+    // The simulated body's joints: the servoed ones (the others are locked).
+    let Some(arm) = sim.arm() else {
+        return Vec::new();
+    };
+    arm.model()
         .hinges
         .iter()
         .zip(sim.peak_torques_nm())
@@ -233,7 +247,7 @@ fn robot_with_limits(
     config: &ConductConfig,
     origin: &Path,
 ) -> Result<(Robot, ServoMap), ConductError> {
-    let robot = robot::find(&config.robot)?;
+    let robot = robot::find_with_map(&config.robot, config.map.as_deref())?;
     let mut map = robot
         .servos
         .clone()
@@ -241,6 +255,27 @@ fn robot_with_limits(
     let names: Vec<&str> = map.joints().iter().map(|j| j.name.as_str()).collect();
     map.limits = config.tighten(&map.limits, &names, origin)?;
     Ok((robot, map))
+}
+
+/// `model` with each joint's range narrowed to its servo's, so that the retargeting shapes
+/// the motion inside what the limiter lets through (a description may give no range at all).
+fn within_servo_ranges(
+    model: &conductor_kinematics::RobotModel,
+    map: &ServoMap,
+) -> conductor_kinematics::RobotModel {
+    let mut model = model.clone();
+    for (joint, limits) in map.joints().iter().zip(&map.limits) {
+        if let Some(h) = model.hinge_index(&joint.name) {
+            let (low, high) = (f64::from(limits.min_rad), f64::from(limits.max_rad));
+            let range = model.hinges[h]
+                .range_rad
+                .map_or((low, high), |(l, u)| (l.max(low), u.min(high)));
+            if range.0 < range.1 {
+                model.hinges[h].range_rad = Some(range);
+            }
+        }
+    }
+    model
 }
 
 /// Conducts `run.input` on the configured robot and bus; returns the report (also written
@@ -317,12 +352,19 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         port: port.display().to_string(),
         source,
     })?;
+    let commanded_model = within_servo_ranges(&robot.model, &map);
     let mut chain = ServoChain::connect(bus, map)?;
 
     let model = ModelFile::from_arg(config.model_path(), Bundled::Streaming);
     let pulsed = PulsedGenerator::load(model.clone())?;
     let model_lookahead_s = pulsed.delay_s();
-    let retargeter = Retargeter::new(robot.model.clone(), config.method.method())?;
+    let chosen = robot.retarget_map()?;
+    let method = config.method.method();
+    let retargeter = Retargeter::with_map(commanded_model, &chosen.map, method)?;
+    let retarget = RetargetReport {
+        map: chosen.origin.clone(),
+        method: method.on_arms(&chosen.map),
+    };
 
     // Live input locked to the beats plays them this far ahead of the music heard.
     let live_lead_s = (config.sync.mode == SyncMode::Beats).then(|| live_lock_lead_s(config));
@@ -396,7 +438,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     drop(chain);
     let load = sim
         .as_ref()
-        .map(|s| s.with_simulation(|s| joint_load(s, &robot)));
+        .map(|s| s.with_simulation(|sim| joint_load(sim)));
     drop(sim);
     let outcome = outcome?;
 
@@ -443,6 +485,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             BusChoice::Port(port) => port.display().to_string(),
         },
         model: model.label().display().to_string(),
+        retarget,
         input: input_label,
         outcome,
         telemetry_dropped: dropped,

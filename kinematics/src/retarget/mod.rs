@@ -11,11 +11,12 @@
 //! right. The conductor's right arm (COCO `right_*` keypoints, on the image's left) drives the
 //! robot's right arm (`right_*` joints): the robot is the conductor, facing the audience.
 //!
-//! The robot names its points: `{side}_shoulder` (the shoulder's centre), `{side}_elbow` (or the
-//! origin of `{side}_forearm`), `{side}_wrist` (a site or body), and the joints `head_pan` and
-//! `head_tilt` when it has a head.
+//! Which of the robot's points are its shoulders, elbows and wrists, which joints move each arm
+//! and which turn its head is the [`RetargetMap`]: found from the description's names and tree,
+//! or written beside it. Each arm's solver moves only that arm's joints.
 
 mod lifting;
+mod map;
 pub mod metrics;
 
 use firmware_shared::{Joint, KeypointFrame};
@@ -24,6 +25,7 @@ use nalgebra::{Point3, Vector3};
 pub use lifting::{
     FOREARM_PER_SHOULDER_WIDTH, LiftedArm, Lifter, Side, UPPER_ARM_PER_SHOULDER_WIDTH, image_vector,
 };
+pub use map::{ArmMap, FoundMap, HeadMap, PointRef, RetargetError, RetargetMap};
 
 use crate::ik::{IkOptions, PointIk, PointTask};
 use crate::model::RobotModel;
@@ -44,6 +46,27 @@ impl Method {
     /// Every method.
     pub const ALL: [Method; 3] = [Method::BoneDirection, Method::WristPosition, Method::Planar];
 
+    /// What the method does on the arms of `map`, for the report. An arm of fewer than four
+    /// joints (a two-joint shoulder and an elbow) cannot point both bones where the conductor's
+    /// point: bone-direction then matches the elbow and the wrist in least squares, which on the
+    /// official motions keeps both bones and the ictus nearer than wrist-position does (README,
+    /// "Bring your own robot").
+    pub fn on_arms(self, map: &RetargetMap) -> String {
+        let joints = map.fewest_arm_joints();
+        let arms = if joints >= 4 {
+            format!("arms of {joints} joints or more")
+        } else {
+            format!("an arm of {joints} joints, too few to point both bones exactly")
+        };
+        let how = match (self, joints >= 4) {
+            (Method::BoneDirection, true) => "upper arm and forearm point where the conductor's do",
+            (Method::BoneDirection, false) => "the elbow and the wrist matched in least squares",
+            (Method::WristPosition, _) => "the wrist where the conductor's is, scaled to the arm",
+            (Method::Planar, _) => "bone directions in the frontal plane",
+        };
+        format!("{}: {arms}; {how}", self.name())
+    }
+
     /// The method's name on the command line.
     pub const fn name(self) -> &'static str {
         match self {
@@ -52,21 +75,6 @@ impl Method {
             Method::Planar => "planar",
         }
     }
-}
-
-/// A robot that cannot be retargeted to.
-#[derive(Debug, thiserror::Error)]
-pub enum RetargetError {
-    /// A point the method needs is missing.
-    #[error("robot {robot:?} has no {what} (a site or body called {names})")]
-    MissingPoint {
-        /// The robot.
-        robot: String,
-        /// What was looked for.
-        what: String,
-        /// The names tried.
-        names: String,
-    },
 }
 
 /// One arm of the robot.
@@ -100,7 +108,9 @@ pub struct Retargeter {
     model: RobotModel,
     method: Method,
     arms: Vec<ArmRig>,
-    head: (Option<usize>, Option<usize>),
+    /// The head's (pan, tilt) joints, each with the sign that makes positive turn left (about
+    /// the world's +z) and tilt down (about +y): descriptions differ.
+    head: [Option<(usize, f64)>; 2],
     lifter: Lifter,
     head_half_width: f64,
     q: Vec<f64>,
@@ -108,64 +118,63 @@ pub struct Retargeter {
     poses: Vec<nalgebra::Isometry3<f64>>,
 }
 
-fn find(
-    model: &RobotModel,
-    what: &str,
-    names: &[String],
-) -> Result<(usize, Point3<f64>), RetargetError> {
-    names
-        .iter()
-        .find_map(|n| model.point(n))
-        .ok_or_else(|| RetargetError::MissingPoint {
-            robot: model.name.clone(),
-            what: what.to_string(),
-            names: names.join(" or "),
-        })
-}
-
 impl Retargeter {
-    /// A retargeter for `model`; the rest pose is every joint at 0 clamped into its range.
+    /// A retargeter for `model` with the map found from its names and tree
+    /// ([`RetargetMap::find`]); the rest pose is every joint at 0 clamped into its range.
     pub fn new(model: RobotModel, method: Method) -> Result<Self, RetargetError> {
+        let map = RetargetMap::find(&model)?.map;
+        Self::with_map(model, &map, method)
+    }
+
+    /// A retargeter for `model` with `map`.
+    pub fn with_map(
+        model: RobotModel,
+        map: &RetargetMap,
+        method: Method,
+    ) -> Result<Self, RetargetError> {
+        let map::Resolved {
+            arms: resolved,
+            head,
+        } = map.resolve(&model)?;
         let rest = model.rest_pose_rad();
         let mut poses = Vec::new();
         model.forward(&rest, &mut poses);
         let world = |(body, point): (usize, Point3<f64>)| poses[body] * point;
+        let signed = |h: Option<usize>, up: Vector3<f64>| {
+            h.map(|h| {
+                let hinge = &model.hinges[h];
+                let axis = poses[hinge.body].rotation * hinge.axis.into_inner();
+                (h, if axis.dot(&up) < 0.0 { -1.0 } else { 1.0 })
+            })
+        };
+        let head = [signed(head.0, Vector3::z()), signed(head.1, Vector3::y())];
         let mut arms = Vec::new();
-        for side in Side::BOTH {
-            let s = side.name();
-            let shoulder = find(&model, &format!("{s} shoulder"), &[format!("{s}_shoulder")])?;
-            let elbow = find(
-                &model,
-                &format!("{s} elbow"),
-                &[format!("{s}_elbow"), format!("{s}_forearm")],
-            )?;
-            let wrist = find(&model, &format!("{s} wrist"), &[format!("{s}_wrist")])?;
+        for arm in resolved {
             let tasks = [
                 PointTask {
-                    body: elbow.0,
-                    point_in_body: elbow.1,
+                    body: arm.elbow.0,
+                    point_in_body: arm.elbow.1,
                     weight: 1.0,
                 },
                 PointTask {
-                    body: wrist.0,
-                    point_in_body: wrist.1,
+                    body: arm.wrist.0,
+                    point_in_body: arm.wrist.1,
                     weight: 1.0,
                 },
             ];
+            let solver = |tasks: &[PointTask]| {
+                PointIk::with_tasks(&model, tasks, IkOptions::default()).restricted_to(&arm.joints)
+            };
             arms.push(ArmRig {
-                shoulder: world(shoulder),
-                elbow,
-                wrist,
-                upper_m: (world(elbow) - world(shoulder)).norm(),
-                forearm_m: (world(wrist) - world(elbow)).norm(),
-                both: PointIk::with_tasks(&model, &tasks, IkOptions::default()),
-                wrist_only: PointIk::with_tasks(&model, &tasks[1..], IkOptions::default()),
+                shoulder: world(arm.shoulder),
+                elbow: arm.elbow,
+                wrist: arm.wrist,
+                upper_m: (world(arm.elbow) - world(arm.shoulder)).norm(),
+                forearm_m: (world(arm.wrist) - world(arm.elbow)).norm(),
+                both: solver(&tasks),
+                wrist_only: solver(&tasks[1..]),
             });
         }
-        let head = (
-            model.hinge_index("head_pan"),
-            model.hinge_index("head_tilt"),
-        );
         Ok(Self {
             method,
             arms,
@@ -248,13 +257,13 @@ impl Retargeter {
         let sideways = f64::from(nose[0] - mid[0]) / self.head_half_width;
         // Facing the camera, the nose sits about a third of the head's half-width below the ears.
         let down = f64::from(nose[1] - mid[1]) / self.head_half_width - 0.35;
-        for (joint, angle) in [
-            (self.head.0, sideways.clamp(-1.0, 1.0).asin()),
-            (self.head.1, down.clamp(-1.0, 1.0).asin()),
-        ] {
-            if let Some(h) = joint {
+        for (joint, angle) in self.head.into_iter().zip([
+            sideways.clamp(-1.0, 1.0).asin(),
+            down.clamp(-1.0, 1.0).asin(),
+        ]) {
+            if let Some((h, sign)) = joint {
                 let (low, high) = self.model.hinges[h].range_rad.unwrap_or((-1.5, 1.5));
-                self.q[h] = angle.clamp(low, high);
+                self.q[h] = (sign * angle).clamp(low, high);
             }
         }
     }

@@ -59,6 +59,10 @@ pub struct ConfigOverrides {
     /// A bundled robot's name, or an MJCF/URDF path (its servo map beside it).
     #[arg(long)]
     pub robot: Option<String>,
+    /// The retarget map (TOML, as `conductor robot map` writes; default: NAME.map.toml beside
+    /// the robot's file, or the map found from its names and tree).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     /// `sim` (the simulator on a pseudo-terminal) or a serial port (/dev/ttyUSB0).
     #[arg(long)]
     pub bus: Option<String>,
@@ -263,7 +267,7 @@ RECORD
   --record DIR writes, at the physics rate: time_s.npy (T,), joints_rad.npy, velocities_rad_s.npy
   and torques_nm.npy (T, joints), and joints.json with the joint names.")]
 pub struct SimServeArgs {
-    /// Robot: a bundled name (conductor, conductor-3dof) or an MJCF file with its servo map.
+    /// Robot: a bundled name (conductor, conductor-3dof, robotis-op3) or an MJCF file with its servo map.
     #[arg(long, default_value = "conductor")]
     pub robot: String,
     /// Baud rate whose wire timing the answers follow.
@@ -310,9 +314,12 @@ OUTPUT
 pub struct RetargetArgs {
     /// Keypoints: (T, 13, 2) float32 .npy at 30 Hz, as `conductor generate` writes.
     pub motion: PathBuf,
-    /// Robot: a bundled name (conductor, conductor-3dof) or an MJCF or URDF file.
+    /// Robot: a bundled name (conductor, conductor-3dof, robotis-op3) or an MJCF or URDF file.
     #[arg(long, default_value = "conductor")]
     pub robot: String,
+    /// The retarget map (default: NAME.map.toml beside the robot's file, or the map found).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     /// How keypoints become joint angles.
     #[arg(long, value_enum, default_value = "bone-direction")]
     pub method: conductor_host::runtime::config::MethodName,
@@ -339,8 +346,36 @@ pub enum RobotCommand {
     List,
     /// Print a robot's tree, joint limits and servo map.
     Show {
-        /// A bundled name (conductor, conductor-3dof) or an MJCF or URDF file.
+        /// A bundled name (conductor, conductor-3dof, robotis-op3) or an MJCF or URDF file.
         robot: String,
+    },
+    /// Find a robot's retarget map (shoulders, elbows, wrists, arm and head joints), say why
+    /// each part was chosen, and write it as TOML (stdout, or -o; `conduct` and `retarget`
+    /// read NAME.map.toml beside NAME.xml/NAME.urdf, or --map).
+    Map {
+        /// A bundled name or an MJCF or URDF file.
+        robot: String,
+        /// Write the map here instead of printing it.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Write a starting servo map: one servo per joint of the arms and head (the joints the
+    /// retarget map moves; --all: every joint), IDs in tree order, each range centred on the
+    /// servo's travel, directions from the joint axes (stdout, or -o; `conduct` and `sim
+    /// serve` read NAME.servos.toml beside NAME.xml/NAME.urdf; the simulator locks the joints
+    /// without a servo). Check it against the real robot's wiring before torque goes on.
+    Servos {
+        /// A bundled name or an MJCF or URDF file.
+        robot: String,
+        /// A servo on every joint, not only the arms' and the head's.
+        #[arg(long)]
+        all: bool,
+        /// The servo model on every joint.
+        #[arg(long, default_value = "XM430-W210")]
+        servo: String,
+        /// Write the map here instead of printing it.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
     },
 }
 
@@ -490,7 +525,7 @@ pub struct RobotArgs {
     /// Serial port of the bus, e.g. /dev/ttyUSB0 (see `conductor servos ports`).
     #[arg(long)]
     pub port: PathBuf,
-    /// The robot: a bundled name (conductor, conductor-3dof), a servo map (.toml: IDs, models,
+    /// The robot: a bundled name (conductor, conductor-3dof, robotis-op3), a servo map (.toml: IDs, models,
     /// offsets, directions, joint limits), or an MJCF/URDF file with NAME.servos.toml beside it.
     #[arg(long, default_value = "conductor")]
     pub robot: String,

@@ -27,6 +27,7 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         None => (ConductConfig::default(), PathBuf::from("the defaults")),
     };
     let overridden = settings.robot.is_some()
+        || settings.map.is_some()
         || settings.bus.is_some()
         || settings.baud.is_some()
         || settings.model.is_some()
@@ -37,6 +38,9 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
+    }
+    if let Some(v) = &settings.map {
+        config.map = Some(v.clone());
     }
     if let Some(v) = &settings.bus {
         config.bus = BusChoice::from(v.clone());

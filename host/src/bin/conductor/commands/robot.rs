@@ -11,7 +11,8 @@ use firmware_shared::{KEYPOINT_COUNT, KeypointFrame};
 use crate::cli::{RetargetArgs, RobotCommand};
 
 pub fn retarget(args: RetargetArgs) -> Result<()> {
-    let robot = robot::find(&args.robot)?;
+    let robot = robot::find_with_map(&args.robot, args.map.as_deref())?;
+    let chosen = robot.retarget_map()?;
     let motion = npy::read_f32(&args.motion)?
         .expect_shape(&args.motion, &[None, Some(KEYPOINT_COUNT as u64), Some(2)])?;
     let frames: Vec<KeypointFrame> = motion
@@ -24,7 +25,7 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     }
     let method = args.method.method();
     let model = robot.model.clone();
-    let mut retargeter = Retargeter::new(robot.model, method)?;
+    let mut retargeter = Retargeter::with_map(robot.model.clone(), &chosen.map, method)?;
     let (q, report) =
         metrics::retarget_and_measure(&mut retargeter, &frames, f64::from(MOTION_FRAME_HZ));
     let dof = model.dof();
@@ -71,7 +72,9 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
             .collect();
         let json = serde_json::json!({
             "robot": robot.origin,
+            "map": chosen.origin,
             "method": method.name(),
+            "method_on_arms": method.on_arms(&chosen.map),
             "frames": report.frames,
             "unreachable_frames": report.unreachable_frames,
             "held_frames": report.held_frames,
@@ -105,6 +108,107 @@ pub fn robot(command: RobotCommand) -> Result<()> {
         RobotCommand::List => {
             for r in &robot::BUNDLED {
                 say!("{:<16} {}", r.name, r.description);
+            }
+            Ok(())
+        }
+        RobotCommand::Map { robot, output } => {
+            let robot = robot::find_description(&robot)?;
+            let chosen = robot.retarget_map()?;
+            eprintln!("retarget map of {} ({}):", robot.model.name, chosen.origin);
+            for reason in &chosen.reasons {
+                eprintln!("  {reason}");
+            }
+            let method = conductor_kinematics::retarget::Method::BoneDirection.on_arms(&chosen.map);
+            eprintln!("  method: {method}");
+            let header = format!(
+                "Retarget map of {} ({}), {}.\nconductor reads NAME.map.toml beside NAME.xml or NAME.urdf, or --map FILE.\nPoints: a site or body name (`at`) and an offset in its frame (m); joints: what each arm's IK moves.",
+                robot.model.name, robot.origin, chosen.origin,
+            );
+            let text = chosen.map.to_toml(&header);
+            match output {
+                Some(path) => {
+                    std::fs::write(&path, &text)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                    eprintln!("→ {}", path.display());
+                }
+                None => say_raw!("{text}"),
+            }
+            Ok(())
+        }
+        RobotCommand::Servos {
+            robot,
+            all,
+            servo,
+            output,
+        } => {
+            let robot = robot::find_description(&robot)?;
+            let model = firmware_shared::dynamixel::control_table::Model::by_name(&servo)
+                .with_context(|| {
+                    let known: Vec<&str> = firmware_shared::dynamixel::control_table::MODELS
+                        .iter()
+                        .map(|m| m.name)
+                        .collect();
+                    format!(
+                        "unknown servo model {servo:?} (known: {})",
+                        known.join(", ")
+                    )
+                })?;
+            // The joints conducting moves: the arms' and the head's of the retarget map.
+            let index = |name: &String| robot.model.hinge_index(name);
+            let (arm_joints, head_joints) = match robot.retarget_map() {
+                Ok(chosen) => {
+                    let map = &chosen.map;
+                    let arms: Vec<usize> = map
+                        .right
+                        .joints
+                        .iter()
+                        .chain(&map.left.joints)
+                        .filter_map(index)
+                        .collect();
+                    let head: Vec<usize> = map
+                        .head
+                        .pan
+                        .iter()
+                        .chain(&map.head.tilt)
+                        .filter_map(index)
+                        .collect();
+                    (arms, head)
+                }
+                Err(e) if all => {
+                    eprintln!("note: {e}");
+                    (Vec::new(), Vec::new())
+                }
+                Err(e) => return Err(e).context("give --all to put servos on every joint"),
+            };
+            let servoed: Vec<usize> = if all {
+                (0..robot.model.dof()).collect()
+            } else {
+                arm_joints.iter().chain(&head_joints).copied().collect()
+            };
+            let generated = robot::starting_servo_map(&robot.model, &servoed, &arm_joints, model)?;
+            for note in &generated.notes {
+                eprintln!("check: {note}");
+            }
+            let header = format!(
+                "Starting servo map of {} ({}): {} × {}, IDs in tree order{}.\nFormat: host/src/servo/config.rs. Check IDs, directions, offsets and ranges against the real robot before torque goes on.",
+                robot.model.name,
+                robot.origin,
+                servoed.len(),
+                model.name,
+                if all {
+                    ""
+                } else {
+                    "; the arms and the head (the simulator locks the other joints)"
+                }
+            );
+            let text = generated.to_toml(&header);
+            match output {
+                Some(path) => {
+                    std::fs::write(&path, &text)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                    eprintln!("→ {}", path.display());
+                }
+                None => say_raw!("{text}"),
             }
             Ok(())
         }
