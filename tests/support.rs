@@ -36,6 +36,28 @@ pub fn reference_dir(test: &str) -> Option<PathBuf> {
     }
 }
 
+/// `../shared/robots` beside the workspace (or `$CONDUCTOR_ROBOTS_DIR`): the real robot
+/// descriptions (ROBOTIS OP3, Unitree G1). Absent: says so, or under `CI=true` fails.
+pub fn shared_robots_dir(test: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("CONDUCTOR_ROBOTS_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join("../shared/robots"));
+    if dir.join("robotis_op3/op3.xml").is_file() {
+        Some(dir)
+    } else if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "{test}: the real robot descriptions are not at {} and CI=true (CI must have them)",
+            dir.display()
+        );
+    } else {
+        eprintln!(
+            "SKIPPED {test}: the real robot descriptions are not at {} (set CONDUCTOR_ROBOTS_DIR)",
+            dir.display()
+        );
+        None
+    }
+}
+
 /// The names of the reference pieces (`NAME.wav`, `NAME.mel.npy`, ...) in `outputs/`.
 pub fn reference_pieces(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir.join("outputs"))

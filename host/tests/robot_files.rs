@@ -175,3 +175,71 @@ fn retarget_refuses_bad_motion_files_and_holds_through_nan() {
     .expect("json");
     assert_eq!(names["joints"][0], "right_shoulder_pitch");
 }
+
+#[test]
+fn robots_without_arms_and_wrong_maps_are_refused_by_name() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let stderr = |args: &[&str]| {
+        let out = conductor().args(args).output().expect("runs");
+        assert!(!out.status.success(), "{args:?} succeeded");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // A pendulum has no arms.
+    let pendulum = dir.path().join("pendulum.xml");
+    std::fs::write(
+        &pendulum,
+        r#"<mujoco model="pendulum"><worldbody><body name="bob"><joint name="swing" axis="0 1 0"/>
+           <inertial pos="0 0 -0.3" mass="1" diaginertia="0.01 0.01 0.001"/></body></worldbody></mujoco>"#,
+    )
+    .expect("written");
+    let err = stderr(&["robot", "map", pendulum.to_str().expect("utf-8")]);
+    assert!(
+        err.contains("robot \"pendulum\" has no right arm that conductor can find"),
+        "{err}"
+    );
+    // A map beside the description that names a joint the robot does not have.
+    let robot = robots_dir().join("conductor.xml");
+    let copy = dir.path().join("conductor.xml");
+    std::fs::copy(&robot, &copy).expect("copied");
+    let map = dir.path().join("conductor.map.toml");
+    let out = conductor()
+        .args(["robot", "map", copy.to_str().expect("utf-8"), "-o"])
+        .arg(&map)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&map).expect("map");
+    std::fs::write(&map, text.replace("\"right_elbow\"]", "\"right_knee\"]")).expect("edited");
+    let motion = dir.path().join("m.npy");
+    conductor_models::npy::write_f32(&motion, &[1, 13, 2], &[0.5; 26]).expect("write");
+    let err = stderr(&[
+        "retarget",
+        motion.to_str().expect("utf-8"),
+        "--robot",
+        copy.to_str().expect("utf-8"),
+        "-o",
+        dir.path().join("q.npy").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        err.contains("conductor.map.toml")
+            && err.contains("right.joints")
+            && err.contains("right_knee"),
+        "{err}"
+    );
+    // A description whose include cannot be found: its file, line and element.
+    let broken = dir.path().join("broken.xml");
+    std::fs::write(
+        &broken,
+        "<mujoco>\n  <include file=\"arms.xml\"/>\n</mujoco>",
+    )
+    .expect("written");
+    let err = stderr(&["robot", "show", broken.to_str().expect("utf-8")]);
+    assert!(
+        err.contains("broken.xml:2:3: <include>: cannot read"),
+        "{err}"
+    );
+}

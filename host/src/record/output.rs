@@ -84,14 +84,9 @@ pub fn write(
     let model = retargeter.model();
     let mut q = model.rest_pose_rad();
     let mut poses = Vec::new();
-    let wrist_names: Vec<&str> = ["right_wrist", "left_wrist"]
-        .into_iter()
-        .filter(|name| model.point(name).is_some())
-        .collect();
-    let wrists: Vec<(usize, nalgebra::Point3<f64>)> = wrist_names
-        .iter()
-        .filter_map(|name| model.point(name))
-        .collect();
+    // The wrists of the retarget map (right, left), whatever the robot calls them.
+    let wrist_names = ["right_wrist", "left_wrist"];
+    let wrists = retargeter.wrists();
     let points_per_sample = model.bodies.len() + wrists.len();
     let mut points = Vec::with_capacity(collected.control.len() * points_per_sample * 3);
     for s in &collected.control {
@@ -125,10 +120,7 @@ pub fn write(
         point_names.push((*name).to_string());
         parents.push(Some(*body));
     }
-    let right_hand_point = wrist_names
-        .iter()
-        .position(|n| *n == "right_wrist")
-        .map(|i| model.bodies.len() + i);
+    let right_hand_point = model.bodies.len();
     // The same scale as the report's beat alignment, so that the plot's ictus are its.
     let hand_scale = super::analysis::image_units_per_m(retargeter);
     let names = serde_json::json!({

@@ -268,6 +268,11 @@ impl Retargeter {
         }
     }
 
+    /// The wrist point of each arm (right, left): (body, point in its frame, m).
+    pub fn wrists(&self) -> [(usize, Point3<f64>); 2] {
+        [self.arms[0].wrist, self.arms[1].wrist]
+    }
+
     /// World positions of the robot's (elbow, wrist) of each arm for joint angles `q`.
     pub fn arm_points(&mut self, q: &[f64]) -> [(Point3<f64>, Point3<f64>); 2] {
         // One forward pass for all four points.
