@@ -298,7 +298,7 @@ impl Finder<'_> {
                     side,
                     format!(
                         "no joint or body is named for the {s} shoulder (a name with \
-                         right/r/left/l and shoulder/sho); write its map by hand (README: "Bring your own robot") and give it with --map"
+                         right/r/left/l and shoulder/sho); write its map by hand (README: Bring your own robot) and give it with --map"
                     ),
                 )
             })?;
@@ -473,7 +473,7 @@ impl Finder<'_> {
                 side,
                 format!(
                     "no site or body below the elbow is named for the wrist or hand, and {} has \
-                     no inertia to tell where the forearm ends; write its map by hand (README: "Bring your own robot") and give it with --map",
+                     no inertia to tell where the forearm ends; write its map by hand (README: Bring your own robot) and give it with --map",
                     model.bodies[end].name
                 ),
             ));
