@@ -1,7 +1,7 @@
 //! Position inverse kinematics: damped least squares with joint limits, a posture term in the
 //! null space, warm starts and bounded steps.
 
-use nalgebra::{DMatrix, DVector, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 
 use crate::model::RobotModel;
 
@@ -24,6 +24,9 @@ pub struct IkOptions {
     pub max_iterations: usize,
     /// Position error at which the solve stops, m.
     pub tolerance_m: f64,
+    /// Largest joint step below which the solve stops, rad: the nearest pose to an unreachable
+    /// target is found (a least-squares optimum), more iterations would not move it.
+    pub converged_step_rad: f64,
 }
 
 impl Default for IkOptions {
@@ -35,6 +38,7 @@ impl Default for IkOptions {
             max_step_rad: 0.3,
             max_iterations: 60,
             tolerance_m: 1e-4,
+            converged_step_rad: 1e-5,
         }
     }
 }
@@ -62,52 +66,128 @@ pub struct PointTask {
 }
 
 /// Solves for the joints between the world and some bodies so that points of those bodies
-/// reach targets (weighted least squares over all the points).
+/// reach targets (weighted least squares over all the points). Every buffer a solve needs is
+/// kept in the solver: solving allocates nothing.
 pub struct PointIk {
     tasks: Vec<PointTask>,
     joints: Vec<usize>,
+    /// Row-major tasks × joints: whether the joint is on the way to the task's body.
+    moves: Vec<bool>,
     options: IkOptions,
     poses: Vec<nalgebra::Isometry3<f64>>,
+    scratch: Scratch,
 }
 
-impl PointIk {
-    /// One damped-least-squares step for the stacked Jacobian `j` and error `e`:
-    /// `Jᵀ (J Jᵀ + λ² I)⁻¹ e`, plus the pulls toward `rest` and the warm start `start`
-    /// (unlocked joints only) projected onto the null space of the undamped Jacobian, which
-    /// keeps them out of the task.
-    fn step(
-        &self,
-        j: &DMatrix<f64>,
-        e: &DVector<f64>,
-        (rest, start): (&[f64], &[f64]),
-        q: &[f64],
-        locked: &[bool],
-    ) -> Option<DVector<f64>> {
-        let (m, n) = j.shape();
-        let o = self.options;
-        let jjt = j * j.transpose() + DMatrix::identity(m, m) * (o.damping_m * o.damping_m);
-        let pseudo = j.transpose() * jjt.cholesky()?.inverse();
-        let mut step = &pseudo * e;
-        let posture = DVector::from_iterator(
-            n,
-            self.joints.iter().zip(locked).map(|(&h, &lock)| {
-                if lock {
-                    0.0
-                } else {
-                    o.posture_gain * (rest[h] - q[h]) + o.smoothness_gain * (start[h] - q[h])
-                }
-            }),
-        );
-        // J⁺ = Jᵀ (J Jᵀ)⁻¹ with a vanishing regulariser: the projector of the undamped
-        // Jacobian at the cost of one m × m Cholesky (an SVD per iteration cost more than the
-        // rest of the solve).
-        let gram = j * j.transpose() + DMatrix::identity(m, m) * NULL_SPACE_EPSILON;
-        if let Some(cholesky) = gram.cholesky() {
-            let exact = j.transpose() * cholesky.inverse();
-            let null = DMatrix::identity(n, n) - exact * j;
-            step += null * posture;
+/// The solver's buffers: m = 3 × tasks rows, n = its joints.
+struct Scratch {
+    /// The stacked, weighted Jacobian, row-major m × n.
+    j: Vec<f64>,
+    /// The weighted error, m.
+    error: Vec<f64>,
+    /// An m × m system, factorised in place.
+    system: Vec<f64>,
+    /// An m-vector solved for.
+    y: Vec<f64>,
+    /// The step and the null-space pull, n.
+    step: Vec<f64>,
+    pull: Vec<f64>,
+    locked: Vec<bool>,
+    /// The warm start and the best pose found, one per joint of the model.
+    start: Vec<f64>,
+    best: Vec<f64>,
+}
+
+/// Solves `a x = b` for a symmetric positive definite m × m `a` (row-major), factorising `a`
+/// in place (Cholesky) and overwriting `b` with `x`; `false` if `a` is not positive definite.
+fn cholesky_solve(a: &mut [f64], m: usize, b: &mut [f64]) -> bool {
+    for k in 0..m {
+        let mut d = a[k * m + k];
+        for p in 0..k {
+            d -= a[k * m + p] * a[k * m + p];
         }
-        Some(step)
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        a[k * m + k] = d;
+        for i in k + 1..m {
+            let mut v = a[i * m + k];
+            for p in 0..k {
+                v -= a[i * m + p] * a[k * m + p];
+            }
+            a[i * m + k] = v / d;
+        }
+    }
+    for i in 0..m {
+        let mut v = b[i];
+        for p in 0..i {
+            v -= a[i * m + p] * b[p];
+        }
+        b[i] = v / a[i * m + i];
+    }
+    for i in (0..m).rev() {
+        let mut v = b[i];
+        for p in i + 1..m {
+            v -= a[p * m + i] * b[p];
+        }
+        b[i] = v / a[i * m + i];
+    }
+    true
+}
+
+impl Scratch {
+    /// `system` = J Jᵀ + `regulariser` I.
+    fn gram(&mut self, m: usize, n: usize, regulariser: f64) {
+        for r in 0..m {
+            for c in 0..m {
+                let mut v = if r == c { regulariser } else { 0.0 };
+                for k in 0..n {
+                    v += self.j[r * n + k] * self.j[c * n + k];
+                }
+                self.system[r * m + c] = v;
+            }
+        }
+    }
+
+    /// `out` += `scale` · Jᵀ y.
+    fn add_jt_y(&mut self, m: usize, n: usize, scale: f64, into_pull: bool) {
+        for k in 0..n {
+            let mut v = 0.0;
+            for r in 0..m {
+                v += self.j[r * n + k] * self.y[r];
+            }
+            if into_pull {
+                self.pull[k] += scale * v;
+            } else {
+                self.step[k] += scale * v;
+            }
+        }
+    }
+
+    /// One damped-least-squares step into `step`: `Jᵀ (J Jᵀ + λ² I)⁻¹ e`, plus the pull toward
+    /// the rest posture and the warm start (in `pull`, unlocked joints only) projected onto
+    /// the null space of the undamped Jacobian, which keeps it out of the task:
+    /// `p − Jᵀ (J Jᵀ)⁻¹ J p` (with a vanishing regulariser). `false` if the damped system
+    /// cannot be solved.
+    fn dls_step(&mut self, m: usize, n: usize, damping_m: f64) -> bool {
+        self.gram(m, n, damping_m * damping_m);
+        self.y[..m].copy_from_slice(&self.error[..m]);
+        if !cholesky_solve(&mut self.system, m, &mut self.y) {
+            return false;
+        }
+        self.step[..n].fill(0.0);
+        self.add_jt_y(m, n, 1.0, false);
+        self.gram(m, n, NULL_SPACE_EPSILON);
+        for r in 0..m {
+            self.y[r] = (0..n).map(|k| self.j[r * n + k] * self.pull[k]).sum();
+        }
+        if cholesky_solve(&mut self.system, m, &mut self.y) {
+            self.add_jt_y(m, n, -1.0, true);
+            for k in 0..n {
+                self.step[k] += self.pull[k];
+            }
+        }
+        true
     }
 }
 
@@ -138,19 +218,56 @@ impl PointIk {
         let mut joints: Vec<usize> = tasks.iter().flat_map(|t| model.chain_to(t.body)).collect();
         joints.sort_unstable();
         joints.dedup();
+        Self::build(model, tasks.to_vec(), joints, options)
+    }
+
+    fn build(
+        model: &RobotModel,
+        tasks: Vec<PointTask>,
+        joints: Vec<usize>,
+        options: IkOptions,
+    ) -> Self {
+        let (m, n) = (3 * tasks.len(), joints.len());
+        let moves = tasks
+            .iter()
+            .flat_map(|t| {
+                let chain = model.chain_to(t.body);
+                joints
+                    .iter()
+                    .map(move |h| chain.contains(h))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         Self {
-            tasks: tasks.to_vec(),
+            tasks,
             joints,
+            moves,
             options,
             poses: Vec::with_capacity(model.bodies.len()),
+            scratch: Scratch {
+                j: vec![0.0; m * n],
+                error: vec![0.0; m],
+                system: vec![0.0; m * m],
+                y: vec![0.0; m],
+                step: vec![0.0; n],
+                pull: vec![0.0; n],
+                locked: vec![false; n],
+                start: vec![0.0; model.dof()],
+                best: vec![0.0; model.dof()],
+            },
         }
     }
 
     /// The same solver moving only those of its joints that are in `joints` (the others keep
     /// their angles): an arm's own joints, not the waist below its shoulder.
-    pub fn restricted_to(mut self, joints: &[usize]) -> Self {
-        self.joints.retain(|h| joints.contains(h));
-        self
+    pub fn restricted_to(self, model: &RobotModel, joints: &[usize]) -> Self {
+        let kept: Vec<usize> = self
+            .joints
+            .iter()
+            .copied()
+            .filter(|h| joints.contains(h))
+            .collect();
+        Self::build(model, self.tasks, kept, self.options)
     }
 
     /// The joints it moves.
@@ -180,60 +297,78 @@ impl PointIk {
         let n = self.joints.len();
         let m = 3 * self.tasks.len();
         let o = self.options;
-        let mut best = (f64::INFINITY, f64::INFINITY, q.to_vec());
-        let start = q.to_vec();
+        let s = &mut self.scratch;
+        s.start.copy_from_slice(q);
+        s.best.copy_from_slice(q);
+        let (mut best_weighted, mut best_worst) = (f64::INFINITY, f64::INFINITY);
         let mut iterations = 0;
-        let mut error = DVector::zeros(m);
-        let mut j = DMatrix::zeros(m, n);
         for it in 0..=o.max_iterations {
             iterations = it;
             model.forward(q, &mut self.poses);
             let mut worst: f64 = 0.0;
+            let mut weighted = 0.0;
             for (k, (task, target)) in self.tasks.iter().zip(targets).enumerate() {
                 let e: Vector3<f64> = target - self.poses[task.body] * task.point_in_body;
                 worst = worst.max(e.norm());
-                error
-                    .fixed_rows_mut::<3>(3 * k)
-                    .copy_from(&(e * task.weight));
+                for (row, v) in s.error[3 * k..3 * k + 3].iter_mut().zip(e.iter()) {
+                    *row = v * task.weight;
+                    weighted += *row * *row;
+                }
             }
-            let weighted = error.norm();
+            let weighted = weighted.sqrt();
             if !weighted.is_finite() {
                 break;
             }
-            if weighted < best.0 {
-                best = (weighted, worst, q.to_vec());
+            if weighted < best_weighted {
+                (best_weighted, best_worst) = (weighted, worst);
+                s.best.copy_from_slice(q);
             }
             if worst < o.tolerance_m || it == o.max_iterations || n == 0 {
                 break;
             }
             for (k, task) in self.tasks.iter().enumerate() {
-                let full = model.jacobian(&self.poses, task.body, &task.point_in_body);
+                let point = self.poses[task.body] * task.point_in_body;
                 for (c, &h) in self.joints.iter().enumerate() {
-                    let column = full.fixed_view::<3, 1>(0, h) * task.weight;
-                    j.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&column);
+                    let column = if self.moves[k * n + c] {
+                        let hinge = &model.hinges[h];
+                        let frame = &self.poses[hinge.body];
+                        let axis = frame.rotation * hinge.axis.into_inner();
+                        axis.cross(&(point - frame * hinge.anchor_m)) * task.weight
+                    } else {
+                        Vector3::zeros()
+                    };
+                    for r in 0..3 {
+                        s.j[(3 * k + r) * n + c] = column[r];
+                    }
                 }
             }
             // A joint at a limit that the step would push further out is locked (its column
             // zeroed) and the step recomputed, so that the other joints take over its share.
-            let mut locked = vec![false; n];
-            let mut step = DVector::zeros(n);
+            s.locked.fill(false);
+            let mut solved = false;
             for _ in 0..=n {
-                for (c, &lock) in locked.iter().enumerate() {
-                    if lock {
-                        j.column_mut(c).fill(0.0);
+                for (c, &h) in self.joints.iter().enumerate() {
+                    if s.locked[c] {
+                        for r in 0..m {
+                            s.j[r * n + c] = 0.0;
+                        }
+                        s.pull[c] = 0.0;
+                    } else {
+                        s.pull[c] = o.posture_gain * (rest[h] - q[h])
+                            + o.smoothness_gain * (s.start[h] - q[h]);
                     }
                 }
-                let Some(candidate) = self.step(&j, &error, (rest, &start), q, &locked) else {
+                if !s.dls_step(m, n, o.damping_m) {
                     break;
-                };
-                step = candidate;
+                }
+                solved = true;
                 let mut changed = false;
                 for (c, &h) in self.joints.iter().enumerate() {
                     if let Some((low, high)) = model.hinges[h].range_rad
-                        && !locked[c]
-                        && ((q[h] <= low && step[c] < 0.0) || (q[h] >= high && step[c] > 0.0))
+                        && !s.locked[c]
+                        && ((q[h] <= low && s.step[c] < 0.0) || (q[h] >= high && s.step[c] > 0.0))
                     {
-                        locked[c] = true;
+                        s.locked[c] = true;
                         changed = true;
                     }
                 }
@@ -241,27 +376,35 @@ impl PointIk {
                     break;
                 }
             }
-            for (c, &lock) in locked.iter().enumerate() {
+            if !solved {
+                s.step[..n].fill(0.0);
+            }
+            for (c, &lock) in s.locked.iter().enumerate() {
                 if lock {
-                    step[c] = 0.0;
+                    s.step[c] = 0.0;
                 }
             }
-            let largest = step.amax();
-            if largest > o.max_step_rad {
-                step *= o.max_step_rad / largest;
+            let largest = s.step.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if largest < o.converged_step_rad {
+                break;
             }
+            let scale = if largest > o.max_step_rad {
+                o.max_step_rad / largest
+            } else {
+                1.0
+            };
             for (c, &h) in self.joints.iter().enumerate() {
-                let mut value = q[h] + step[c];
+                let mut value = q[h] + s.step[c] * scale;
                 if let Some((low, high)) = model.hinges[h].range_rad {
                     value = value.clamp(low, high);
                 }
                 q[h] = value;
             }
         }
-        q.copy_from_slice(&best.2);
+        q.copy_from_slice(&s.best);
         IkOutcome {
-            reached: best.1 < o.tolerance_m,
-            error_m: best.1,
+            reached: best_worst < o.tolerance_m,
+            error_m: best_worst,
             iterations,
         }
     }

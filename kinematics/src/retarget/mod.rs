@@ -49,8 +49,8 @@ impl Method {
     /// What the method does on the arms of `map`, for the report. An arm of fewer than four
     /// joints (a two-joint shoulder and an elbow) cannot point both bones where the conductor's
     /// point: bone-direction then matches the elbow and the wrist in least squares, which on the
-    /// official motions keeps both bones and the ictus nearer than wrist-position does (README,
-    /// "Bring your own robot").
+    /// official motions keeps the bones nearer than wrist-position does, with about as many
+    /// ictus (README, "Bring your own robot").
     pub fn on_arms(self, map: &RetargetMap) -> String {
         let joints = map.fewest_arm_joints();
         let arms = if joints >= 4 {
@@ -163,7 +163,8 @@ impl Retargeter {
                 },
             ];
             let solver = |tasks: &[PointTask]| {
-                PointIk::with_tasks(&model, tasks, IkOptions::default()).restricted_to(&arm.joints)
+                PointIk::with_tasks(&model, tasks, IkOptions::default())
+                    .restricted_to(&model, &arm.joints)
             };
             arms.push(ArmRig {
                 shoulder: world(arm.shoulder),

@@ -13,7 +13,6 @@ use conductor_kinematics::retarget::{Method, Retargeter};
 use conductor_kinematics::{IkOptions, PositionIk, RobotModel};
 use conductor_models::npy;
 use firmware_shared::{Joint, KeypointFrame};
-use nalgebra::Point3;
 
 use super::{Comparison, Timing, time_runs};
 
@@ -34,6 +33,9 @@ pub struct IkBench {
     pub reference_success: Vec<Option<f64>>,
     /// Retargeted frames per second and per arm (bone-direction, both arms and the head).
     pub frames_per_s_per_arm: f64,
+    /// The same for other robots: (robot, arm joints, frames/s per arm); the real ones from
+    /// `../shared/robots` where it is.
+    pub other_robots: Vec<(String, usize, f64)>,
 }
 
 fn lcg(state: &mut u64) -> f64 {
@@ -65,10 +67,11 @@ pub fn run(
     let urdf = paths.urdf.as_path();
     use anyhow::Context;
     let model = conductor_kinematics::load(urdf)?;
-    let wrist_body = model
-        .body_index("right_wrist")
+    // A fixed link is merged into its parent: the wrist is a point of the forearm.
+    let (wrist_body, wrist_point) = model
+        .point("right_wrist")
         .context("the URDF has no right_wrist link")?;
-    let mut ik = PositionIk::new(&model, wrist_body, Point3::origin(), IkOptions::default());
+    let mut ik = PositionIk::new(&model, wrist_body, wrist_point, IkOptions::default());
     let joints = ik.joints().to_vec();
     let rest = vec![0.0; model.dof()];
     let mut state = 0x5eed_u64;
@@ -141,6 +144,36 @@ pub fn run(
         conductor_host::robot::bundled::find("conductor")?.model,
         runs,
     )?;
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
+    let mut other_robots = Vec::new();
+    for (label, robot) in [
+        ("robotis-op3 (bundled)", "robotis-op3".to_string()),
+        (
+            "Unitree G1 (MJCF)",
+            shared.join("unitree_g1/g1.xml").display().to_string(),
+        ),
+        (
+            "Unitree G1 (URDF)",
+            shared
+                .join("unitree_g1_urdf/g1_29dof_rev_1_0.urdf")
+                .display()
+                .to_string(),
+        ),
+    ] {
+        match conductor_host::robot::find(&robot) {
+            Ok(found) => {
+                let joints = found
+                    .retarget_map()
+                    .map_or(0, |m| m.map.fewest_arm_joints());
+                other_robots.push((
+                    label.to_string(),
+                    joints,
+                    retarget_throughput(found.model, runs)?,
+                ));
+            }
+            Err(e) => eprintln!("{label}: not measured ({e})"),
+        }
+    }
     Ok(IkBench {
         solves: vec![
             Comparison {
@@ -159,6 +192,7 @@ pub fn run(
         success: successes as f64 / SOLVES as f64,
         reference_success: vec![ikpy_success, k_success],
         frames_per_s_per_arm,
+        other_robots,
     })
 }
 
@@ -264,5 +298,10 @@ pub fn report(bench: &IkBench) -> String {
         "retargeting (bone-direction, both arms and the head): {:.0} frames/s per arm (goal ≥ 100 000)\n",
         bench.frames_per_s_per_arm
     ));
+    for (robot, joints, rate) in &bench.other_robots {
+        out.push_str(&format!(
+            "  {robot}, arms of {joints} joints: {rate:.0} frames/s per arm\n"
+        ));
+    }
     out
 }
