@@ -189,6 +189,16 @@ fn real_robots_conduct_the_demo_on_the_simulator_with_a_generated_servo_map() {
             "-o",
             servos.to_str().expect("utf-8"),
         ]);
+        let shown = run(&["robot", "show", &file]);
+        let shown = String::from_utf8_lossy(&shown.stdout);
+        assert!(
+            shown.contains("retarget map (found from the description)")
+                && shown.contains("servos ("),
+            "{label}: {shown}",
+            label = robot.label
+        );
+        // The simulator alone serves the generated map's servos.
+        run(&["sim", "serve", "--robot", &file, "--duration", "1"]);
         let record = dir.path().join("run");
         run(&[
             "conduct",

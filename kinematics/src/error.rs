@@ -59,3 +59,24 @@ pub(crate) fn element_error(
         message: message.into(),
     }
 }
+
+/// `N` finite numbers separated by white space, the value of `attribute` (named in the message).
+pub(crate) fn parse_numbers<const N: usize>(
+    text: &str,
+    attribute: &str,
+) -> Result<[f64; N], String> {
+    let mut out = [0.0; N];
+    let mut count = 0;
+    for word in text.split_whitespace() {
+        match word.parse::<f64>() {
+            Ok(v) if v.is_finite() && count < N => out[count] = v,
+            _ => count = N + 1,
+        }
+        count += 1;
+    }
+    if count == N {
+        Ok(out)
+    } else {
+        Err(format!("{attribute}=\"{text}\" is not {N} finite numbers"))
+    }
+}

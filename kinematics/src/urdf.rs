@@ -31,21 +31,11 @@ impl Reader<'_> {
         node: Node<'_, '_>,
         attribute: &str,
     ) -> Result<Option<[f64; N]>, DescriptionError> {
-        let Some(text) = node.attribute(attribute) else {
-            return Ok(None);
-        };
-        let values: Result<Vec<f64>, _> = text.split_whitespace().map(str::parse::<f64>).collect();
-        match values {
-            Ok(v) if v.len() == N && v.iter().all(|x| x.is_finite()) => {
-                let mut out = [0.0; N];
-                out.copy_from_slice(&v);
-                Ok(Some(out))
-            }
-            _ => Err(self.error(
-                node,
-                format!("{attribute}=\"{text}\" is not {N} finite numbers"),
-            )),
-        }
+        node.attribute(attribute)
+            .map(|text| {
+                crate::error::parse_numbers(text, attribute).map_err(|m| self.error(node, m))
+            })
+            .transpose()
     }
 
     fn number(&self, node: Node<'_, '_>, attribute: &str) -> Result<Option<f64>, DescriptionError> {

@@ -33,7 +33,7 @@ pub const BUNDLED: [BundledRobot; 3] = [
     },
     BundledRobot {
         name: "robotis-op3",
-        description: "the ROBOTIS OP3 humanoid (MuJoCo Menagerie, Apache-2.0), base welded: 3-joint arms, 2-joint head, legs held; twenty XM430-W350 with its real IDs",
+        description: "the ROBOTIS OP3 humanoid (MuJoCo Menagerie, Apache-2.0) on a stand: 3-joint arms and a 2-joint head driven, eight XM430-W350 with its real IDs; legs held",
         mjcf: include_str!("../../../models/robots/robotis-op3.xml"),
         servos: include_str!("../../../models/robots/robotis-op3.servos.toml"),
     },

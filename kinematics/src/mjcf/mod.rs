@@ -78,21 +78,11 @@ impl<'a, 't> Parser<'a, 't> {
         e: Element<'a, 't>,
         attribute: &str,
     ) -> Result<Option<[f64; N]>, DescriptionError> {
-        let Some(text) = self.value(e, attribute) else {
-            return Ok(None);
-        };
-        let values: Result<Vec<f64>, _> = text.split_whitespace().map(str::parse::<f64>).collect();
-        match values {
-            Ok(v) if v.len() == N && v.iter().all(|x| x.is_finite()) => {
-                let mut out = [0.0; N];
-                out.copy_from_slice(&v);
-                Ok(Some(out))
-            }
-            _ => Err(self.error(
-                e.node,
-                format!("{attribute}=\"{text}\" is not {N} finite numbers"),
-            )),
-        }
+        self.value(e, attribute)
+            .map(|text| {
+                crate::error::parse_numbers(text, attribute).map_err(|m| self.error(e.node, m))
+            })
+            .transpose()
     }
 
     /// A flag attribute: `true`/`false`, or `auto` (`None`).

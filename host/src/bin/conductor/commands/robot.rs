@@ -103,6 +103,18 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     Ok(())
 }
 
+/// Writes `text` to `output`, or prints it.
+fn write_or_print(output: Option<&std::path::Path>, text: &str) -> Result<()> {
+    match output {
+        Some(path) => {
+            std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+            eprintln!("→ {}", path.display());
+        }
+        None => say_raw!("{text}"),
+    }
+    Ok(())
+}
+
 pub fn robot(command: RobotCommand) -> Result<()> {
     match command {
         RobotCommand::List => {
@@ -125,15 +137,7 @@ pub fn robot(command: RobotCommand) -> Result<()> {
                 robot.model.name, robot.origin, chosen.origin,
             );
             let text = chosen.map.to_toml(&header);
-            match output {
-                Some(path) => {
-                    std::fs::write(&path, &text)
-                        .with_context(|| format!("writing {}", path.display()))?;
-                    eprintln!("→ {}", path.display());
-                }
-                None => say_raw!("{text}"),
-            }
-            Ok(())
+            write_or_print(output.as_deref(), &text)
         }
         RobotCommand::Servos {
             robot,
@@ -202,15 +206,7 @@ pub fn robot(command: RobotCommand) -> Result<()> {
                 }
             );
             let text = generated.to_toml(&header);
-            match output {
-                Some(path) => {
-                    std::fs::write(&path, &text)
-                        .with_context(|| format!("writing {}", path.display()))?;
-                    eprintln!("→ {}", path.display());
-                }
-                None => say_raw!("{text}"),
-            }
-            Ok(())
+            write_or_print(output.as_deref(), &text)
         }
         RobotCommand::Show { robot } => {
             let robot = robot::find(&robot)?;
@@ -222,6 +218,31 @@ pub fn robot(command: RobotCommand) -> Result<()> {
                 model.dof(),
                 model.mass_kg()
             );
+            if let Some(base) = &model.floating_base {
+                say!("base: the free joint of {base} is welded where the description puts it");
+            }
+            match robot.retarget_map() {
+                Ok(chosen) => {
+                    let map = &chosen.map;
+                    say!("retarget map ({}):", chosen.origin);
+                    say!("  right arm: {}", map.right.joints.join(", "));
+                    say!("  left arm: {}", map.left.joints.join(", "));
+                    let head = [&map.head.pan, &map.head.tilt]
+                        .into_iter()
+                        .flatten()
+                        .cloned()
+                        .collect::<Vec<_>>();
+                    say!(
+                        "  head: {}",
+                        if head.is_empty() {
+                            "none".into()
+                        } else {
+                            head.join(", ")
+                        }
+                    );
+                }
+                Err(e) => say!("retarget map: none ({e})"),
+            }
             say!("\nbodies:");
             for (i, body) in model.bodies.iter().enumerate() {
                 let depth = std::iter::successors(body.parent, |&p| model.bodies[p].parent).count();
@@ -266,7 +287,10 @@ pub fn robot(command: RobotCommand) -> Result<()> {
                 );
             }
             match &robot.servos {
-                None => say!("\nno servo map (put NAME.servos.toml beside the description)"),
+                None => say!(
+                    "\nno servo map (put NAME.servos.toml beside the description; \
+                     `conductor robot servos FILE` writes a starting one)"
+                ),
                 Some(map) => {
                     say!(
                         "\nservos ({} baud, limiter {:?}):",
