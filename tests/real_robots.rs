@@ -95,7 +95,7 @@ fn real_robots_map_themselves_and_retarget_within_their_ranges() {
         ]);
         let why = String::from_utf8_lossy(&out.stderr);
         let text = std::fs::read_to_string(&map_file).expect("map written");
-        let map = RetargetMap::parse(&text, "robot.map.toml").expect("the map reads back");
+        let map = RetargetMap::parse(&text).expect("the map reads back");
         let model = conductor_host::robot::find(file).expect("loads").model;
         map.check(&model)
             .unwrap_or_else(|e| panic!("{}: {e}", robot.label));

@@ -51,13 +51,21 @@ pub enum RobotError {
     /// The servo map is wrong.
     #[error(transparent)]
     Servos(#[from] ConfigError),
-    /// The retarget map given (or beside the description) is wrong, or none can be found.
-    #[error("robot {robot}: {message}")]
+    /// No retarget map can be found from the description.
+    #[error("robot {robot}")]
     Map {
         /// The robot.
         robot: String,
-        /// What is wrong, with the map's file.
-        message: String,
+        /// Why.
+        source: RetargetError,
+    },
+    /// The retarget map given (or beside the description) is wrong.
+    #[error("retarget map {}", path.display())]
+    MapFile {
+        /// The map's file.
+        path: PathBuf,
+        /// What is wrong.
+        source: RetargetError,
     },
     /// A map file cannot be read.
     #[error("cannot read the retarget map {}", path.display())]
@@ -105,7 +113,7 @@ impl Robot {
     pub fn retarget_map(&self) -> Result<&ChosenMap, RobotError> {
         self.map.as_ref().map_err(|e| RobotError::Map {
             robot: self.origin.clone(),
-            message: e.to_string(),
+            source: e.clone(),
         })
     }
 }
@@ -116,20 +124,17 @@ pub fn map_beside(description: &Path) -> PathBuf {
 }
 
 /// The map in `path`, checked against `model`.
-fn read_map(path: &Path, model: &RobotModel, robot: &str) -> Result<ChosenMap, RobotError> {
+fn read_map(path: &Path, model: &RobotModel) -> Result<ChosenMap, RobotError> {
     let text = std::fs::read_to_string(path).map_err(|source| RobotError::MapRead {
         path: path.to_path_buf(),
         source,
     })?;
     let origin = path.display().to_string();
-    let invalid = |e: RetargetError| RobotError::Map {
-        robot: robot.to_string(),
-        message: format!("{origin}: {e}"),
+    let invalid = |source: RetargetError| RobotError::MapFile {
+        path: path.to_path_buf(),
+        source,
     };
-    let map = RetargetMap::parse(&text, &origin).map_err(|e| RobotError::Map {
-        robot: robot.to_string(),
-        message: e.to_string(),
-    })?;
+    let map = RetargetMap::parse(&text).map_err(invalid)?;
     map.check(model).map_err(invalid)?;
     Ok(ChosenMap {
         map,
@@ -163,7 +168,7 @@ pub fn find(name_or_path: &str) -> Result<Robot, RobotError> {
 pub fn find_with_map(name_or_path: &str, map: Option<&Path>) -> Result<Robot, RobotError> {
     let mut robot = find_robot(name_or_path, true)?;
     if let Some(path) = map {
-        robot.map = Ok(read_map(path, &robot.model, &robot.origin)?);
+        robot.map = Ok(read_map(path, &robot.model)?);
     }
     Ok(robot)
 }
@@ -207,7 +212,7 @@ fn find_robot(name_or_path: &str, with_servos: bool) -> Result<Robot, RobotError
     let origin = path.display().to_string();
     let beside = map_beside(path);
     let map = if beside.exists() {
-        Ok(read_map(&beside, &model, &origin)?)
+        Ok(read_map(&beside, &model)?)
     } else {
         found_map(&model)
     };

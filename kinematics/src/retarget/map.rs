@@ -77,7 +77,7 @@ pub struct RetargetMap {
 }
 
 /// A robot that cannot be retargeted to, or a map that does not fit it.
-#[derive(Debug, thiserror::Error)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum RetargetError {
     /// An arm could not be found.
     #[error("robot {robot:?} has no {side} arm that conductor can find: {why}")]
@@ -120,13 +120,8 @@ pub enum RetargetError {
         wrist: String,
     },
     /// A map file is not valid TOML of the map's form.
-    #[error("{path}: {message}")]
-    File {
-        /// The file.
-        path: String,
-        /// What is wrong.
-        message: String,
-    },
+    #[error("not a retarget map: {0}")]
+    Toml(String),
 }
 
 /// A map found from a description, and why each part was chosen.
@@ -544,12 +539,9 @@ impl RetargetMap {
         Ok(FoundMap { map, reasons })
     }
 
-    /// The map in `text` (TOML); `path` names it in errors.
-    pub fn parse(text: &str, path: &str) -> Result<Self, RetargetError> {
-        toml::from_str(text).map_err(|e| RetargetError::File {
-            path: path.to_string(),
-            message: e.to_string(),
-        })
+    /// The map in `text` (TOML).
+    pub fn parse(text: &str) -> Result<Self, RetargetError> {
+        toml::from_str(text).map_err(|e| RetargetError::Toml(e.to_string()))
     }
 
     /// The map as TOML, with a header comment.
