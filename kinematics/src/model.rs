@@ -15,6 +15,38 @@ pub struct Inertial {
     pub principal_axes: UnitQuaternion<f64>,
 }
 
+impl Inertial {
+    /// `add` (given in a frame placed at `at` in the body) merged into `into` (in the body
+    /// frame): the mass properties of both rigidly joined, in the body frame.
+    pub fn merged(into: Option<Inertial>, add: Inertial, at: &Isometry3<f64>) -> Inertial {
+        let add = Inertial {
+            com_m: at * add.com_m,
+            principal_axes: at.rotation * add.principal_axes,
+            ..add
+        };
+        let Some(into) = into else { return add };
+        let mass = into.mass_kg + add.mass_kg;
+        let com = Point3::from(
+            (into.com_m.coords * into.mass_kg + add.com_m.coords * add.mass_kg) / mass,
+        );
+        let about_com = |i: &Inertial| {
+            let r = i.principal_axes.to_rotation_matrix();
+            let d = i.com_m - com;
+            r.matrix() * Matrix3::from_diagonal(&i.principal_moments_kg_m2) * r.matrix().transpose()
+                + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * i.mass_kg
+        };
+        let inertia = about_com(&into) + about_com(&add);
+        let (moments, axes) =
+            principal_axes(&inertia).unwrap_or((Vector3::zeros(), UnitQuaternion::identity()));
+        Inertial {
+            mass_kg: mass,
+            com_m: com,
+            principal_moments_kg_m2: moments,
+            principal_axes: axes,
+        }
+    }
+}
+
 /// A hinge: the rotation of one body about an axis fixed in it, through an anchor point.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Hinge {

@@ -95,34 +95,6 @@ fn child<'a, 'i>(node: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
     node.children().find(|c| c.has_tag_name(tag))
 }
 
-/// `add` (in a frame placed at `at` in the body) merged into `into`, both in the body frame.
-fn merge_inertia(into: Option<Inertial>, add: Inertial, at: &Isometry3<f64>) -> Inertial {
-    let add = Inertial {
-        com_m: at * add.com_m,
-        principal_axes: at.rotation * add.principal_axes,
-        ..add
-    };
-    let Some(into) = into else { return add };
-    let mass = into.mass_kg + add.mass_kg;
-    let com =
-        Point3::from((into.com_m.coords * into.mass_kg + add.com_m.coords * add.mass_kg) / mass);
-    let about_com = |i: &Inertial| {
-        let r = i.principal_axes.to_rotation_matrix();
-        let d = i.com_m - com;
-        r.matrix() * Matrix3::from_diagonal(&i.principal_moments_kg_m2) * r.matrix().transpose()
-            + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * i.mass_kg
-    };
-    let inertia = about_com(&into) + about_com(&add);
-    let (moments, axes) =
-        principal_axes(&inertia).unwrap_or((Vector3::zeros(), UnitQuaternion::identity()));
-    Inertial {
-        mass_kg: mass,
-        com_m: com,
-        principal_moments_kg_m2: moments,
-        principal_axes: axes,
-    }
-}
-
 /// A URDF joint, read.
 struct Joint<'a, 'i> {
     node: Node<'a, 'i>,
@@ -270,7 +242,7 @@ fn place<'a>(
             "fixed" => {
                 if let Some(inertial) = reader.inertial(child_link)? {
                     let b = &mut model.bodies[body];
-                    b.inertial = Some(merge_inertia(b.inertial, inertial, &child_frame));
+                    b.inertial = Some(Inertial::merged(b.inertial, inertial, &child_frame));
                 }
                 model.sites.push(Site {
                     name: joint.child.to_string(),

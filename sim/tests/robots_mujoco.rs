@@ -233,3 +233,39 @@ fn the_real_robots_agree_with_mujoco() {
         agrees_with_mujoco(label, &dir.join(original), &dir.join(copy));
     }
 }
+
+/// Bodies whose mass comes from their geoms alone (MuJoCo's `inertiafromgeom="auto"`): every
+/// primitive, `fromto`, orientations, `mass` and `density`, a class default, a geom in a frame.
+const GEOMS_ONLY: &str = r#"<mujoco model="geoms">
+  <compiler angle="radian"/>
+  <default><geom density="800"/><default class="light"><geom density="300"/></default></default>
+  <worldbody>
+    <body name="base" pos="0 0 1">
+      <joint name="turn" axis="0 0 1"/>
+      <geom type="box" size="0.05 0.04 0.03" euler="0.3 0.2 0.1"/>
+      <geom type="sphere" size="0.02" pos="0.1 0 0" mass="0.5"/>
+      <body name="upper" pos="0.1 0 0">
+        <joint name="shoulder" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.25 0.05 -0.1" size="0.03"/>
+        <frame pos="0 0.02 0" quat="0.9 0.1 0.3 0.2">
+          <geom type="cylinder" size="0.02 0.05" pos="0.1 0 0" class="light"/>
+        </frame>
+        <body name="fore" pos="0.25 0.05 -0.1">
+          <joint name="elbow" axis="1 1 0"/>
+          <geom type="ellipsoid" size="0.02 0.03 0.08" zaxis="1 0 1"/>
+          <geom type="capsule" size="0.01 0.04" pos="0 0 -0.1" density="2000"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>"#;
+
+#[test]
+fn inertia_from_geoms_agrees_with_mujoco() {
+    let dir = std::env::temp_dir().join(format!("geoms-only-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("geoms.xml");
+    std::fs::write(&file, GEOMS_ONLY).expect("written");
+    agrees_with_mujoco("geoms only", &file, &file);
+    std::fs::remove_dir_all(&dir).ok();
+}

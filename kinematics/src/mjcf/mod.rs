@@ -1,17 +1,20 @@
 //! MJCF (MuJoCo's format), read as MuJoCo reads it for kinematics, inertia and joint
 //! properties: bodies and `<frame>`s, hinge joints, inertials, sites, actuators' force ranges and
 //! per-joint speed limits from `<custom>`; `<default>` classes with nesting and `childclass`
-//! ([`defaults`]), `<include>` ([`files`]), every orientation form ([`orientation`]) and the
-//! `<compiler>`'s `angle`, `eulerseq` and `autolimits`.
+//! ([`defaults`]), `<include>` ([`files`]), every orientation form ([`orientation`]), inertia
+//! from primitive geoms where a body has no `<inertial>` ([`geoms`]) and the `<compiler>`'s
+//! `angle`, `eulerseq`, `autolimits` and `inertiafromgeom`.
 //!
 //! A free joint (`<freejoint>` or `type="free"`) is welded: its body stays where the description
 //! puts it, and [`RobotModel::floating_base`] names it. What is not kinematics (geoms, cameras,
 //! lights, assets, meshes, sensors, keyframes) is ignored; what would change the kinematics but
-//! is not supported (ball and slide joints, inertia computed from geoms) is an error naming the
-//! file, the element and its line, so that a model is never read wrongly in silence.
+//! is not supported (ball and slide joints, the inertia of a mesh geom in a body without
+//! `<inertial>`) is an error naming the file, the element and its line, so that a model is
+//! never read wrongly in silence.
 
 mod defaults;
 mod files;
+mod geoms;
 mod orientation;
 
 use std::path::Path;
@@ -49,7 +52,7 @@ struct Contents<'a, 't> {
     /// (body, the pose of the frame it is in relative to the body holding it, its childclass).
     bodies: Vec<(Node<'a, 't>, Isometry3<f64>, Class)>,
     /// Geoms that would give the body mass.
-    massive_geoms: Vec<Element<'a, 't>>,
+    massive_geoms: Vec<(Element<'a, 't>, Isometry3<f64>)>,
 }
 
 struct Parser<'a, 't> {
@@ -58,6 +61,8 @@ struct Parser<'a, 't> {
     degrees: bool,
     euler: EulerSequence,
     autolimits: bool,
+    /// `compiler inertiafromgeom`: `None` for auto (where a body has no `<inertial>`).
+    inertia_from_geoms: Option<bool>,
 }
 
 impl<'a, 't> Parser<'a, 't> {
@@ -286,14 +291,7 @@ impl<'a, 't> Parser<'a, 't> {
                             .push((name.to_string(), frame * Point3::new(x, y, z)));
                     }
                 }
-                "geom" => {
-                    let massless = self.numbers::<1>(element, "mass")? == Some([0.0])
-                        || (self.value(element, "mass").is_none()
-                            && self.numbers::<1>(element, "density")? == Some([0.0]));
-                    if !massless {
-                        out.massive_geoms.push(element);
-                    }
-                }
+                "geom" => out.massive_geoms.push((element, frame)),
                 "composite" | "flexcomp" | "replicate" | "attach" => {
                     return Err(self.error(child, "not supported"));
                 }
@@ -328,18 +326,22 @@ impl<'a, 't> Parser<'a, 't> {
             }
             model.floating_base = Some(name.clone());
         }
-        let inertial = contents.inertial.map(|n| self.inertial(n)).transpose()?;
-        if inertial.is_none()
-            && let Some(geom) = contents.massive_geoms.first()
-        {
-            return Err(self.error(
-                geom.node,
-                format!(
-                    "body \"{name}\" has no <inertial> and a geom with mass: give the body an \
-                     <inertial> (inertia from geoms is not computed here)"
-                ),
-            ));
-        }
+        let given = contents.inertial.map(|n| self.inertial(n)).transpose()?;
+        let from_geoms = match (self.inertia_from_geoms, given) {
+            (Some(false), _) | (None, Some(_)) => false,
+            (Some(true), _) | (None, None) => true,
+        };
+        let inertial = if from_geoms {
+            let mut total = None;
+            for (geom, frame) in &contents.massive_geoms {
+                if let Some(part) = self.geom_inertial(*geom, frame)? {
+                    total = Some(Inertial::merged(total, part, &Isometry3::identity()));
+                }
+            }
+            total
+        } else {
+            given
+        };
         // Several joints in one body act in order: give each but the last its own massless
         // body at the same place, so that every body has at most one hinge.
         let mut at = parent;
@@ -517,12 +519,17 @@ impl<'a, 't> Parser<'a, 't> {
                 );
             }
         }
-        if node.attribute("inertiafromgeom") == Some("true") {
-            return Err(self.error(
-                node,
-                "inertiafromgeom=\"true\" is not supported (inertia from geoms is not computed)",
-            ));
-        }
+        self.inertia_from_geoms = match node.attribute("inertiafromgeom") {
+            None | Some("auto") => None,
+            Some("true") => Some(true),
+            Some("false") => Some(false),
+            Some(other) => {
+                return Err(self.error(
+                    node,
+                    format!("inertiafromgeom=\"{other}\" is not true, false or auto"),
+                ));
+            }
+        };
         Ok(())
     }
 }
@@ -542,6 +549,7 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
         degrees: true,
         euler: EulerSequence::default(),
         autolimits: true,
+        inertia_from_geoms: None,
     };
     let sections = tree.children(root);
     for compiler in sections.iter().filter(|c| c.has_tag_name("compiler")) {
@@ -723,7 +731,7 @@ mod tests {
         let m = message(
             &ARM.replace(
                 r#"<geom type="capsule""#,
-                r#"<geom type="box" size="1 1 1"/><geom type="capsule""#,
+                r#"<geom type="mesh" mesh="upper_arm"/><geom type="capsule""#,
             )
             .replace(
                 r#"<inertial pos="0.15 0 0" mass="0.3" diaginertia="0.001 0.002 0.002"/>"#,
@@ -731,7 +739,7 @@ mod tests {
             ),
         );
         assert!(
-            m.contains("body \"upper\" has no <inertial> and a geom with mass"),
+            m.contains("<geom>: a mesh geom with mass in a body without <inertial>"),
             "{m}"
         );
         let m = message("<mujoco><worldbody><body></mujoco>");

@@ -48,7 +48,7 @@ impl EulerSequence {
 
 /// The rotation taking +z to `z` by the shortest arc (MuJoCo's `zaxis`; a half turn about x
 /// for −z).
-fn z_to(z: Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
+pub(super) fn z_to(z: Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
     let cross = Vector3::z().cross(&z);
     let angle = cross.norm().atan2(z.z);
     let axis = Unit::try_new(cross, 1e-10).unwrap_or_else(Vector3::x_axis);
