@@ -3,6 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 
+use crate::linalg::{cholesky_in_place, cholesky_solve};
 use crate::model::RobotModel;
 
 /// Regulariser of the null-space projector, m²: small against any non-singular J Jᵀ.
@@ -97,44 +98,6 @@ struct Scratch {
     best: Vec<f64>,
 }
 
-/// Solves `a x = b` for a symmetric positive definite m × m `a` (row-major), factorising `a`
-/// in place (Cholesky) and overwriting `b` with `x`; `false` if `a` is not positive definite.
-fn cholesky_solve(a: &mut [f64], m: usize, b: &mut [f64]) -> bool {
-    for k in 0..m {
-        let mut d = a[k * m + k];
-        for p in 0..k {
-            d -= a[k * m + p] * a[k * m + p];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return false;
-        }
-        let d = d.sqrt();
-        a[k * m + k] = d;
-        for i in k + 1..m {
-            let mut v = a[i * m + k];
-            for p in 0..k {
-                v -= a[i * m + p] * a[k * m + p];
-            }
-            a[i * m + k] = v / d;
-        }
-    }
-    for i in 0..m {
-        let mut v = b[i];
-        for p in 0..i {
-            v -= a[i * m + p] * b[p];
-        }
-        b[i] = v / a[i * m + i];
-    }
-    for i in (0..m).rev() {
-        let mut v = b[i];
-        for p in i + 1..m {
-            v -= a[p * m + i] * b[p];
-        }
-        b[i] = v / a[i * m + i];
-    }
-    true
-}
-
 impl Scratch {
     /// `system` = J Jᵀ + `regulariser` I.
     fn gram(&mut self, m: usize, n: usize, regulariser: f64) {
@@ -172,16 +135,18 @@ impl Scratch {
     fn dls_step(&mut self, m: usize, n: usize, damping_m: f64) -> bool {
         self.gram(m, n, damping_m * damping_m);
         self.y[..m].copy_from_slice(&self.error[..m]);
-        if !cholesky_solve(&mut self.system, m, &mut self.y) {
+        if !cholesky_in_place(&mut self.system, m) {
             return false;
         }
+        cholesky_solve(&self.system, m, &mut self.y);
         self.step[..n].fill(0.0);
         self.add_jt_y(m, n, 1.0, false);
         self.gram(m, n, NULL_SPACE_EPSILON);
         for r in 0..m {
             self.y[r] = (0..n).map(|k| self.j[r * n + k] * self.pull[k]).sum();
         }
-        if cholesky_solve(&mut self.system, m, &mut self.y) {
+        if cholesky_in_place(&mut self.system, m) {
+            cholesky_solve(&self.system, m, &mut self.y);
             self.add_jt_y(m, n, -1.0, true);
             for k in 0..n {
                 self.step[k] += self.pull[k];

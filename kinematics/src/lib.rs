@@ -11,6 +11,7 @@
 
 mod error;
 pub mod ik;
+pub mod linalg;
 pub mod mjcf;
 mod model;
 pub mod retarget;

@@ -12,6 +12,7 @@
 //! and the bundled robots' ranges keep the arms off the torso.
 
 use conductor_kinematics::RobotModel;
+use conductor_kinematics::linalg::{cholesky, cholesky_solve};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 
 /// Why a description cannot be simulated.
@@ -689,32 +690,6 @@ fn regulariser(d: f64, invweight0: f64) -> f64 {
     ((1.0 - d) / d * invweight0).max(1e-15)
 }
 
-/// Lower Cholesky factor of the row-major n × n `matrix` into `factor`; false if not positive
-/// definite.
-fn cholesky(matrix: &[f64], factor: &mut [f64], n: usize) -> bool {
-    factor.copy_from_slice(matrix);
-    for j in 0..n {
-        let mut d = factor[j * n + j];
-        for k in 0..j {
-            d -= factor[j * n + k] * factor[j * n + k];
-        }
-        // Not positive (or NaN): not positive definite.
-        if d.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-            return false;
-        }
-        let d = d.sqrt();
-        factor[j * n + j] = d;
-        for i in j + 1..n {
-            let mut v = factor[i * n + j];
-            for k in 0..j {
-                v -= factor[i * n + k] * factor[j * n + k];
-            }
-            factor[i * n + j] = v / d;
-        }
-    }
-    true
-}
-
 /// Solves L Lᵀ x = b in place on the (ascending) indices `within` only, where L has no
 /// entries between those indices and the others.
 fn solve_within(factor: &[f64], n: usize, within: &[usize], b: &mut [f64]) {
@@ -728,24 +703,6 @@ fn solve_within(factor: &[f64], n: usize, within: &[usize], b: &mut [f64]) {
     for (a, &i) in within.iter().enumerate().rev() {
         let mut v = b[i];
         for &k in &within[a + 1..] {
-            v -= factor[k * n + i] * b[k];
-        }
-        b[i] = v / factor[i * n + i];
-    }
-}
-
-/// Solves L Lᵀ x = b in place.
-fn cholesky_solve(factor: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= factor[i * n + k] * b[k];
-        }
-        b[i] = v / factor[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..n {
             v -= factor[k * n + i] * b[k];
         }
         b[i] = v / factor[i * n + i];

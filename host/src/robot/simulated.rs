@@ -3,10 +3,10 @@
 //!
 //! Joints without a servo in the map are locked at their rest angle (a conducting robot's
 //! legs and waist stand still; nothing would hold them up). A servo is part of the robot's
-//! dynamics: where a description gives a servoed joint no
-//! armature (it models the links, not the motors), the joint gets the servo's rotor inertia
-//! through its gearbox; and the physics steps at most 1 ms, the servos' own control period
-//! (a description's 2 ms step would run their position loop at half its rate).
+//! dynamics: where a description gives a servoed joint no armature (it models the links, not
+//! the motors), the joint gets the servo's rotor inertia through its gearbox; and the physics
+//! steps at most 1 ms, the servos' own control period (a description's 2 ms step would run
+//! their position loop at half its rate).
 
 use conductor_sim::{
     ArmDynamics, DynamicsError, Mount, SimError, Simulation, VirtualBus, VirtualServo,

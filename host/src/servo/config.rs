@@ -44,6 +44,15 @@ fn default_direction() -> i8 {
     1
 }
 
+/// The servo models a map may name, comma-separated (for messages).
+pub fn known_models() -> String {
+    firmware_shared::dynamixel::control_table::MODELS
+        .iter()
+        .map(|m| m.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// How the limiter meets its bounds (see [`LimiterMode`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -218,16 +227,12 @@ impl ServoMap {
                 ));
             }
             let model = Model::by_name(&joint.model).ok_or_else(|| {
-                let known: Vec<&str> = firmware_shared::dynamixel::control_table::MODELS
-                    .iter()
-                    .map(|m| m.name)
-                    .collect();
                 joint_error(
                     joint,
                     format!(
                         "unknown model {:?} (known: {})",
                         joint.model,
-                        known.join(", ")
+                        known_models()
                     ),
                 )
             })?;

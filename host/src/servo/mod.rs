@@ -21,7 +21,7 @@ mod virtual_bus;
 pub use bus::{BusError, PingReply, ServoBus};
 pub use chain::{ChainError, MAX_JOINTS, ServoChain, ServoState, Unanswered};
 pub use config::{
-    ConfigError, LimiterModeName, LimiterSettings, ServoConfig, ServoJoint, ServoMap,
+    ConfigError, LimiterModeName, LimiterSettings, ServoConfig, ServoJoint, ServoMap, known_models,
 };
 pub use dynamixel::DynamixelBus;
 pub use virtual_bus::VirtualServoBus;

@@ -51,8 +51,9 @@ struct Contents<'a, 't> {
     sites: Vec<(String, Point3<f64>)>,
     /// (body, the pose of the frame it is in relative to the body holding it, its childclass).
     bodies: Vec<(Node<'a, 't>, Isometry3<f64>, Class)>,
-    /// Geoms that would give the body mass.
-    massive_geoms: Vec<(Element<'a, 't>, Isometry3<f64>)>,
+    /// The geoms, each with the pose of the frame it is in (their mass, where the body has no
+    /// `<inertial>`).
+    geoms: Vec<(Element<'a, 't>, Isometry3<f64>)>,
 }
 
 struct Parser<'a, 't> {
@@ -291,7 +292,7 @@ impl<'a, 't> Parser<'a, 't> {
                             .push((name.to_string(), frame * Point3::new(x, y, z)));
                     }
                 }
-                "geom" => out.massive_geoms.push((element, frame)),
+                "geom" => out.geoms.push((element, frame)),
                 "composite" | "flexcomp" | "replicate" | "attach" => {
                     return Err(self.error(child, "not supported"));
                 }
@@ -333,7 +334,7 @@ impl<'a, 't> Parser<'a, 't> {
         };
         let inertial = if from_geoms {
             let mut total = None;
-            for (geom, frame) in &contents.massive_geoms {
+            for (geom, frame) in &contents.geoms {
                 if let Some(part) = self.geom_inertial(*geom, frame)? {
                     total = Some(Inertial::merged(total, part, &Isometry3::identity()));
                 }

@@ -19,6 +19,10 @@ use serde::{Deserialize, Serialize};
 use super::lifting::Side;
 use crate::model::RobotModel;
 
+/// What to do when an arm cannot be found.
+const WRITE_A_MAP: &str =
+    "write its map by hand (README: Bring your own robot) and give it with --map";
+
 /// A point of the robot: a site, or the origin of a body, moved by `offset_m` in its frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -293,7 +297,7 @@ impl Finder<'_> {
                     side,
                     format!(
                         "no joint or body is named for the {s} shoulder (a name with \
-                         right/r/left/l and shoulder/sho); write its map by hand (README: Bring your own robot) and give it with --map"
+                         right/r/left/l and shoulder/sho); {WRITE_A_MAP}"
                     ),
                 )
             })?;
@@ -468,7 +472,7 @@ impl Finder<'_> {
                 side,
                 format!(
                     "no site or body below the elbow is named for the wrist or hand, and {} has \
-                     no inertia to tell where the forearm ends; write its map by hand (README: Bring your own robot) and give it with --map",
+                     no inertia to tell where the forearm ends; {WRITE_A_MAP}",
                     model.bodies[end].name
                 ),
             ));
@@ -477,13 +481,13 @@ impl Finder<'_> {
             .hinge
             .map_or_else(Point3::origin, |h| model.hinges[h].anchor_m);
         let tip = anchor + (inertial.com_m - anchor) * 2.0;
-        let mut why = format!(
+        reasons.push(format!(
             "{s} wrist: no site or body below the elbow is named for the wrist or hand; the end \
-             of {} estimated at twice its centre of mass from its joint (a uniform forearm):",
-            model.bodies[end].name
-        );
-        let _ = write!(why, " {} in its frame", fmt_point(&tip));
-        reasons.push(why);
+             of {} estimated at twice its centre of mass from its joint (a uniform forearm): {} \
+             in its frame",
+            model.bodies[end].name,
+            fmt_point(&tip)
+        ));
         Ok(PointRef {
             at: model.bodies[end].name.clone(),
             offset_m: rounded(&tip),
@@ -566,6 +570,21 @@ impl RetargetMap {
     /// arm's joints, and every arm joint is on the way to its wrist.
     pub fn check(&self, model: &RobotModel) -> Result<(), RetargetError> {
         self.resolve(model).map(|_| ())
+    }
+
+    /// The joints the map moves in `model`, by index: both arms' (right first), then the head's.
+    pub fn joint_indices(
+        &self,
+        model: &RobotModel,
+    ) -> Result<(Vec<usize>, Vec<usize>), RetargetError> {
+        let resolved = self.resolve(model)?;
+        let arms = resolved
+            .arms
+            .iter()
+            .flat_map(|a| a.joints.iter().copied())
+            .collect();
+        let (pan, tilt) = resolved.head;
+        Ok((arms, pan.into_iter().chain(tilt).collect()))
     }
 
     /// The smallest number of joints of either arm.

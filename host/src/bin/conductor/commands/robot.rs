@@ -148,36 +148,14 @@ pub fn robot(command: RobotCommand) -> Result<()> {
             let robot = robot::find_description(&robot)?;
             let model = firmware_shared::dynamixel::control_table::Model::by_name(&servo)
                 .with_context(|| {
-                    let known: Vec<&str> = firmware_shared::dynamixel::control_table::MODELS
-                        .iter()
-                        .map(|m| m.name)
-                        .collect();
                     format!(
                         "unknown servo model {servo:?} (known: {})",
-                        known.join(", ")
+                        conductor_host::servo::known_models()
                     )
                 })?;
             // The joints conducting moves: the arms' and the head's of the retarget map.
-            let index = |name: &String| robot.model.hinge_index(name);
             let (arm_joints, head_joints) = match robot.retarget_map() {
-                Ok(chosen) => {
-                    let map = &chosen.map;
-                    let arms: Vec<usize> = map
-                        .right
-                        .joints
-                        .iter()
-                        .chain(&map.left.joints)
-                        .filter_map(index)
-                        .collect();
-                    let head: Vec<usize> = map
-                        .head
-                        .pan
-                        .iter()
-                        .chain(&map.head.tilt)
-                        .filter_map(index)
-                        .collect();
-                    (arms, head)
-                }
+                Ok(chosen) => chosen.map.joint_indices(&robot.model)?,
                 Err(e) if all => {
                     eprintln!("note: {e}");
                     (Vec::new(), Vec::new())
