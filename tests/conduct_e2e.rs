@@ -12,7 +12,7 @@ use std::process::Command;
 use std::sync::Mutex;
 
 use conductor_models::npy;
-use conductor_tests::conductor_binary;
+use conductor_tests::{conductor_binary, read_json};
 
 fn browser() -> Option<PathBuf> {
     let path = std::env::var_os("PATH")?;
@@ -73,6 +73,53 @@ fn page_selftest(browser: &Path, page: &Path) -> serde_json::Value {
     })
 }
 
+/// A screenshot of the page, as headless Chromium renders it, shows the bundled robot's torso
+/// (its slate grey, shaded, told apart from the black text and the blue figure). The PNG is
+/// kept in the test's target folder (the README's picture is one of these).
+fn page_screenshot_shows_the_robot(browser: &Path, page: &Path) {
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view.png");
+    let _ = std::fs::remove_file(&shot);
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1280,900",
+            // Without it the capture can come before the page's first full paint.
+            "--run-all-compositor-stages-before-draw",
+            "--virtual-time-budget=8000",
+        ])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}#selftest", page.display()))
+        .output()
+        .expect("the browser runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let file =
+        std::fs::File::open(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{stderr}"));
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().expect("a PNG");
+    let mut pixels = vec![0; reader.output_buffer_size().expect("a size")];
+    let frame = reader.next_frame(&mut pixels).expect("pixels");
+    let channels = frame.color_type.samples();
+    let torso = pixels[..frame.buffer_size()]
+        .chunks_exact(channels)
+        .filter(|p| {
+            let (r, g, b) = (i32::from(p[0]), i32::from(p[1]), i32::from(p[2]));
+            (20..110).contains(&r) && (r - g).abs() <= 3 && (2..=16).contains(&(b - r))
+        })
+        .count();
+    eprintln!(
+        "page screenshot: {} ({torso} pixels of the torso)",
+        shot.display()
+    );
+    assert!(
+        torso > 500,
+        "the screenshot does not show the robot's torso ({torso} pixels)"
+    );
+}
+
 /// The runs take turns: each is a real-time run of the control loop, the simulator and the
 /// network on a machine of two cores.
 static REAL_TIME: Mutex<()> = Mutex::new(());
@@ -82,6 +129,84 @@ fn measured_offset_ok(measured: &serde_json::Value) -> bool {
     measured["median_offset_s"]
         .as_f64()
         .is_some_and(|o| o.abs() <= 0.04)
+}
+
+/// The recording's MCAP as Foxglove's own reader (the `mcap` Python package,
+/// `tests/python/mcap_scene.py`) sees it: the 3D panel's frames, robot, figure, the beats and
+/// the audio.
+fn mcap_scene_is_the_robot(dir: &Path, cycles: u64) {
+    let has_reader = Command::new("python3")
+        .args(["-c", "import mcap, numpy"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_reader {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "CI=true and Python's mcap package is missing (.ci/run installs it)"
+        );
+        eprintln!("SKIPPED the MCAP scene check: no Python mcap package (pip install mcap)");
+        return;
+    }
+    let script = conductor_tests::workspace_root().join("tests/python/mcap_scene.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(dir)
+        .output()
+        .expect("python3 runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let seen: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let schemas = &seen["schemas"];
+    for (topic, schema) in [
+        ("/tf", "foxglove.FrameTransforms"),
+        ("/robot", "foxglove.SceneUpdate"),
+        ("/figure", "foxglove.SceneUpdate"),
+        ("/audio", "foxglove.RawAudio"),
+        ("/log", "foxglove.Log"),
+        ("/beats", "conductor.Beat"),
+    ] {
+        assert_eq!(schemas[topic], schema, "{seen}");
+    }
+    // Every frame hangs from the world; both robots' frames at 30 Hz (and the figure's once),
+    // over the run's 10 ms cycles.
+    assert_eq!(seen["orphan_frames"], serde_json::json!([]), "{seen}");
+    let bodies = seen["bodies"].as_u64().expect("bodies");
+    assert_eq!(seen["frames"].as_u64(), Some(1 + 2 * bodies + 1), "{seen}");
+    let transforms = seen["topics"]["/tf"].as_f64().expect("/tf");
+    let expected = 2.0 * cycles as f64 / 100.0 * 30.0;
+    assert!(
+        (transforms / expected - 1.0).abs() < 0.1,
+        "{transforms} transform messages, {expected} expected"
+    );
+    // The measured robot drawn from its transforms stands where the recording's arrays put it.
+    let compared = seen["measured_transforms_compared"]
+        .as_f64()
+        .expect("count");
+    assert!(compared >= 0.45 * transforms, "{seen}");
+    let worst = seen["worst_origin_difference_m"].as_f64().expect("m");
+    assert!(worst < 1e-5, "body origins {worst} m from robot_points.npy");
+    // Each body's shapes, locked to its frame, in both trees; the figure of 13 joints each
+    // keypoint frame.
+    assert_eq!(seen["robot_entities"].as_u64(), Some(2 * bodies), "{seen}");
+    assert_eq!(seen["robot_frames_locked"], true);
+    assert!(
+        seen["robot_shapes"].as_u64().expect("shapes") > 2 * bodies,
+        "{seen}"
+    );
+    assert_eq!(seen["topics"]["/figure"], 960);
+    assert_eq!(seen["figure_joints"], serde_json::json!([13]));
+    // Every beat of the file heard during the run, in order; the music as heard.
+    assert_eq!(seen["beats"], seen["beats_heard"], "{seen}");
+    assert_eq!(seen["beats_increasing"], true);
+    assert_eq!(seen["audio_rates"], serde_json::json!([22050]));
+    let (audio, heard) = (
+        seen["audio_s"].as_f64().expect("s"),
+        seen["audio_heard_s"].as_f64().expect("s"),
+    );
+    assert!(
+        (audio - heard).abs() < 0.15,
+        "{audio} s of audio, {heard} s heard"
+    );
 }
 
 #[test]
@@ -98,10 +223,7 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     let dir = work.path().join("conductor-recording");
     assert!(stderr.contains("view.html"), "{stderr}");
 
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("report.json")).expect("report.json"),
-    )
-    .expect("JSON");
+    let report = read_json(&dir.join("report.json"));
     let outcome = &report["outcome"];
     assert_eq!(outcome["stop"]["kind"], "end-of-music", "{stderr}");
     assert_eq!(outcome["soft_stopped"], true);
@@ -189,9 +311,7 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     assert!(latency["residual_s"].as_f64().expect("residual").abs() < 0.1);
 
     // The arrays agree with each other and with the servo map.
-    let joints: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("joints.json")).expect("joints"))
-            .expect("JSON");
+    let joints = read_json(&dir.join("joints.json"));
     let n = joints["joints"].as_array().expect("names").len() as u64;
     for name in ["targets_rad.npy", "commanded_rad.npy", "measured_rad.npy"] {
         assert_eq!(
@@ -228,6 +348,7 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         assert_eq!(per_topic[topic] as u64, cycles, "{topic}");
     }
     assert!(per_topic["/log"] >= 3, "{per_topic:?}");
+    mcap_scene_is_the_robot(&dir, cycles);
 
     // The beat plot is a PNG as wide as the music.
     let decoder = png::Decoder::new(std::io::BufReader::new(
@@ -255,6 +376,16 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
                 );
             }
             assert_eq!(drawn["keypoint_frames"], 960);
+            // The robot in 3D: its shapes' triangles cover a good part of its view.
+            assert!(
+                drawn["robot_triangles"].as_u64().expect("count") > 500,
+                "{drawn}"
+            );
+            assert!(
+                drawn["robot_shape_pixels"].as_u64().expect("pixels") > 3000,
+                "{drawn}"
+            );
+            page_screenshot_shows_the_robot(&browser, &page);
         }
     }
 }
@@ -271,10 +402,7 @@ fn conduct_live_strikes_on_the_beats_it_predicts_not_after_them() {
         .expect("runs");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("report.json")).expect("report.json"),
-    )
-    .expect("JSON");
+    let report = read_json(&dir.join("report.json"));
     assert_eq!(
         report["outcome"]["stop"]["kind"], "end-of-music",
         "{stderr}"

@@ -116,8 +116,7 @@ fn the_official_motion_s_ictus_and_f_agree_with_scipy_and_mir_eval() {
     for name in ["bach_bwv66_6", "beethoven_op18no1_m1"] {
         let motion_path = outputs.join(format!("{name}.motion.npy"));
         let motion = load_motion(&motion_path);
-        let text = std::fs::read_to_string(outputs.join(format!("{name}.beats.json"))).unwrap();
-        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let json = conductor_tests::read_json(&outputs.join(format!("{name}.beats.json")));
         let beats: Vec<f64> = json["beats"]
             .as_array()
             .unwrap()

@@ -18,8 +18,7 @@ static REAL_TIME: Mutex<()> = Mutex::new(());
 const HOP: usize = 110;
 
 fn report(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report.json"))
-        .expect("JSON")
+    conductor_tests::read_json(&dir.join("report.json"))
 }
 
 fn conduct(server: &SoundServer, dir: &Path) -> Command {
@@ -240,8 +239,9 @@ fn conduct_from_the_sound_server_s_monitor_strikes_on_the_beats_it_hears() {
         "{}",
         report["outcome"]
     );
-    // Captured in real time: nothing lost.
+    // Captured in real time: nothing lost, every sample a number.
     assert_eq!(report["input_overrun_samples"], 0);
+    assert_eq!(report["input_non_finite_samples"], 0);
     // The live lock strikes on the beats the causal tracker predicted (the report's reference,
     // with no file to know them): one stroke per beat, on time.
     assert_eq!(report["beats_reference"], "tracked");

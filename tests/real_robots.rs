@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use conductor_kinematics::retarget::RetargetMap;
-use conductor_tests::{conductor_binary, reference_dir, shared_robots_dir};
+use conductor_tests::{conductor_binary, read_json, reference_dir, shared_robots_dir};
 
 fn run(args: &[&str]) -> Output {
     let out = Command::new(conductor_binary())
@@ -23,11 +23,6 @@ fn run(args: &[&str]) -> Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// A real robot: its label, its file, each arm's joint count, whether it has a head, and the
@@ -120,7 +115,7 @@ fn real_robots_map_themselves_and_retarget_within_their_ranges() {
             "--report",
             report.to_str().expect("utf-8"),
         ]);
-        let r = json(&report);
+        let r = read_json(&report);
         assert_eq!(r["map"], "found from the description", "{}", robot.label);
         let bone = r["bone_direction_error_deg"].as_f64().expect("bone error");
         assert!(
@@ -210,14 +205,14 @@ fn real_robots_conduct_the_demo_on_the_simulator_with_a_generated_servo_map() {
             "--record",
             record.to_str().expect("utf-8"),
         ]);
-        let report = json(&record.join("report.json"));
+        let report = read_json(&record.join("report.json"));
         let label = robot.label;
         let outcome = &report["outcome"];
         assert_eq!(outcome["torque_off"], true, "{label}: {outcome}");
         assert_eq!(outcome["soft_stopped"], true, "{label}: {outcome}");
         assert_eq!(report["retarget"]["map"], "found from the description");
         // Only the arms (and the head) carry servos: the joints recorded are theirs.
-        let joints = json(&record.join("joints.json"));
+        let joints = read_json(&record.join("joints.json"));
         let names = joints["joints"].as_array().expect("joints");
         assert_eq!(
             names.len(),

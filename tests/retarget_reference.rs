@@ -65,14 +65,9 @@ fn reference_motions_stay_within_the_limits_and_report_the_metrics() {
                         );
                     }
                 }
-                let names: serde_json::Value = serde_json::from_str(
-                    &std::fs::read_to_string(out.with_extension("json")).expect("names"),
-                )
-                .expect("json");
+                let names = conductor_tests::read_json(&out.with_extension("json"));
                 assert_eq!(names["joints"].as_array().map(Vec::len), Some(model.dof()));
-                let r: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(&report).expect("report"))
-                        .expect("json");
+                let r = conductor_tests::read_json(&report);
                 eprintln!(
                     "{robot:>14} {method:>14} {piece:>22}: reprojection {:.4}, directions {:.1}°, at limit {:.2}, unreachable {}/{}, ictus {}/{} off by {:.3} s",
                     r["reprojection_error"].as_f64().unwrap_or(f64::NAN),

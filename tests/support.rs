@@ -13,6 +13,12 @@ pub fn workspace_root() -> PathBuf {
         .unwrap_or_default()
 }
 
+/// The JSON file at `path`; panics naming the file when it is missing or malformed.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 /// `../shared/reference/virtualconductor` beside the workspace (or `$CONDUCTOR_REFERENCE_DIR`),
 /// when present. When it is absent, says so on stderr, so that a skipped parity test is visible;
 /// under `CI=true` (CI always has it) its absence fails the test instead.

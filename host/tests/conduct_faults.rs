@@ -74,7 +74,9 @@ fn conduct_with_faults(name: &str, scenario: &str) -> Conducted {
     }
 }
 
-/// The recording is whole and every command is within the servo map's limits.
+/// The recording is whole and every command is within the servo map's limits — or, for a joint
+/// that sagged a little past its limit before the torque came on, no further out than where the
+/// torque took it (the limiter brings it back in rather than jump).
 fn assert_intact_and_within_limits(run: &Conducted) {
     let robot = robot::find("conductor").expect("bundled");
     let limits = robot.servos.expect("map").limits;
@@ -85,11 +87,21 @@ fn assert_intact_and_within_limits(run: &Conducted) {
     assert_eq!(time.shape, [cycles]);
     let commanded = npy::read_f32(&run.dir.join("commanded_rad.npy")).expect("commanded");
     assert_eq!(commanded.shape, [cycles, limits.len() as u64]);
+    let first = &commanded.values[..limits.len()];
+    for (j, (c, l)) in first.iter().zip(&limits).enumerate() {
+        assert!(
+            *c >= l.min_rad - 0.005 && *c <= l.max_rad + 0.005,
+            "joint {j} started at {c}, more than a sag outside {}..{}",
+            l.min_rad,
+            l.max_rad
+        );
+    }
     for (k, row) in commanded.values.chunks_exact(limits.len()).enumerate() {
-        for (j, (c, l)) in row.iter().zip(&limits).enumerate() {
+        for (j, ((c, l), start)) in row.iter().zip(&limits).zip(first).enumerate() {
+            let (low, high) = (l.min_rad.min(*start), l.max_rad.max(*start));
             assert!(
-                c.is_finite() && *c >= l.min_rad - 1e-5 && *c <= l.max_rad + 1e-5,
-                "cycle {k} joint {j}: {c} outside {}..{}",
+                c.is_finite() && *c >= low - 1e-5 && *c <= high + 1e-5,
+                "cycle {k} joint {j}: {c} outside {}..{} (started at {start})",
                 l.min_rad,
                 l.max_rad
             );

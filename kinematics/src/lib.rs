@@ -21,7 +21,9 @@ use std::path::Path;
 
 pub use error::DescriptionError;
 pub use ik::{IkOptions, IkOutcome, PointIk, PointTask, PositionIk};
-pub use model::{Body, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel, Site};
+pub use model::{
+    Body, Geom, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel, Shape, Site,
+};
 
 /// Loads a robot description: MJCF (a `<mujoco>` root) or URDF (a `<robot>` root).
 pub fn load(path: &Path) -> Result<RobotModel, DescriptionError> {

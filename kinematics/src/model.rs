@@ -111,6 +111,53 @@ pub struct Body {
     pub hinge: Option<usize>,
     /// Mass properties, where given.
     pub inertial: Option<Inertial>,
+    /// The body's solid shapes, for drawing it (mesh geoms are not kept).
+    pub geoms: Vec<Geom>,
+}
+
+/// A solid primitive, centred on its frame's origin; the round ones' axis is the frame's z.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    /// A ball of `radius_m`.
+    Sphere {
+        /// Radius, m.
+        radius_m: f64,
+    },
+    /// An ellipsoid with these semi-axes along x, y, z, m.
+    Ellipsoid {
+        /// Semi-axes, m.
+        radii_m: Vector3<f64>,
+    },
+    /// A box with these half-sizes along x, y, z, m.
+    Box {
+        /// Half the box's size along each axis, m.
+        half_size_m: Vector3<f64>,
+    },
+    /// A cylinder along z.
+    Cylinder {
+        /// Radius, m.
+        radius_m: f64,
+        /// Half its length, m.
+        half_length_m: f64,
+    },
+    /// A cylinder along z capped by two half-balls of its radius.
+    Capsule {
+        /// Radius, m.
+        radius_m: f64,
+        /// Half the length of its cylindrical part, m.
+        half_length_m: f64,
+    },
+}
+
+/// A shape placed in its body.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Geom {
+    /// What it is.
+    pub shape: Shape,
+    /// Where it is in the body frame.
+    pub pose_in_body: Isometry3<f64>,
+    /// Its colour as the description gives it (red, green, blue, alpha in 0–1), if it does.
+    pub rgba: Option<[f64; 4]>,
 }
 
 /// A named point fixed in a body (an MJCF `<site>`).
@@ -350,6 +397,7 @@ pub(crate) mod tests {
                     pose_in_parent: Isometry3::identity(),
                     hinge: None,
                     inertial: None,
+                    geoms: Vec::new(),
                 },
                 Body {
                     name: "upper".into(),
@@ -357,6 +405,7 @@ pub(crate) mod tests {
                     pose_in_parent: Isometry3::identity(),
                     hinge: Some(0),
                     inertial: None,
+                    geoms: Vec::new(),
                 },
                 Body {
                     name: "fore".into(),
@@ -364,6 +413,7 @@ pub(crate) mod tests {
                     pose_in_parent: Isometry3::translation(0.3, 0.0, 0.0),
                     hinge: Some(1),
                     inertial: None,
+                    geoms: Vec::new(),
                 },
             ],
             hinges: vec![hinge("shoulder", 1), hinge("elbow", 2)],

@@ -1,9 +1,9 @@
 //! URDF as real ones are written: links become bodies, revolute and continuous joints hinges;
 //! a link on a fixed joint is merged into its parent (its inertia added, its frame kept as a
 //! site of that name), as MuJoCo's URDF import does. Joint effort and velocity limits and
-//! dynamics are kept; full inertia tensors are diagonalised; mesh paths (`package://`,
-//! relative), visuals, collisions, materials, transmissions and `<gazebo>`/`<mujoco>` blocks are
-//! ignored; a `<mimic>` joint is read as a joint of its own (as MuJoCo reads it). Prismatic,
+//! dynamics are kept; full inertia tensors are diagonalised; the visuals' primitive shapes are
+//! kept for drawing (the collisions' where no visual is one); meshes (`package://`, relative),
+//! materials, transmissions and `<gazebo>`/`<mujoco>` blocks are ignored; a `<mimic>` joint is read as a joint of its own (as MuJoCo reads it). Prismatic,
 //! planar and floating joints are errors. Every error names the file, the element and its line.
 
 use std::collections::{HashMap, HashSet};
@@ -14,7 +14,8 @@ use roxmltree::{Document, Node};
 
 use crate::error::DescriptionError;
 use crate::model::{
-    Body, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel, Site, principal_axes,
+    Body, Geom, Hinge, Inertial, JointDynamics, PhysicsOptions, RobotModel, Shape, Site,
+    principal_axes,
 };
 
 struct Reader<'a> {
@@ -88,6 +89,82 @@ impl Reader<'_> {
             principal_moments_kg_m2: moments,
             principal_axes: origin.rotation * axes,
         }))
+    }
+}
+
+impl Reader<'_> {
+    /// The primitive shapes of `link`'s `<visual>`s (its `<collision>`s where no visual is
+    /// one), placed in the body at `frame`; meshes are not kept.
+    fn geoms(
+        &self,
+        link: Node<'_, '_>,
+        frame: &Isometry3<f64>,
+    ) -> Result<Vec<Geom>, DescriptionError> {
+        for kind in ["visual", "collision"] {
+            let mut geoms = Vec::new();
+            for element in link.children().filter(|c| c.has_tag_name(kind)) {
+                let Some(geometry) = child(element, "geometry") else {
+                    continue;
+                };
+                for solid in geometry.children().filter(Node::is_element) {
+                    let number = |attribute: &str| {
+                        self.number(solid, attribute)?
+                            .ok_or_else(|| self.error(solid, format!("{attribute} is missing")))
+                    };
+                    let shape = match solid.tag_name().name() {
+                        "box" => {
+                            let [x, y, z] = self
+                                .numbers::<3>(solid, "size")?
+                                .ok_or_else(|| self.error(solid, "size is missing"))?;
+                            Shape::Box {
+                                half_size_m: Vector3::new(x, y, z) / 2.0,
+                            }
+                        }
+                        "sphere" => Shape::Sphere {
+                            radius_m: number("radius")?,
+                        },
+                        "cylinder" => Shape::Cylinder {
+                            radius_m: number("radius")?,
+                            half_length_m: number("length")? / 2.0,
+                        },
+                        // Not in the URDF specification, but written by some exporters.
+                        "capsule" => Shape::Capsule {
+                            radius_m: number("radius")?,
+                            half_length_m: number("length")? / 2.0,
+                        },
+                        _ => continue,
+                    };
+                    geoms.push(Geom {
+                        shape,
+                        pose_in_body: frame * self.origin(element)?,
+                        rgba: self.color(element)?,
+                    });
+                }
+            }
+            if !geoms.is_empty() {
+                return Ok(geoms);
+            }
+        }
+        Ok(Vec::new())
+    }
+
+    /// A visual's `<material>` colour: its own `<color rgba>`, or that of the robot's
+    /// top-level material of its name.
+    fn color(&self, visual: Node<'_, '_>) -> Result<Option<[f64; 4]>, DescriptionError> {
+        let Some(material) = child(visual, "material") else {
+            return Ok(None);
+        };
+        let named = || {
+            let name = material.attribute("name")?;
+            let robot = visual.ancestors().find(|n| n.has_tag_name("robot"))?;
+            robot
+                .children()
+                .find(|m| m.has_tag_name("material") && m.attribute("name") == Some(name))
+        };
+        match child(material, "color").or_else(|| named().and_then(|m| child(m, "color"))) {
+            Some(color) => self.numbers::<4>(color, "rgba"),
+            None => Ok(None),
+        }
     }
 }
 
@@ -193,6 +270,7 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
             pose_in_parent: Isometry3::identity(),
             hinge: None,
             inertial: reader.inertial(links[root_link])?,
+            geoms: reader.geoms(links[root_link], &Isometry3::identity())?,
         }],
         hinges: Vec::new(),
         sites: Vec::new(),
@@ -244,6 +322,8 @@ fn place<'a>(
                     let b = &mut model.bodies[body];
                     b.inertial = Some(Inertial::merged(b.inertial, inertial, &child_frame));
                 }
+                let geoms = reader.geoms(child_link, &child_frame)?;
+                model.bodies[body].geoms.extend(geoms);
                 model.sites.push(Site {
                     name: joint.child.to_string(),
                     body,
@@ -261,6 +341,7 @@ fn place<'a>(
                     pose_in_parent: child_frame,
                     hinge: Some(model.hinges.len() - 1),
                     inertial: reader.inertial(child_link)?,
+                    geoms: reader.geoms(child_link, &Isometry3::identity())?,
                 });
                 (index, Isometry3::identity())
             }
@@ -373,6 +454,59 @@ mod tests {
     <origin xyz="0.3 0 0" rpy="0 0 1.5707963267948966"/><axis xyz="0 1 0"/>
   </joint>
 </robot>"#;
+
+    #[test]
+    fn visuals_are_kept_as_shapes_and_move_with_a_merged_link() {
+        let text = r#"<robot name="shapes">
+  <material name="steel"><color rgba="0.6 0.6 0.7 1"/></material>
+  <link name="base"><visual><geometry><box size="0.2 0.4 0.6"/></geometry>
+    <material name="steel"/></visual></link>
+  <link name="upper">
+    <visual><origin xyz="0 0 -0.1"/><geometry><cylinder radius="0.03" length="0.2"/></geometry>
+      <material name="red"><color rgba="1 0 0 1"/></material></visual>
+    <visual><geometry><mesh filename="package://arm/upper.stl"/></geometry></visual>
+    <collision><geometry><sphere radius="0.5"/></geometry></collision>
+  </link>
+  <link name="hand"><collision><geometry><sphere radius="0.04"/></geometry></collision></link>
+  <joint name="shoulder" type="continuous"><parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 1"/><axis xyz="0 1 0"/></joint>
+  <joint name="wrist_mount" type="fixed"><parent link="upper"/><child link="hand"/>
+    <origin xyz="0 0 -0.3"/></joint>
+</robot>"#;
+        let model = parse(text, Path::new("shapes.urdf")).expect("valid");
+        let base = &model.bodies[0].geoms;
+        assert_eq!(base.len(), 1);
+        assert_eq!(
+            base[0].shape,
+            Shape::Box {
+                half_size_m: Vector3::new(0.1, 0.2, 0.3)
+            }
+        );
+        assert_eq!(base[0].rgba, Some([0.6, 0.6, 0.7, 1.0]), "a named material");
+        // The visual cylinder, not the collision ball (the mesh is not kept); the fixed link's
+        // collision ball (it has no visual) merged at the link's place.
+        let upper = &model.bodies[model.body_index("upper").expect("a body")].geoms;
+        assert_eq!(upper.len(), 2);
+        assert_eq!(
+            upper[0].shape,
+            Shape::Cylinder {
+                radius_m: 0.03,
+                half_length_m: 0.1
+            }
+        );
+        assert_eq!(upper[0].rgba, Some([1.0, 0.0, 0.0, 1.0]));
+        assert!((upper[0].pose_in_body.translation.vector.z + 0.1).abs() < 1e-12);
+        assert_eq!(upper[1].shape, Shape::Sphere { radius_m: 0.04 });
+        assert!((upper[1].pose_in_body.translation.vector.z + 0.3).abs() < 1e-12);
+        // A shape without its size names its element and line.
+        let broken = text.replace(r#"<sphere radius="0.04"/>"#, "<sphere/>");
+        let e = parse(&broken, Path::new("shapes.urdf")).expect_err("no radius");
+        let m = e.to_string();
+        assert!(
+            m.contains("shapes.urdf:11") && m.contains("<sphere>: radius is missing"),
+            "{m}"
+        );
+    }
 
     #[test]
     fn links_and_joints_become_the_tree() {

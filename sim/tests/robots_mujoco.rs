@@ -1,6 +1,7 @@
 //! Every robot description the project reads, against MuJoCo 3.17.0 reading the same robot
 //! (feature `mujoco`; `tools/mujoco-setup.sh`): joint ranges, body masses, body positions and
-//! orientations for random joint angles, and the joint-space mass matrix M(q).
+//! orientations for random joint angles, the joint-space mass matrix M(q), and the primitive
+//! geoms (the shapes the recording draws) where MuJoCo places them.
 //!
 //! The robots: the two bundled ones, and the real ones in `../shared/robots` (ROBOTIS OP3 and
 //! Unitree G1 from MuJoCo Menagerie, the G1's URDF from Unitree; `$CONDUCTOR_ROBOTS_DIR`
@@ -15,7 +16,7 @@
 
 use std::path::{Path, PathBuf};
 
-use conductor_kinematics::RobotModel;
+use conductor_kinematics::{RobotModel, Shape};
 use conductor_sim::ArmDynamics;
 use mujoco_rs::prelude::*;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -150,6 +151,7 @@ fn agrees_with_mujoco(label: &str, our_file: &Path, mujoco_file: &Path) {
         .map(|h| model.jnt_qposadr()[joint_id(&h.name)] as usize)
         .collect();
     let (mut worst_m, mut worst_pose, mut worst_mass_matrix) = (0.0f64, 0.0f64, 0.0f64);
+    let mut worst_geom = 0.0f64;
     let mut full = vec![0.0; nv * nv];
     let mut poses = Vec::new();
     for q in configurations(&ours, 20) {
@@ -172,6 +174,9 @@ fn agrees_with_mujoco(label: &str, our_file: &Path, mujoco_file: &Path) {
                 "{label}: {} at {q:?}: {d:e} m, {a:e} rad apart",
                 ours.bodies[i].name
             );
+        }
+        for &(i, m) in &bodies {
+            worst_geom = worst_geom.max(geoms_agree(label, &ours, &poses, i, &model, &data, m));
         }
         data.full_m(&mut full).expect("M");
         let m = arm.mass_matrix(&q).expect("M(q)");
@@ -196,10 +201,99 @@ fn agrees_with_mujoco(label: &str, our_file: &Path, mujoco_file: &Path) {
     eprintln!(
         "{label}: {} joints, {} bodies, {total:.3} kg; worst pose difference {worst_pose:.1e} \
          (m or rad), worst M(q) difference {worst_mass_matrix:.1e} of its largest entry \
-         ({worst_m:.3} kg·m²)",
+         ({worst_m:.3} kg·m²); {geoms} primitive geoms, worst difference {worst_geom:.1e} (m or \
+         sine)",
         ours.dof(),
-        bodies.len()
+        bodies.len(),
+        geoms = ours.bodies.iter().map(|b| b.geoms.len()).sum::<usize>(),
     );
+}
+
+/// Body `i`'s primitive geoms (ours at `poses`) are MuJoCo body `m`'s, in order: type, size,
+/// position and the axes their symmetry fixes. Returns the worst difference (m, or the sine of an axis' angle).
+fn geoms_agree(
+    label: &str,
+    ours: &RobotModel,
+    poses: &[nalgebra::Isometry3<f64>],
+    i: usize,
+    model: &MjModel,
+    data: &MjData<&MjModel>,
+    m: usize,
+) -> f64 {
+    let body = &ours.bodies[i];
+    let theirs: Vec<usize> = (0..model.geom_type().len())
+        .filter(|&g| model.geom_bodyid()[g] as usize == m)
+        .filter(|&g| {
+            !matches!(
+                model.geom_type()[g],
+                MjtGeomBase::mjGEOM_MESH
+                    | MjtGeomBase::mjGEOM_PLANE
+                    | MjtGeomBase::mjGEOM_HFIELD
+                    | MjtGeomBase::mjGEOM_SDF
+            )
+        })
+        .collect();
+    assert_eq!(
+        body.geoms.len(),
+        theirs.len(),
+        "{label}: primitive geoms of {}",
+        body.name
+    );
+    let mut worst = 0.0f64;
+    for (k, (geom, &g)) in body.geoms.iter().zip(&theirs).enumerate() {
+        // The sizes MuJoCo keeps for each type, and how many of a frame's axes are fixed
+        // (none for a ball, z for a round body, all three for a box or an ellipsoid).
+        let (kind, size, axes): (_, Vec<f64>, &[usize]) = match geom.shape {
+            Shape::Sphere { radius_m } => (MjtGeomBase::mjGEOM_SPHERE, vec![radius_m], &[]),
+            Shape::Capsule {
+                radius_m,
+                half_length_m,
+            } => (
+                MjtGeomBase::mjGEOM_CAPSULE,
+                vec![radius_m, half_length_m],
+                &[2],
+            ),
+            Shape::Cylinder {
+                radius_m,
+                half_length_m,
+            } => (
+                MjtGeomBase::mjGEOM_CYLINDER,
+                vec![radius_m, half_length_m],
+                &[2],
+            ),
+            Shape::Box { half_size_m: v } => {
+                (MjtGeomBase::mjGEOM_BOX, vec![v.x, v.y, v.z], &[0, 1, 2])
+            }
+            Shape::Ellipsoid { radii_m: v } => (
+                MjtGeomBase::mjGEOM_ELLIPSOID,
+                vec![v.x, v.y, v.z],
+                &[0, 1, 2],
+            ),
+        };
+        let what = format!("{label}: geom {k} of {}", body.name);
+        assert_eq!(kind, model.geom_type()[g], "{what}: type");
+        for (a, b) in size.iter().zip(model.geom_size()[g]) {
+            assert!(
+                (a - b).abs() < 1e-12,
+                "{what}: size {size:?} vs {:?}",
+                model.geom_size()[g]
+            );
+        }
+        let pose = poses[i] * geom.pose_in_body;
+        let d = (pose.translation.vector - Vector3::from(data.geom_xpos()[g])).norm();
+        assert!(d < 1e-9, "{what}: {d:e} m from MuJoCo's");
+        worst = worst.max(d);
+        let rotation = pose.rotation.to_rotation_matrix();
+        let xmat = data.geom_xmat()[g];
+        for &c in axes {
+            let theirs = Vector3::new(xmat[c], xmat[3 + c], xmat[6 + c]);
+            // The sine of the angle between the axes (either way round).
+            let off = rotation.matrix().column(c).cross(&theirs).norm();
+            assert!(off < 1e-9, "{what}: axis {c} off MuJoCo's by {off:e}");
+            worst = worst.max(off);
+        }
+    }
+    worst
 }
 
 #[test]

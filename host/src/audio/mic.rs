@@ -143,6 +143,16 @@ fn describe(e: &cpal::Error) -> String {
     }
 }
 
+/// A sample as the listener hears it: a float device's overshoot clipped to full scale, and a
+/// sample that is not a number silent (`false`: it was not).
+fn audible(sample: f32) -> (f32, bool) {
+    if sample.is_finite() {
+        (sample.clamp(-1.0, 1.0), true)
+    } else {
+        (0.0, false)
+    }
+}
+
 fn build<T>(
     device: &cpal::Device,
     config: &cpal::StreamConfig,
@@ -160,12 +170,19 @@ where
         *config,
         move |data: &[T], _: &cpal::InputCallbackInfo| {
             // The callback: mix down and push, nothing else.
-            let mut lost = 0u64;
+            let (mut lost, mut not_numbers) = (0u64, 0u64);
             for frame in data.chunks_exact(channels) {
                 let mono: f32 = frame.iter().map(|&s| f32::from_sample_(s)).sum::<f32>() * scale;
-                if producer.try_push(mono).is_err() {
+                let (heard, finite) = audible(mono);
+                not_numbers += u64::from(!finite);
+                if producer.try_push(heard).is_err() {
                     lost += 1;
                 }
+            }
+            if not_numbers > 0 {
+                stats
+                    .non_finite_samples
+                    .fetch_add(not_numbers, Ordering::Relaxed);
             }
             stats
                 .pushed_samples
@@ -182,4 +199,18 @@ where
         },
         None,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_callback_clips_overshoot_and_silences_what_is_not_a_number() {
+        assert_eq!(audible(0.25), (0.25, true));
+        assert_eq!(audible(1.7), (1.0, true));
+        assert_eq!(audible(-3.0), (-1.0, true));
+        assert_eq!(audible(f32::NAN), (0.0, false));
+        assert_eq!(audible(f32::NEG_INFINITY), (0.0, false));
+    }
 }

@@ -94,13 +94,16 @@ impl StreamingResampler {
         })
     }
 
-    /// Adds input samples; appends the output samples they complete.
+    /// Adds input samples; appends the output samples they complete. A sample that is not a
+    /// number (NaN, ±∞) is taken as silence: in the FFT it would poison the whole chunk (and
+    /// rubato's inverse transform panics on it).
     pub fn push(&mut self, input: &[f32], out: &mut Vec<f32>) -> Result<(), ResampleError> {
         let Some(resampler) = self.inner.as_mut() else {
-            out.extend_from_slice(input);
+            out.extend(input.iter().map(|&v| silent_if_not_finite(v)));
             return Ok(());
         };
-        self.pending.extend_from_slice(input);
+        self.pending
+            .extend(input.iter().map(|&v| silent_if_not_finite(v)));
         loop {
             let need = resampler.input_frames_next();
             if self.pending.len() < need {
@@ -120,9 +123,34 @@ impl StreamingResampler {
     }
 }
 
+/// `sample`, or silence where it is not a number.
+fn silent_if_not_finite(sample: f32) -> f32 {
+    if sample.is_finite() { sample } else { 0.0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn samples_that_are_not_numbers_become_silence_not_a_panic() {
+        for (from_hz, to_hz) in [(48_000, 22_050), (22_050, 22_050)] {
+            let mut resampler = StreamingResampler::new(from_hz, to_hz).expect("rates");
+            let mut tone = sine(440.0, from_hz, 1.0);
+            for (i, v) in tone.iter_mut().enumerate().skip(1000).step_by(97) {
+                *v = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][i % 3];
+            }
+            let mut out = Vec::new();
+            for block in tone.chunks(480) {
+                resampler.push(block, &mut out).expect("resampled");
+            }
+            assert!(out.len() > to_hz as usize * 9 / 10, "{} samples", out.len());
+            assert!(
+                out.iter().all(|v| v.is_finite() && v.abs() <= 1.1),
+                "{from_hz} Hz"
+            );
+        }
+    }
 
     fn sine(freq_hz: f64, rate_hz: u32, seconds: f64) -> Vec<f32> {
         let n = (seconds * rate_hz as f64) as usize;

@@ -24,6 +24,8 @@ pub struct SourceStats {
     pub overrun_samples: AtomicU64,
     /// Samples pushed.
     pub pushed_samples: AtomicU64,
+    /// Samples the device gave that were not numbers (NaN, ±∞), pushed as silence.
+    pub non_finite_samples: AtomicU64,
     /// The source has ended (end of file, device gone).
     pub ended: AtomicBool,
 }

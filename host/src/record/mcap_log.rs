@@ -1,6 +1,13 @@
 //! The run as an MCAP log that Foxglove opens: JSON messages with JSON schemas, one channel per
-//! stream (`/keypoints`, `/joints/commanded`, `/joints/measured`, `/joints/target`,
-//! `/control`, `/log`), stamped with wall-clock time.
+//! stream, stamped with wall-clock time:
+//! - `/keypoints`, `/joints/commanded`, `/joints/measured`, `/joints/target`, `/control` (the
+//!   project's own schemas), `/log` (`foxglove.Log`), as they come;
+//! - for the 3D panel ([`super::scene`]): `/tf` (`foxglove.FrameTransforms`, both robots' body
+//!   frames at [`TRANSFORM_HZ`] and the figure's), `/robot` (`foxglove.SceneUpdate`, the bodies'
+//!   shapes, once) and `/figure` (the keypoint figure, each frame);
+//! - at the end, placed on the wall clock through the control cycles' audio time: `/beats`
+//!   (the beats the run was measured against) and `/audio` (`foxglove.RawAudio`, the music of a
+//!   file input).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -9,8 +16,17 @@ use std::path::Path;
 
 use serde_json::json;
 
+use super::foxglove;
+use super::scene::{RobotScene, TREES, stamp};
 use super::telemetry::{ControlSample, KeypointSample, Phase};
 use firmware_shared::Joint;
+
+/// How often the body frames are logged, Hz: the 3D panel interpolates between them, and at
+/// the control rate the transforms would outweigh everything else in the file.
+pub const TRANSFORM_HZ: f64 = 30.0;
+
+/// The audio is logged in chunks of this many seconds.
+const AUDIO_CHUNK_S: f64 = 0.1;
 
 /// Why the log could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -57,17 +73,14 @@ const CONTROL_SCHEMA: &str = r#"{
   }
 }"#;
 
-/// foxglove.Log, the schema Foxglove's Log panel reads.
-const LOG_SCHEMA: &str = r#"{
-  "title": "foxglove.Log",
+const BEAT_SCHEMA: &str = r#"{
+  "title": "conductor.Beat",
+  "description": "A beat of the music, heard at the message's time",
   "type": "object",
   "properties": {
-    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-    "level": {"type": "integer"},
-    "message": {"type": "string"},
-    "name": {"type": "string"},
-    "file": {"type": "string"},
-    "line": {"type": "integer"}
+    "index": {"type": "integer"},
+    "audio_s": {"type": "number", "description": "the beat's audio time, s"},
+    "source": {"type": "string", "description": "known (the file's) or tracked (heard)"}
   }
 }"#;
 
@@ -79,6 +92,9 @@ pub struct McapLog {
     joint_names: Vec<String>,
     channels: Channels,
     sequence: u32,
+    scene: Option<RobotScene>,
+    /// When the body frames are next due, s of wall time.
+    next_transforms_s: f64,
 }
 
 struct Channels {
@@ -88,15 +104,19 @@ struct Channels {
     target: u16,
     control: u16,
     log: u16,
+    transforms: u16,
+    robot: u16,
+    figure: u16,
 }
 
 impl McapLog {
     /// Creates `path`; messages are stamped `start_ns` (ns since the Unix epoch) plus their
-    /// wall time.
+    /// wall time. With `scene`, the robot and the figure are logged for the 3D panel.
     pub fn create(
         path: &Path,
         joint_names: Vec<String>,
         start_ns: u64,
+        scene: Option<RobotScene>,
     ) -> Result<Self, McapLogError> {
         let name = path.display().to_string();
         let fail = |source| McapLogError {
@@ -110,12 +130,8 @@ impl McapLog {
             .library("conductor")
             .create(BufWriter::new(file))
             .map_err(fail)?;
-        let none = BTreeMap::new();
         let mut channel = |schema_name: &str, schema: &str, topic: &str| {
-            let id = writer
-                .add_schema(schema_name, "jsonschema", schema.as_bytes())
-                .map_err(fail)?;
-            writer.add_channel(id, topic, "json", &none).map_err(fail)
+            json_channel(&mut writer, schema_name, schema, topic).map_err(fail)
         };
         let channels = Channels {
             keypoints: channel("conductor.Keypoints", KEYPOINTS_SCHEMA, "/keypoints")?,
@@ -131,16 +147,56 @@ impl McapLog {
             )?,
             target: channel("conductor.JointState", JOINT_STATE_SCHEMA, "/joints/target")?,
             control: channel("conductor.ControlCycle", CONTROL_SCHEMA, "/control")?,
-            log: channel("foxglove.Log", LOG_SCHEMA, "/log")?,
+            log: channel("foxglove.Log", foxglove::LOG, "/log")?,
+            transforms: channel(
+                "foxglove.FrameTransforms",
+                foxglove::FRAME_TRANSFORMS,
+                "/tf",
+            )?,
+            robot: channel("foxglove.SceneUpdate", foxglove::SCENE_UPDATE, "/robot")?,
+            figure: channel("foxglove.SceneUpdate", foxglove::SCENE_UPDATE, "/figure")?,
         };
-        Ok(Self {
+        let mut log = Self {
             writer,
             path: name,
             start_ns,
             joint_names,
             channels,
             sequence: 0,
-        })
+            scene: None,
+            next_transforms_s: 0.0,
+        };
+        if let Some(scene) = &scene {
+            log.write(log.channels.robot, 0.0, &scene.robot(start_ns))?;
+            log.write(
+                log.channels.transforms,
+                0.0,
+                &scene.figure_transform(start_ns),
+            )?;
+        }
+        log.scene = scene;
+        Ok(log)
+    }
+
+    fn fail(&self, source: mcap::McapError) -> McapLogError {
+        McapLogError {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn time_ns(&self, wall_s: f64) -> u64 {
+        self.start_ns + (wall_s.max(0.0) * 1e9) as u64
+    }
+
+    /// A channel added after the start, for what is known at the end.
+    fn late_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &str,
+        topic: &str,
+    ) -> Result<u16, McapLogError> {
+        json_channel(&mut self.writer, schema_name, schema, topic).map_err(|e| self.fail(e))
     }
 
     fn write(
@@ -149,7 +205,7 @@ impl McapLog {
         wall_s: f64,
         message: &serde_json::Value,
     ) -> Result<(), McapLogError> {
-        let time = self.start_ns + (wall_s.max(0.0) * 1e9) as u64;
+        let time = self.time_ns(wall_s);
         self.sequence += 1;
         let header = mcap::records::MessageHeader {
             channel_id: channel,
@@ -159,10 +215,7 @@ impl McapLog {
         };
         self.writer
             .write_to_known_channel(&header, message.to_string().as_bytes())
-            .map_err(|source| McapLogError {
-                path: self.path.clone(),
-                source,
-            })
+            .map_err(|e| self.fail(e))
     }
 
     /// Logs one control cycle on the joint and control channels.
@@ -196,7 +249,27 @@ impl McapLog {
             "motion_limited": s.motion_limited,
             "work_ms": s.work_s * 1e3,
         });
-        self.write(self.channels.control, s.wall_s, &message)
+        self.write(self.channels.control, s.wall_s, &message)?;
+        if s.wall_s >= self.next_transforms_s
+            && let Some(mut scene) = self.scene.take()
+        {
+            // On average TRANSFORM_HZ, whatever the control period; no burst after a stall.
+            self.next_transforms_s += 1.0 / TRANSFORM_HZ;
+            if self.next_transforms_s < s.wall_s {
+                self.next_transforms_s = s.wall_s + 1.0 / TRANSFORM_HZ;
+            }
+            let time = self.time_ns(s.wall_s);
+            let mut written = Ok(());
+            for (tree, angles) in TREES.iter().zip([&s.measured_rad, &s.commanded_rad]) {
+                if let Some(message) = scene.transforms(tree, &angles[..n], time) {
+                    written = written
+                        .and_then(|()| self.write(self.channels.transforms, s.wall_s, &message));
+                }
+            }
+            self.scene = Some(scene);
+            written?;
+        }
+        Ok(())
     }
 
     /// Logs one keypoint frame.
@@ -214,14 +287,18 @@ impl McapLog {
             "rejected": k.rejected.map(|r| format!("{r:?}")),
             "points": points,
         });
-        self.write(self.channels.keypoints, k.arrived_s, &message)
+        self.write(self.channels.keypoints, k.arrived_s, &message)?;
+        if let Some(scene) = &self.scene {
+            let figure = scene.figure(&k.values, k.rejected.is_some(), self.time_ns(k.arrived_s));
+            self.write(self.channels.figure, k.arrived_s, &figure)?;
+        }
+        Ok(())
     }
 
     /// Logs an event (info level 2, or warning 3).
     pub fn event(&mut self, wall_s: f64, text: &str, warning: bool) -> Result<(), McapLogError> {
-        let time = self.start_ns + (wall_s.max(0.0) * 1e9) as u64;
         let message = json!({
-            "timestamp": {"sec": time / 1_000_000_000, "nsec": time % 1_000_000_000},
+            "timestamp": stamp(self.time_ns(wall_s)),
             "level": if warning { 3 } else { 2 },
             "message": text,
             "name": "conductor",
@@ -231,12 +308,125 @@ impl McapLog {
         self.write(self.channels.log, wall_s, &message)
     }
 
+    /// Logs `beats` (audio time, s; `source` says whose they are) on `/beats`, each at the wall
+    /// time its audio was heard in `control`; beats outside the run are left out.
+    pub fn beats(
+        &mut self,
+        beats_s: &[f64],
+        source: &str,
+        control: &[ControlSample],
+    ) -> Result<(), McapLogError> {
+        let channel = self.late_channel("conductor.Beat", BEAT_SCHEMA, "/beats")?;
+        for (index, &beat) in beats_s.iter().enumerate() {
+            if let Some(wall_s) = wall_of_audio(control, beat) {
+                let message = json!({"index": index, "audio_s": beat, "source": source});
+                self.write(channel, wall_s, &message)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs `samples` (mono, `rate_hz`) on `/audio` in chunks, each at the wall time it was
+    /// heard in `control`; what was not heard during the run is left out.
+    pub fn audio(
+        &mut self,
+        samples: &[f32],
+        rate_hz: u32,
+        control: &[ControlSample],
+    ) -> Result<(), McapLogError> {
+        use base64::Engine as _;
+        let channel = self.late_channel("foxglove.RawAudio", foxglove::RAW_AUDIO, "/audio")?;
+        let chunk = ((f64::from(rate_hz) * AUDIO_CHUNK_S) as usize).max(1);
+        let mut bytes = Vec::with_capacity(2 * chunk);
+        for (k, part) in samples.chunks(chunk).enumerate() {
+            let Some(wall_s) = wall_of_audio(control, (k * chunk) as f64 / f64::from(rate_hz))
+            else {
+                continue;
+            };
+            bytes.clear();
+            for &v in part {
+                let v = if v.is_finite() {
+                    v.clamp(-1.0, 1.0)
+                } else {
+                    0.0
+                };
+                bytes.extend_from_slice(&((v * f32::from(i16::MAX)) as i16).to_le_bytes());
+            }
+            let message = json!({
+                "timestamp": stamp(self.time_ns(wall_s)),
+                "data": base64::engine::general_purpose::STANDARD.encode(&bytes),
+                "format": "pcm-s16",
+                "sample_rate": rate_hz,
+                "number_of_channels": 1,
+            });
+            self.write(channel, wall_s, &message)?;
+        }
+        Ok(())
+    }
+
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), McapLogError> {
-        self.writer.finish().map_err(|source| McapLogError {
-            path: self.path.clone(),
-            source,
-        })?;
+        self.writer.finish().map_err(|e| self.fail(e))?;
         Ok(())
+    }
+}
+
+/// Adds a channel of JSON messages on `topic` with its JSON schema.
+fn json_channel(
+    writer: &mut mcap::Writer<BufWriter<File>>,
+    schema_name: &str,
+    schema: &str,
+    topic: &str,
+) -> Result<u16, mcap::McapError> {
+    let id = writer.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
+    writer.add_channel(id, topic, "json", &BTreeMap::new())
+}
+
+/// The wall time, s, at which the control cycles heard `audio_s` (linear between the two
+/// cycles around it); `None` outside the run. The cycles' audio time does not go back.
+fn wall_of_audio(control: &[ControlSample], audio_s: f64) -> Option<f64> {
+    let after = control.partition_point(|s| s.audio_s < audio_s);
+    let next = control.get(after)?;
+    if after == 0 {
+        return (next.audio_s == audio_s).then_some(next.wall_s);
+    }
+    let before = &control[after - 1];
+    let span = next.audio_s - before.audio_s;
+    let t = if span > 0.0 {
+        (audio_s - before.audio_s) / span
+    } else {
+        0.0
+    };
+    Some(before.wall_s + t * (next.wall_s - before.wall_s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn audio_time_is_placed_on_the_wall_clock_between_cycles() {
+        let cycle = |audio_s: f64, wall_s: f64| ControlSample {
+            audio_s,
+            keypoints_s: audio_s,
+            wall_s,
+            phase: Phase::Running,
+            joints: 0,
+            targets_rad: [0.0; crate::servo::MAX_JOINTS],
+            commanded_rad: [0.0; crate::servo::MAX_JOINTS],
+            measured_rad: [0.0; crate::servo::MAX_JOINTS],
+            position_limited: 0,
+            motion_limited: 0,
+            work_s: 0.0,
+        };
+        // The music starts 2 s into the run and is heard at half speed after 1 s of it.
+        let control = [cycle(0.0, 2.0), cycle(1.0, 3.0), cycle(1.5, 4.0)];
+        assert_eq!(wall_of_audio(&control, 0.0), Some(2.0));
+        assert_eq!(wall_of_audio(&control, 0.5), Some(2.5));
+        assert_eq!(wall_of_audio(&control, 1.25), Some(3.5));
+        assert_eq!(wall_of_audio(&control, 1.5), Some(4.0));
+        assert_eq!(wall_of_audio(&control, -0.1), None);
+        assert_eq!(wall_of_audio(&control, 1.6), None);
+        assert_eq!(wall_of_audio(&[], 0.0), None);
     }
 }

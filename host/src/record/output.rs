@@ -89,6 +89,7 @@ pub fn write(
     let wrists = retargeter.wrists();
     let points_per_sample = model.bodies.len() + wrists.len();
     let mut points = Vec::with_capacity(collected.control.len() * points_per_sample * 3);
+    let mut rotations = Vec::with_capacity(collected.control.len() * model.bodies.len() * 4);
     for s in &collected.control {
         let measured_ok = s.measured_rad[..j].iter().all(|v| v.is_finite());
         let angles = if measured_ok {
@@ -103,6 +104,8 @@ pub fn write(
         for pose in &poses {
             let t = pose.translation.vector;
             points.extend([t.x as f32, t.y as f32, t.z as f32]);
+            let q = pose.rotation.quaternion();
+            rotations.extend([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
         }
         for (body, point) in &wrists {
             let p = poses[*body] * point;
@@ -113,6 +116,11 @@ pub fn write(
         &dir.join("robot_points.npy"),
         &[n, points_per_sample as u64, 3],
         &points,
+    )?;
+    npy::write_f32(
+        &dir.join("robot_rotations.npy"),
+        &[n, model.bodies.len() as u64, 4],
+        &rotations,
     )?;
     let mut point_names: Vec<String> = model.bodies.iter().map(|b| b.name.clone()).collect();
     let mut parents: Vec<Option<usize>> = model.bodies.iter().map(|b| b.parent).collect();
@@ -133,6 +141,7 @@ pub fn write(
         "robot_point_parents": parents,
         "right_hand_point": right_hand_point,
         "hand_scale": hand_scale,
+        "robot_geoms": geoms_json(model),
     });
     write_file(dir, "joints.json", names.to_string().as_bytes())?;
 
@@ -147,4 +156,40 @@ pub fn write(
     }
     let json = serde_json::to_string_pretty(report).unwrap_or_default();
     write_file(dir, "report.json", json.as_bytes())
+}
+
+/// The bodies' shapes for the page: body index, shape, sizes (m: a ball's radius; an
+/// ellipsoid's radii, a box's half sizes; a cylinder's or capsule's radius and half length),
+/// the pose in the body (position, quaternion x y z w) and the colour (red, green, blue, alpha).
+fn geoms_json(model: &conductor_kinematics::RobotModel) -> serde_json::Value {
+    use conductor_kinematics::Shape;
+    let mut geoms = Vec::new();
+    for (body, b) in model.bodies.iter().enumerate() {
+        for geom in &b.geoms {
+            let (shape, size) = match geom.shape {
+                Shape::Sphere { radius_m } => ("sphere", vec![radius_m]),
+                Shape::Ellipsoid { radii_m: v } => ("ellipsoid", vec![v.x, v.y, v.z]),
+                Shape::Box { half_size_m: v } => ("box", vec![v.x, v.y, v.z]),
+                Shape::Cylinder {
+                    radius_m,
+                    half_length_m,
+                } => ("cylinder", vec![radius_m, half_length_m]),
+                Shape::Capsule {
+                    radius_m,
+                    half_length_m,
+                } => ("capsule", vec![radius_m, half_length_m]),
+            };
+            let p = geom.pose_in_body.translation.vector;
+            let q = geom.pose_in_body.rotation.quaternion();
+            geoms.push(serde_json::json!({
+                "body": body,
+                "shape": shape,
+                "size": size,
+                "position": [p.x, p.y, p.z],
+                "rotation": [q.i, q.j, q.k, q.w],
+                "rgba": geom.rgba.unwrap_or(crate::record::scene::GEOM_RGBA),
+            }));
+        }
+    }
+    serde_json::Value::Array(geoms)
 }

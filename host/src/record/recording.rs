@@ -8,8 +8,10 @@
 //! - `time_s.npy` (N) the audio time heard at each control cycle, and (N, joints) radians in the
 //!   servo map's order: `targets_rad.npy` (retargeted), `commanded_rad.npy` (sent),
 //!   `measured_rad.npy` (read back; NaN where the read failed);
-//! - `robot_points.npy` (N, bodies, 3): the robot's body origins from the measured angles, m;
-//! - `joints.json`: joint and body names, the bodies' parents, the robot, the rates;
+//! - `robot_points.npy` (N, bodies + 2, 3): the robot's body origins from the measured angles,
+//!   then its two wrists, m; `robot_rotations.npy` (N, bodies, 4) the bodies' orientations
+//!   (quaternions x, y, z, w);
+//! - `joints.json`: joint and body names, the bodies' parents and shapes, the robot, the rates;
 //! - `run.mcap`: the same streams and the events, for Foxglove;
 //! - `report.json`: why the run stopped, the counters, beat alignment, latency and servo lag;
 //! - `audio.wav` and `beats.json` when the input was a file (and its beats are known).
@@ -19,6 +21,7 @@ use std::sync::mpsc::Receiver;
 use std::thread::JoinHandle;
 
 use super::mcap_log::{McapLog, McapLogError};
+use super::scene::RobotScene;
 use super::telemetry::{ControlSample, KeypointSample, Telemetry};
 
 /// Everything the recorder received.
@@ -51,18 +54,24 @@ pub enum RecordingError {
     Npy(#[from] conductor_models::npy::NpyError),
 }
 
+/// What the recorder's thread hands back: what it received, the log's failure if it had one,
+/// and the log, still open for what is known only at the end.
+pub type Recorded = (Collected, Option<RecordingError>, Option<McapLog>);
+
 /// The recorder's thread.
 pub struct Recorder {
-    thread: JoinHandle<(Collected, Option<RecordingError>)>,
+    thread: JoinHandle<Recorded>,
 }
 
 impl Recorder {
-    /// Starts recording `receiver`; with `dir`, logs to `dir/run.mcap` as messages come. The
-    /// folder is created first, so that a bad path is said before the robot moves.
+    /// Starts recording `receiver`; with `dir`, logs to `dir/run.mcap` as messages come (with
+    /// `scene`, the robot and the figure too). The folder is created first, so that a bad path
+    /// is said before the robot moves.
     pub fn start(
         receiver: Receiver<Telemetry>,
         dir: Option<&Path>,
         joint_names: Vec<String>,
+        scene: Option<RobotScene>,
     ) -> Result<Self, RecordingError> {
         let mut log = match dir {
             Some(dir) => {
@@ -77,6 +86,7 @@ impl Recorder {
                     &dir.join("run.mcap"),
                     joint_names,
                     start_ns,
+                    scene,
                 )?)
             }
             None => None,
@@ -113,12 +123,7 @@ impl Recorder {
                         }
                     }
                 }
-                if let Some(log) = log
-                    && let Err(e) = log.finish()
-                {
-                    failure.get_or_insert(RecordingError::Mcap(e));
-                }
-                (collected, failure)
+                (collected, failure, log)
             })
             .map_err(|source| RecordingError::Io {
                 path: dir.map_or_else(PathBuf::new, Path::to_path_buf),
@@ -128,8 +133,8 @@ impl Recorder {
     }
 
     /// Waits for the queue's senders to be gone and returns what was received, with the
-    /// log's failure if it had one.
-    pub fn finish(self) -> (Collected, Option<RecordingError>) {
+    /// log's failure if it had one, and the log (closed when dropped).
+    pub fn finish(self) -> Recorded {
         self.thread.join().unwrap_or_else(|_| {
             (
                 Collected::default(),
@@ -137,6 +142,7 @@ impl Recorder {
                     path: PathBuf::from("run.mcap"),
                     source: std::io::Error::other("the recorder thread panicked"),
                 }),
+                None,
             )
         })
     }

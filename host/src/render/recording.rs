@@ -55,6 +55,11 @@ pub struct RecordingData {
     pub robot_points: Vec<f32>,
     /// Points per cycle.
     pub points_per_cycle: usize,
+    /// The bodies' orientations per cycle (x, y, z, w), for the bodies that come first among
+    /// the points; empty in a recording made before they were recorded.
+    pub robot_rotations: Vec<f32>,
+    /// The bodies' shapes, as `joints.json` has them.
+    pub robot_geoms: serde_json::Value,
     /// Each point's parent point (for the stick figure's segments).
     pub point_parents: Vec<Option<usize>>,
     /// Image units per metre of the robot's hand height (its shoulders 0.2 apart).
@@ -117,6 +122,16 @@ impl RecordingData {
                 dir: dir.to_path_buf(),
             });
         }
+        let rotations_path = dir.join("robot_rotations.npy");
+        let robot_rotations = if rotations_path.exists() {
+            let bodies = joints["right_hand_point"].as_u64();
+            npy::read_f32(&rotations_path)?
+                .expect_shape(&rotations_path, &[Some(cycles), bodies, Some(4)])?
+                .values
+        } else {
+            Vec::new()
+        };
+        let robot_geoms = joints["robot_geoms"].clone();
         let hand_scale = joints["hand_scale"].as_f64().unwrap_or(1.0);
         let hand_point = joints["right_hand_point"]
             .as_u64()
@@ -155,6 +170,8 @@ impl RecordingData {
             time_s,
             robot_points: points.values,
             points_per_cycle,
+            robot_rotations,
+            robot_geoms,
             point_parents,
             hand_scale,
             hand_point,

@@ -22,6 +22,7 @@ use super::stage::{self, LiveInput, LiveStageError, StageTimings};
 use crate::record::analysis::{self, Beats, LatencyBudget, Tracking};
 use crate::record::output::{self, RecordedRobot};
 use crate::record::recording::{Recorder, RecordingError};
+use crate::record::scene::RobotScene;
 use crate::record::telemetry::telemetry_channel;
 
 /// What to conduct.
@@ -193,6 +194,8 @@ pub struct ConductReport {
     pub playback: Option<PlaybackReport>,
     /// Live input: samples its ring could not hold (0 when the stage kept up).
     pub input_overrun_samples: Option<u64>,
+    /// Live input: samples the device gave that were not numbers, heard as silence.
+    pub input_non_finite_samples: Option<u64>,
     /// The latency budget.
     pub latency: LatencyBudget,
     /// Why the recording is incomplete, if it is.
@@ -410,7 +413,10 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
 
     let (player, silent_because) = player;
     let (telemetry, receiver) = telemetry_channel(8192);
-    let recorder = Recorder::start(receiver, run.record, joint_names.clone())?;
+    let scene = run
+        .record
+        .map(|_| RobotScene::new(&retargeter, &hinge_of_servo));
+    let recorder = Recorder::start(receiver, run.record, joint_names.clone(), scene)?;
     let mut control = ControlLoop {
         chain: &mut chain,
         retargeter,
@@ -434,7 +440,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let timings = stage.finish();
     let dropped = telemetry.dropped();
     drop(telemetry);
-    let (collected, recording_error) = recorder.finish();
+    let (collected, recording_error, mcap) = recorder.finish();
     drop(chain);
     let load = sim
         .as_ref()
@@ -497,6 +503,8 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         playback,
         input_overrun_samples: matches!(clock, AudioClock::Live { .. })
             .then_some(timings.overrun_samples),
+        input_non_finite_samples: matches!(clock, AudioClock::Live { .. })
+            .then_some(timings.non_finite_samples),
         latency,
         recording_error: recording_error.map(|e| crate::error_chain(&e)),
         simulated_load: load,
@@ -511,6 +519,19 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             }
             ConductInput::Mic { .. } => None,
         };
+        if let Some(mut log) = mcap {
+            let mut logged = Ok(());
+            if let Some((beats, source)) = reference {
+                logged = log.beats(beats, source, &collected.control);
+            }
+            if let (Ok(()), Some((samples, _))) = (&logged, audio) {
+                let rate_hz = conductor_models::contract::SAMPLE_RATE_HZ;
+                logged = log.audio(samples, rate_hz, &collected.control);
+            }
+            if let Err(e) = logged.and_then(|()| log.finish()) {
+                report.recording_error.get_or_insert(crate::error_chain(&e));
+            }
+        }
         let robot = RecordedRobot {
             name: &report.robot,
             joint_names: &joint_names,

@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, Vector3};
 use super::orientation::z_to;
 use super::{Element, Parser};
 use crate::error::DescriptionError;
-use crate::model::Inertial;
+use crate::model::{Geom, Inertial, Shape};
 
 /// MuJoCo's default geom density, kg/m³ (water).
 const DEFAULT_DENSITY_KG_M3: f64 = 1000.0;
@@ -68,29 +68,42 @@ fn solid(kind: &str, size: &[f64]) -> Option<(f64, Vector3<f64>)> {
     }
 }
 
+/// The primitive shapes MuJoCo computes (and conductor draws); the others need a mesh or are
+/// not solids.
+const PRIMITIVES: [&str; 5] = ["sphere", "ellipsoid", "box", "cylinder", "capsule"];
+
+/// The shape of a primitive with MuJoCo's `size` values; `None` with too few of them.
+fn shape(kind: &str, size: &[f64]) -> Option<Shape> {
+    let at = |i: usize| size.get(i).copied();
+    let vector = || Some(Vector3::new(at(0)?, at(1)?, at(2)?));
+    Some(match kind {
+        "sphere" => Shape::Sphere { radius_m: at(0)? },
+        "ellipsoid" => Shape::Ellipsoid { radii_m: vector()? },
+        "box" => Shape::Box {
+            half_size_m: vector()?,
+        },
+        "cylinder" => Shape::Cylinder {
+            radius_m: at(0)?,
+            half_length_m: at(1)?,
+        },
+        "capsule" => Shape::Capsule {
+            radius_m: at(0)?,
+            half_length_m: at(1)?,
+        },
+        _ => return None,
+    })
+}
+
 impl<'a, 't> Parser<'a, 't> {
-    /// The mass properties of geom `e` in its body's frame, `frame` being the pose of the
-    /// `<frame>` it is in; `None` if it has no mass.
-    pub(super) fn geom_inertial(
+    /// Geom `e`'s type, its sizes and its pose in its body's frame (`frame` being the pose of
+    /// the `<frame>` it is in), `fromto` applied.
+    fn placed(
         &self,
         e: Element<'a, 't>,
         frame: &Isometry3<f64>,
-    ) -> Result<Option<Inertial>, DescriptionError> {
+    ) -> Result<(&'a str, Vec<f64>, Isometry3<f64>), DescriptionError> {
         let node = e.node;
         let kind = self.value(e, "type").unwrap_or("sphere");
-        let mass = self.numbers::<1>(e, "mass")?.map(|[m]| m);
-        let density = self
-            .numbers::<1>(e, "density")?
-            .map_or(DEFAULT_DENSITY_KG_M3, |[d]| d);
-        if mass == Some(0.0) || (mass.is_none() && density == 0.0) {
-            return Ok(None);
-        }
-        if mass.is_some_and(|m| m < 0.0) || density < 0.0 {
-            return Err(self.error(node, "a geom's mass and density must not be negative"));
-        }
-        if self.value(e, "shellinertia") == Some("true") {
-            return Err(self.error(node, "shellinertia is not supported"));
-        }
         let mut size: Vec<f64> = match self.value(e, "size") {
             None => Vec::new(),
             Some(text) => text
@@ -120,25 +133,73 @@ impl<'a, 't> Parser<'a, 't> {
             }
             None => self.pose(e)?,
         };
+        Ok((kind, size, frame * pose))
+    }
+
+    fn too_few_sizes(&self, e: Element<'a, 't>, kind: &str) -> DescriptionError {
+        self.error(
+            e.node,
+            format!(
+                "a {kind} needs more sizes than size=\"{}\"",
+                self.value(e, "size").unwrap_or("")
+            ),
+        )
+    }
+
+    /// Geom `e` as drawn, in its body's frame; `None` for a mesh, plane, height field or SDF.
+    pub(super) fn geom(
+        &self,
+        e: Element<'a, 't>,
+        frame: &Isometry3<f64>,
+    ) -> Result<Option<Geom>, DescriptionError> {
+        if !PRIMITIVES.contains(&self.value(e, "type").unwrap_or("sphere")) {
+            return Ok(None);
+        }
+        let (kind, size, pose_in_body) = self.placed(e, frame)?;
+        let shape = shape(kind, &size).ok_or_else(|| self.too_few_sizes(e, kind))?;
+        Ok(Some(Geom {
+            shape,
+            pose_in_body,
+            rgba: self.numbers::<4>(e, "rgba")?,
+        }))
+    }
+
+    /// The mass properties of geom `e` in its body's frame, `frame` being the pose of the
+    /// `<frame>` it is in; `None` if it has no mass.
+    pub(super) fn geom_inertial(
+        &self,
+        e: Element<'a, 't>,
+        frame: &Isometry3<f64>,
+    ) -> Result<Option<Inertial>, DescriptionError> {
+        let node = e.node;
+        let mass = self.numbers::<1>(e, "mass")?.map(|[m]| m);
+        let density = self
+            .numbers::<1>(e, "density")?
+            .map_or(DEFAULT_DENSITY_KG_M3, |[d]| d);
+        if mass == Some(0.0) || (mass.is_none() && density == 0.0) {
+            return Ok(None);
+        }
+        if mass.is_some_and(|m| m < 0.0) || density < 0.0 {
+            return Err(self.error(node, "a geom's mass and density must not be negative"));
+        }
+        if self.value(e, "shellinertia") == Some("true") {
+            return Err(self.error(node, "shellinertia is not supported"));
+        }
+        let (kind, size, placed) = self.placed(e, frame)?;
         let Some((volume, per_density)) = solid(kind, &size) else {
-            return Err(self.error(
-                node,
-                match kind {
-                    "sphere" | "ellipsoid" | "box" | "cylinder" | "capsule" => {
-                        format!(
-                            "a {kind} needs more sizes than size=\"{}\"",
-                            self.value(e, "size").unwrap_or("")
-                        )
-                    }
-                    _ => format!(
+            return Err(if PRIMITIVES.contains(&kind) {
+                self.too_few_sizes(e, kind)
+            } else {
+                self.error(
+                    node,
+                    format!(
                         "a {kind} geom with mass in a body without <inertial>: its inertia is \
                          not computed here; give the body an <inertial> (or the geom mass=\"0\")"
                     ),
-                },
-            ));
+                )
+            });
         };
         let density = mass.map_or(density, |m| m / volume);
-        let placed = frame * pose;
         Ok(Some(Inertial {
             mass_kg: density * volume,
             com_m: Point3::from(placed.translation.vector),
@@ -164,6 +225,41 @@ mod tests {
         // Too few sizes, or a mesh: no solid.
         assert!(solid("box", &[0.1]).is_none());
         assert!(solid("mesh", &[]).is_none());
+    }
+
+    #[test]
+    fn primitive_geoms_are_kept_for_drawing_in_the_body_with_the_name() {
+        let text = r#"<mujoco><default><geom rgba="0 0 1 1"/></default>
+            <worldbody><geom type="plane" size="1 1 0.1"/>
+            <body name="b"><joint name="j1" axis="0 1 0"/><joint name="j2" axis="1 0 0"/>
+            <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+            <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02" rgba="1 0 0 1"/>
+            <geom type="mesh" mesh="m"/>
+            <frame pos="0.1 0 0"><geom type="box" size="0.1 0.2 0.3"/></frame>
+            </body></worldbody></mujoco>"#;
+        let model = crate::mjcf::parse(text, std::path::Path::new("g.xml")).expect("valid");
+        // The world's plane is not the robot; of two joints in one body, the second body holds
+        // the shapes.
+        assert!(model.bodies[0].geoms.is_empty());
+        let b = model.body_index("b").expect("the body");
+        assert!(model.bodies[b - 1].geoms.is_empty());
+        let geoms = &model.bodies[b].geoms;
+        assert_eq!(geoms.len(), 2, "the mesh is not kept");
+        assert_eq!(
+            geoms[0].shape,
+            Shape::Capsule {
+                radius_m: 0.02,
+                half_length_m: 0.1
+            }
+        );
+        assert!((geoms[0].pose_in_body.translation.vector.z + 0.1).abs() < 1e-12);
+        assert_eq!(geoms[0].rgba, Some([1.0, 0.0, 0.0, 1.0]));
+        assert_eq!(
+            geoms[1].rgba,
+            Some([0.0, 0.0, 1.0, 1.0]),
+            "the class default"
+        );
+        assert!((geoms[1].pose_in_body.translation.vector.x - 0.1).abs() < 1e-12);
     }
 
     #[test]

@@ -6,8 +6,9 @@
 //! `angle`, `eulerseq`, `autolimits` and `inertiafromgeom`.
 //!
 //! A free joint (`<freejoint>` or `type="free"`) is welded: its body stays where the description
-//! puts it, and [`RobotModel::floating_base`] names it. What is not kinematics (geoms, cameras,
-//! lights, assets, meshes, sensors, keyframes) is ignored; what would change the kinematics but
+//! puts it, and [`RobotModel::floating_base`] names it. Primitive geoms are kept for drawing
+//! ([`Body::geoms`]); what else is not kinematics (mesh geoms, cameras, lights, assets,
+//! sensors, keyframes) is ignored; what would change the kinematics but
 //! is not supported (ball and slide joints, the inertia of a mesh geom in a body without
 //! `<inertial>`) is an error naming the file, the element and its line, so that a model is
 //! never read wrongly in silence.
@@ -343,6 +344,10 @@ impl<'a, 't> Parser<'a, 't> {
         } else {
             given
         };
+        let mut geoms = Vec::new();
+        for (geom, frame) in &contents.geoms {
+            geoms.extend(self.geom(*geom, frame)?);
+        }
         // Several joints in one body act in order: give each but the last its own massless
         // body at the same place, so that every body has at most one hinge.
         let mut at = parent;
@@ -368,6 +373,11 @@ impl<'a, 't> Parser<'a, 't> {
                 pose_in_parent,
                 hinge: Some(model.hinges.len()),
                 inertial: if last { inertial } else { None },
+                geoms: if last {
+                    std::mem::take(&mut geoms)
+                } else {
+                    Vec::new()
+                },
             });
             model.hinges.push(hinge);
             at = body_index;
@@ -380,6 +390,7 @@ impl<'a, 't> Parser<'a, 't> {
                 pose_in_parent: pose,
                 hinge: None,
                 inertial,
+                geoms,
             });
             at = model.bodies.len() - 1;
         }
@@ -564,6 +575,8 @@ pub fn parse(text: &str, path: &Path) -> Result<RobotModel, DescriptionError> {
             pose_in_parent: Isometry3::identity(),
             hinge: None,
             inertial: None,
+            // The world's own geoms (a floor, a table) are not the robot.
+            geoms: Vec::new(),
         }],
         hinges: Vec::new(),
         sites: Vec::new(),

@@ -161,11 +161,21 @@ fn run_live(
         listener.keep_heard();
     }
     let (mut resampled, mut frames, mut processing) = (Vec::new(), Vec::new(), Vec::new());
+    let mut not_numbers = None;
     let drained = drain(
         &mut samples,
         source.stats(),
         done,
         |block| -> Result<_, InferenceError> {
+            // A device that gives mostly samples that are not numbers (a wrong format, a broken
+            // driver) is not music: say so rather than conduct the silence they become.
+            let stats = source.stats();
+            let bad = stats.non_finite_samples.load(Ordering::Relaxed);
+            let pushed = stats.pushed_samples.load(Ordering::Relaxed);
+            if bad >= u64::from(SAMPLE_RATE_HZ) && 2 * bad > pushed {
+                not_numbers = Some((bad, pushed));
+                return Ok(ControlFlow::Break(()));
+            }
             let block = match &mut resampler {
                 Some(resampler) => {
                     resampled.clear();
@@ -194,6 +204,12 @@ fn run_live(
         },
     );
     let end = match (drained, &source) {
+        _ if not_numbers.is_some() => not_numbers.map(|(bad, pushed)| {
+            StageMessage::Failed(format!(
+                "the input device gave {bad} samples that are not numbers (NaN or infinite) of \
+                 {pushed}: check its sample format"
+            ))
+        }),
         (Ok(Drained::Ended), Source::File(_)) => Some(StageMessage::Ended),
         (Ok(Drained::Ended), Source::Mic(_)) => Some(StageMessage::Failed(
             "the input device stopped (unplugged?)".into(),
@@ -207,6 +223,7 @@ fn run_live(
     let overruns = source.stats().overrun_samples.load(Ordering::Relaxed);
     StageTimings {
         tracked_beats: beats.map(|b| b.track()),
+        non_finite_samples: source.stats().non_finite_samples.load(Ordering::Relaxed),
         ..timings(&listener, processing, overruns)
     }
 }

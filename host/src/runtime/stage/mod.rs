@@ -27,6 +27,8 @@ pub struct StageTimings {
     pub processing_s: Vec<f64>,
     /// Samples the input ring could not hold (live input).
     pub overrun_samples: u64,
+    /// Samples the input device gave that were not numbers, heard as silence (live input).
+    pub non_finite_samples: u64,
     /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
     pub tracked_beats: Option<BeatTrack>,
 }
@@ -54,6 +56,7 @@ pub(super) fn timings(
         inference_s: listener.inference_s().to_vec(),
         processing_s,
         overrun_samples: overruns,
+        non_finite_samples: 0,
         tracked_beats: None,
     }
 }
