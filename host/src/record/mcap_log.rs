@@ -1,5 +1,5 @@
-//! The run as an MCAP log that Foxglove opens: JSON messages with JSON schemas, one channel per
-//! stream, stamped with wall-clock time:
+//! The run as an MCAP log that Foxglove opens: JSON messages with JSON schemas in LZ4-compressed
+//! chunks, one channel per stream, stamped with wall-clock time:
 //! - `/keypoints`, `/joints/commanded`, `/joints/measured`, `/joints/target`, `/control` (the
 //!   project's own schemas), `/log` (`foxglove.Log`), as they come;
 //! - for the 3D panel ([`super::scene`]): `/tf` (`foxglove.FrameTransforms`, both robots' body
@@ -125,7 +125,8 @@ impl McapLog {
         };
         let file = File::create(path).map_err(|e| fail(mcap::McapError::Io(e)))?;
         let mut writer = mcap::WriteOptions::new()
-            .compression(None)
+            // LZ4 (which Foxglove reads) makes the JSON a quarter of its size, cheaply.
+            .compression(Some(mcap::Compression::Lz4))
             .profile("")
             .library("conductor")
             .create(BufWriter::new(file))
