@@ -17,6 +17,12 @@ use conductor_models::train::{PENALTY_STEP, directional_slope, directional_slope
 /// A step small enough that no kink of the piecewise-linear critic lies within it.
 const SMALL_STEP: f64 = 1e-7;
 
+/// The device's random generator is one for the process: each test seeds it and draws its
+/// input and critic under this lock, so that the two tests running at once do not interleave
+/// their draws (they did: a critic drawn from another sequence can have a kink at the training
+/// step that turns its gradient, seen once as a cosine of −0.04).
+static RANDOM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// The autodiff CPU device computing in f64.
 fn device() -> Device {
     let mut device = Device::default();
@@ -56,6 +62,7 @@ fn unit(v: Vec<f64>) -> Vec<f64> {
 
 #[test]
 fn the_slope_is_the_input_gradient_norm() {
+    let _draws = RANDOM.lock().unwrap_or_else(|e| e.into_inner());
     let device = device();
     device.seed(11);
     let x = Tensor::<4>::random([1, 60, 13, 2], Distribution::Uniform(0.3, 0.7), &device);
@@ -108,6 +115,7 @@ fn the_slope_is_the_input_gradient_norm() {
 
 #[test]
 fn the_penalty_gradient_matches_a_numerical_derivative() {
+    let _draws = RANDOM.lock().unwrap_or_else(|e| e.into_inner());
     let device = device();
     device.seed(12);
     let x = Tensor::<4>::random([1, 60, 13, 2], Distribution::Uniform(0.3, 0.7), &device);
