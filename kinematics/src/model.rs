@@ -149,6 +149,38 @@ pub enum Shape {
     },
 }
 
+impl Shape {
+    /// Its MJCF geom type (`"sphere"`, `"box"`, ...).
+    pub fn mjcf_type(&self) -> &'static str {
+        match self {
+            Shape::Sphere { .. } => "sphere",
+            Shape::Ellipsoid { .. } => "ellipsoid",
+            Shape::Box { .. } => "box",
+            Shape::Cylinder { .. } => "cylinder",
+            Shape::Capsule { .. } => "capsule",
+        }
+    }
+
+    /// Its sizes as MJCF's `size` gives them, m: a ball's radius; an ellipsoid's radii or a
+    /// box's half sizes; a cylinder's or capsule's radius and half length.
+    pub fn mjcf_size_m(&self) -> Vec<f64> {
+        match *self {
+            Shape::Sphere { radius_m } => vec![radius_m],
+            Shape::Ellipsoid { radii_m: v } | Shape::Box { half_size_m: v } => {
+                vec![v.x, v.y, v.z]
+            }
+            Shape::Cylinder {
+                radius_m,
+                half_length_m,
+            }
+            | Shape::Capsule {
+                radius_m,
+                half_length_m,
+            } => vec![radius_m, half_length_m],
+        }
+    }
+}
+
 /// A shape placed in its body.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Geom {

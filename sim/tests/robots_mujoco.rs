@@ -241,35 +241,16 @@ fn geoms_agree(
     );
     let mut worst = 0.0f64;
     for (k, (geom, &g)) in body.geoms.iter().zip(&theirs).enumerate() {
-        // The sizes MuJoCo keeps for each type, and how many of a frame's axes are fixed
-        // (none for a ball, z for a round body, all three for a box or an ellipsoid).
-        let (kind, size, axes): (_, Vec<f64>, &[usize]) = match geom.shape {
-            Shape::Sphere { radius_m } => (MjtGeomBase::mjGEOM_SPHERE, vec![radius_m], &[]),
-            Shape::Capsule {
-                radius_m,
-                half_length_m,
-            } => (
-                MjtGeomBase::mjGEOM_CAPSULE,
-                vec![radius_m, half_length_m],
-                &[2],
-            ),
-            Shape::Cylinder {
-                radius_m,
-                half_length_m,
-            } => (
-                MjtGeomBase::mjGEOM_CYLINDER,
-                vec![radius_m, half_length_m],
-                &[2],
-            ),
-            Shape::Box { half_size_m: v } => {
-                (MjtGeomBase::mjGEOM_BOX, vec![v.x, v.y, v.z], &[0, 1, 2])
-            }
-            Shape::Ellipsoid { radii_m: v } => (
-                MjtGeomBase::mjGEOM_ELLIPSOID,
-                vec![v.x, v.y, v.z],
-                &[0, 1, 2],
-            ),
+        // MuJoCo's type of each shape, and which of its frame's axes are fixed (none for a
+        // ball, z for a round body, all three for a box or an ellipsoid).
+        let (kind, axes): (_, &[usize]) = match geom.shape {
+            Shape::Sphere { .. } => (MjtGeomBase::mjGEOM_SPHERE, &[]),
+            Shape::Capsule { .. } => (MjtGeomBase::mjGEOM_CAPSULE, &[2]),
+            Shape::Cylinder { .. } => (MjtGeomBase::mjGEOM_CYLINDER, &[2]),
+            Shape::Box { .. } => (MjtGeomBase::mjGEOM_BOX, &[0, 1, 2]),
+            Shape::Ellipsoid { .. } => (MjtGeomBase::mjGEOM_ELLIPSOID, &[0, 1, 2]),
         };
+        let size = geom.shape.mjcf_size_m();
         let what = format!("{label}: geom {k} of {}", body.name);
         assert_eq!(kind, model.geom_type()[g], "{what}: type");
         for (a, b) in size.iter().zip(model.geom_size()[g]) {

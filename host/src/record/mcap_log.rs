@@ -251,24 +251,25 @@ impl McapLog {
             "work_ms": s.work_s * 1e3,
         });
         self.write(self.channels.control, s.wall_s, &message)?;
-        if s.wall_s >= self.next_transforms_s
-            && let Some(mut scene) = self.scene.take()
-        {
-            // On average TRANSFORM_HZ, whatever the control period; no burst after a stall.
-            self.next_transforms_s += 1.0 / TRANSFORM_HZ;
-            if self.next_transforms_s < s.wall_s {
-                self.next_transforms_s = s.wall_s + 1.0 / TRANSFORM_HZ;
-            }
-            let time = self.time_ns(s.wall_s);
-            let mut written = Ok(());
-            for (tree, angles) in TREES.iter().zip([&s.measured_rad, &s.commanded_rad]) {
-                if let Some(message) = scene.transforms(tree, &angles[..n], time) {
-                    written = written
-                        .and_then(|()| self.write(self.channels.transforms, s.wall_s, &message));
-                }
-            }
-            self.scene = Some(scene);
-            written?;
+        if s.wall_s < self.next_transforms_s {
+            return Ok(());
+        }
+        // On average TRANSFORM_HZ, whatever the control period; no burst after a stall.
+        self.next_transforms_s += 1.0 / TRANSFORM_HZ;
+        if self.next_transforms_s < s.wall_s {
+            self.next_transforms_s = s.wall_s + 1.0 / TRANSFORM_HZ;
+        }
+        let time = self.time_ns(s.wall_s);
+        let Some(scene) = self.scene.as_mut() else {
+            return Ok(());
+        };
+        let messages: Vec<_> = TREES
+            .iter()
+            .zip([&s.measured_rad, &s.commanded_rad])
+            .filter_map(|(tree, angles)| scene.transforms(tree, &angles[..n], time))
+            .collect();
+        for message in &messages {
+            self.write(self.channels.transforms, s.wall_s, message)?;
         }
         Ok(())
     }

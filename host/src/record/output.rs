@@ -162,29 +162,15 @@ pub fn write(
 /// ellipsoid's radii, a box's half sizes; a cylinder's or capsule's radius and half length),
 /// the pose in the body (position, quaternion x y z w) and the colour (red, green, blue, alpha).
 fn geoms_json(model: &conductor_kinematics::RobotModel) -> serde_json::Value {
-    use conductor_kinematics::Shape;
     let mut geoms = Vec::new();
     for (body, b) in model.bodies.iter().enumerate() {
         for geom in &b.geoms {
-            let (shape, size) = match geom.shape {
-                Shape::Sphere { radius_m } => ("sphere", vec![radius_m]),
-                Shape::Ellipsoid { radii_m: v } => ("ellipsoid", vec![v.x, v.y, v.z]),
-                Shape::Box { half_size_m: v } => ("box", vec![v.x, v.y, v.z]),
-                Shape::Cylinder {
-                    radius_m,
-                    half_length_m,
-                } => ("cylinder", vec![radius_m, half_length_m]),
-                Shape::Capsule {
-                    radius_m,
-                    half_length_m,
-                } => ("capsule", vec![radius_m, half_length_m]),
-            };
             let p = geom.pose_in_body.translation.vector;
             let q = geom.pose_in_body.rotation.quaternion();
             geoms.push(serde_json::json!({
                 "body": body,
-                "shape": shape,
-                "size": size,
+                "shape": geom.shape.mjcf_type(),
+                "size": geom.shape.mjcf_size_m(),
                 "position": [p.x, p.y, p.z],
                 "rotation": [q.i, q.j, q.k, q.w],
                 "rgba": geom.rgba.unwrap_or(crate::record::scene::GEOM_RGBA),

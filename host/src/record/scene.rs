@@ -16,8 +16,8 @@ pub const GEOM_RGBA: [f64; 4] = [0.85, 0.55, 0.2, 1.0];
 /// The two robots drawn: as measured (solid) and as commanded (a ghost).
 pub const TREES: [&str; 2] = ["measured", "commanded"];
 
-/// The keypoint figure's bones, as pairs of keypoints.
-const BONES: [(Joint, Joint); 12] = [
+/// The keypoint figure's bones, as pairs of keypoints (the page draws the same figure).
+pub const FIGURE_BONES: [(Joint, Joint); 12] = [
     (Joint::Nose, Joint::LeftEye),
     (Joint::Nose, Joint::RightEye),
     (Joint::LeftEye, Joint::LeftEar),
@@ -237,7 +237,7 @@ impl RobotScene {
             let (x, y) = point(j);
             Vector3::new(0.0, (x - cx) * scale, -(y - cy) * scale)
         };
-        let points: Vec<Value> = BONES
+        let points: Vec<Value> = FIGURE_BONES
             .iter()
             .flat_map(|&(a, b)| [position(&at(a)), position(&at(b))])
             .collect();

@@ -54,6 +54,10 @@ pub fn page(data: &RecordingData) -> String {
         "counters": data.report["outcome"]["counters"],
         "parents": data.point_parents,
         "points": data.points_per_cycle,
+        "bones": crate::record::scene::FIGURE_BONES
+            .iter()
+            .map(|(a, b)| [a.index(), b.index()])
+            .collect::<Vec<_>>(),
         "bodies": bodies,
         "geoms": data.robot_geoms.clone(),
         "beats": data.beats.clone().unwrap_or_default(),
@@ -157,7 +161,7 @@ function before(times, t) {
   return lo;
 }
 
-const BONES = [[0,1],[0,2],[1,3],[2,4],[5,6],[5,7],[7,9],[6,8],[8,10],[5,11],[6,12],[11,12]];
+const BONES = META.bones;
 let inked = {figure: 0, robot: 0};
 
 function drawFigure(t) {

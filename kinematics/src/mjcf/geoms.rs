@@ -225,6 +225,17 @@ mod tests {
         // Too few sizes, or a mesh: no solid.
         assert!(solid("box", &[0.1]).is_none());
         assert!(solid("mesh", &[]).is_none());
+        // A shape read from MJCF gives its type and sizes back as MJCF writes them.
+        for (kind, size) in [
+            ("sphere", vec![0.1]),
+            ("ellipsoid", vec![0.1, 0.2, 0.3]),
+            ("box", vec![0.1, 0.2, 0.3]),
+            ("cylinder", vec![0.1, 0.2]),
+            ("capsule", vec![0.1, 0.2]),
+        ] {
+            let read = shape(kind, &size).expect("a primitive");
+            assert_eq!((read.mjcf_type(), read.mjcf_size_m()), (kind, size));
+        }
     }
 
     #[test]
