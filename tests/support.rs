@@ -15,6 +15,12 @@ pub fn workspace_root() -> PathBuf {
 
 /// The JSON file at `path`; panics naming the file when it is missing or malformed.
 pub fn read_json(path: &Path) -> serde_json::Value {
+    read_json_as(path)
+}
+
+/// The JSON file at `path` as a `T`; panics naming the file when it is missing, malformed or
+/// not a `T`.
+pub fn read_json_as<T: serde::de::DeserializeOwned>(path: &Path) -> T {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

@@ -91,8 +91,7 @@ fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
         let run = command.output().expect("runs");
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(run.status.success(), "{stderr}");
-        let track: conductor_models::beats::BeatTrack =
-            serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON");
+        let track: conductor_models::beats::BeatTrack = conductor_tests::read_json_as(&out);
         assert_eq!(track.mode, if online { "online" } else { "offline" });
         let found = align_ictus(&track.beats, 32.0, &known);
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");

@@ -42,8 +42,7 @@ fn beats_are_found_offline_and_online_and_junk_is_a_clear_error() {
             command.arg("--online");
         }
         succeeds(&mut command);
-        let track: BeatTrack =
-            serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
+        let track: BeatTrack = conductor_tests::read_json_as(&out);
         // Online, the first beats go by while the tracker locks (about two seconds).
         let from = if online { 3.0 } else { 0.0 };
         let heard: Vec<f64> = track
@@ -161,9 +160,7 @@ fn a_file_without_beats_is_conducted_on_its_tracked_beats_and_measured_against_t
             .arg(&record),
     );
     assert!(stderr.contains("against the tracked beats"), "{stderr}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(record.join("report.json")).expect("read"))
-            .expect("json");
+    let report = conductor_tests::read_json(&record.join("report.json"));
     assert_eq!(report["beats_reference"], "tracked");
     let tracked: Vec<f64> = report["tracked_beats"]["beats"]
         .as_array()

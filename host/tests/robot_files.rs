@@ -166,13 +166,9 @@ fn retarget_refuses_bad_motion_files_and_holds_through_nan() {
     assert!(q.values.iter().all(|v| v.is_finite()));
     // The NaN frame holds the previous pose.
     assert_eq!(q.values[15 * 8..16 * 8], q.values[14 * 8..15 * 8]);
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(report).expect("report")).expect("json");
+    let r = conductor_tests::read_json(&report);
     assert_eq!(r["held_frames"], 1);
-    let names: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(joints.with_extension("json")).expect("names"),
-    )
-    .expect("json");
+    let names = conductor_tests::read_json(&joints.with_extension("json"));
     assert_eq!(names["joints"][0], "right_shoulder_pitch");
 }
 

@@ -28,6 +28,14 @@ pub enum RenderError {
         /// Why.
         source: std::io::Error,
     },
+    /// The beat plot could not be drawn.
+    #[error("{}: drawing the plot: {reason}", path.display())]
+    Plot {
+        /// The plot's file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
     /// The arrays disagree with each other.
     #[error("{}: {message}", dir.display())]
     Inconsistent {
