@@ -165,15 +165,33 @@ fn one_percent_of_each_wire_fault_costs_neither_the_period_nor_the_beat() {
             run.report["outcome"]
         );
     }
-    // A read that loses an answer ends a millisecond before its cycle does, which a debug
-    // build's telemetry can overrun; the release build holds 1.5 % against 0.3 % (README). The
-    // reads' old waits made 40 % of the cycles late.
-    let late = |run: &Conducted| counter(run, "overruns") as f64 / counter(run, "cycles") as f64;
+    // A lost answer costs its cycle a millisecond or two beyond the answers' due time, not the
+    // ROBOTIS SDK's 34 ms ...
+    let work_p99_s = |run: &Conducted| {
+        run.report["latency"]["control_work_p99_s"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("control_work_p99_s in {}", run.report["latency"]))
+    };
     assert!(
-        late(&faulted) <= late(&clean) + 0.10,
-        "late cycles: {:.3} faulted, {:.3} clean",
-        late(&faulted),
-        late(&clean)
+        work_p99_s(&faulted) <= work_p99_s(&clean) + 0.005,
+        "a cycle's work, p99: {:.4} s faulted, {:.4} s clean",
+        work_p99_s(&faulted),
+        work_p99_s(&clean)
+    );
+    // ... and no cycle after it: only the cycles that lost an answer may run late. (At 1 Mbps
+    // and the servos' default Return Delay Time the Sync Write and Sync Read of ten servos take
+    // 7.5 of the 10 ms, and a debug build's cycle has little more than a millisecond to spare;
+    // the release build keeps 99.7 % of the cycles on time, `bench --conduct --faults` in the
+    // README. The reads' old waits, and a simulator that queued what a late servo held up, made
+    // late cycles of later ones: 538 of 2 120, 40 % of the cycles lost.)
+    let share =
+        |run: &Conducted, key: &str| counter(run, key) as f64 / counter(run, "cycles") as f64;
+    let lossy = share(&faulted, "partial_reads") + share(&faulted, "failed_reads");
+    assert!(
+        share(&faulted, "overruns") <= share(&clean, "overruns") + lossy + 0.02,
+        "late cycles: {:.3} faulted ({lossy:.3} of its reads lost answers), {:.3} clean",
+        share(&faulted, "overruns"),
+        share(&clean, "overruns")
     );
     // And so did the beat: the robot's hand strikes as it does on a clean wire (within one of
     // the excerpt's nine beats).

@@ -12,6 +12,7 @@ use conductor_host::servo::{BusError, DynamixelBus, ServoBus, ServoChain};
 use conductor_models::npy;
 use conductor_sim::{FaultEvent, FaultKind, PtyServos, Scenario};
 use firmware_shared::dynamixel::control_table::address;
+use firmware_shared::dynamixel::{Parser, encode};
 
 /// A running `conductor sim serve`, killed when dropped.
 struct Served {
@@ -266,6 +267,49 @@ fn every_fault_of_a_scenario_reaches_the_driver() {
             ),
         }
     }
+}
+
+#[test]
+fn an_instruction_cuts_off_the_answers_still_to_come() {
+    // Every answer 40 ms late. A second ping 5 ms after the first is heard by every servo, and
+    // the first servo's answer, not sent yet, is lost: a late servo does not hold the wire
+    // while it waits, so a busy bus cannot fall further and further behind.
+    let robot = robot::find("conductor").expect("bundled");
+    let mut sim = simulate(&robot).expect("simulates");
+    let mut scenario = Scenario::default();
+    scenario.wire.late_reply_rate = 1.0;
+    scenario.wire.late_reply_ms = 40.0;
+    sim.set_scenario(&scenario);
+    let pty = PtyServos::serve(sim, Some(1_000_000)).expect("pty");
+    let mut port = serial2::SerialPort::open(pty.path(), 1_000_000).expect("opens");
+    port.set_read_timeout(Duration::from_millis(5))
+        .expect("timeout");
+    let ping = |port: &mut serial2::SerialPort, id| {
+        let mut packet = [0u8; 16];
+        let n = encode::ping(&mut packet, id).expect("encodes");
+        port.write_all(&packet[..n]).expect("writes");
+    };
+    ping(&mut port, 1);
+    std::thread::sleep(Duration::from_millis(5));
+    ping(&mut port, 2);
+    let second = Instant::now();
+    let mut parser = Parser::<64>::new();
+    let mut answers = Vec::new();
+    let mut bytes = [0u8; 64];
+    while second.elapsed() < Duration::from_millis(150) {
+        if let Ok(n) = port.read(&mut bytes) {
+            parser.feed(&bytes[..n], |event| {
+                if let Ok(packet) = event
+                    && packet.is_status()
+                {
+                    answers.push((packet.id, second.elapsed()));
+                }
+            });
+        }
+    }
+    let ids: Vec<u8> = answers.iter().map(|a| a.0).collect();
+    assert_eq!(ids, [2], "{answers:?}");
+    assert!(answers[0].1 >= Duration::from_millis(40), "{answers:?}");
 }
 
 #[test]

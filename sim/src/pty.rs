@@ -138,7 +138,6 @@ fn wait_until(deadline: Instant) {
 }
 
 fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
-    let _ = port.set_read_timeout(POLL);
     let mut parser = Parser::<PACKET_CAPACITY>::new();
     let mut buf = [0u8; 512];
     let mut wire = Vec::new();
@@ -151,9 +150,31 @@ fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
     let wire_s = |bytes: usize| {
         Duration::from_secs_f64(baud.map_or(0.0, |b| f64::from(wire_time_s(bytes, b))))
     };
-    // Half duplex: a packet that arrives while the wire is busy goes out after it.
+    // The answer on its way (its bytes, and when its last byte has crossed the wire). The
+    // port is read meanwhile: an instruction that comes first is heard by every servo, and
+    // the answers not yet sent are lost, as on a half-duplex bus where a late servo does not
+    // hold the wire while it waits (queuing them instead let a busy bus fall further and
+    // further behind, until the host's writes blocked on the full pseudo-terminal).
+    let mut pending: Option<(Instant, Vec<u8>)> = None;
+    // When the wire is free of the host's requests and the servos' answers.
     let mut wire_free = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
+        if let Some((due, _)) = &pending {
+            let left = due.saturating_duration_since(Instant::now());
+            // serial2 waits whole milliseconds: the last of the wait is slept and spun.
+            if left < Duration::from_millis(2) {
+                wait_until(*due);
+                if let Some((_, answer)) = pending.take() {
+                    let _ = port.write_all(&answer);
+                }
+            }
+        }
+        let wait = pending.as_ref().map_or(POLL, |(due, _)| {
+            due.saturating_duration_since(Instant::now())
+                .saturating_sub(Duration::from_millis(1))
+                .min(POLL)
+        });
+        let _ = port.set_read_timeout(wait);
         let n = match port.read(&mut buf) {
             Ok(n) => n,
             Err(e)
@@ -176,6 +197,15 @@ fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
             if packet.is_status() || failed.is_some() || closed {
                 return;
             }
+            match pending.take() {
+                // Sent before this request came, however late this thread saw it.
+                Some((due, answer)) if due <= arrived => {
+                    let _ = port.write_all(&answer);
+                }
+                // Cut off: the wire is the host's.
+                Some(_) => wire_free = arrived,
+                None => {}
+            }
             let mut sim = lock(&shared.sim);
             if let Err(e) = catch_up(&mut sim) {
                 failed = Some(e);
@@ -188,23 +218,18 @@ fn serve(mut port: SerialPort, shared: &Shared, baud: Option<u32>) {
             wire.clear();
             let reply = sim.bus_mut().handle(&packet, &mut wire);
             drop(sim);
-            if baud.is_some() {
-                // The request as sent: header, ID, length, instruction, parameters, CRC (byte
-                // stuffing ignored), from when the wire was free.
-                let sent = arrived.max(wire_free) + wire_s(10 + packet.params.len());
-                wire_free = if wire.is_empty() {
-                    sent
-                } else {
-                    sent + Duration::from_secs_f64(reply.delay_us * 1e-6) + wire_s(wire.len())
-                };
-                if !wire.is_empty() {
-                    wait_until(wire_free);
-                }
-            }
-            if wire.is_empty() {
+            if baud.is_none() {
+                let _ = port.write_all(&wire);
                 return;
             }
-            let _ = port.write_all(&wire);
+            // The request as sent (header, ID, length, instruction, parameters, CRC; byte
+            // stuffing ignored) once the wire is free, the servos' delays, the answers' bytes.
+            let sent = arrived.max(wire_free) + wire_s(10 + packet.params.len());
+            wire_free = sent;
+            if !wire.is_empty() {
+                wire_free += Duration::from_secs_f64(reply.delay_us * 1e-6) + wire_s(wire.len());
+                pending = Some((wire_free, std::mem::take(&mut wire)));
+            }
         });
         let mut sim = lock(&shared.sim);
         let result = match failed {

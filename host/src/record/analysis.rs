@@ -291,6 +291,8 @@ pub struct LatencyBudget {
     /// One control cycle's work (interpolation, retargeting, limiter, Sync Write, Sync Read),
     /// median; the write's share of it is inside the servo lag.
     pub control_work_s: f64,
+    /// Its 99th percentile: the cycles that waited out a lost answer.
+    pub control_work_p99_s: f64,
     /// The servos' response, measured from the commands as sent to the angles read back
     /// (the Sync Write's wire time included).
     pub servo_lag_s: Option<f64>,

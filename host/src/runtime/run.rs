@@ -614,7 +614,7 @@ fn latency_budget(
     let (inference_s, inference_p99_s) = crate::inference::median_p99(&timings.inference_s);
     let features_window_s = (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ);
     let work: Vec<f64> = control.iter().map(|s| s.work_s).collect();
-    let control_work_s = crate::inference::median_p99(&work).0;
+    let (control_work_s, control_work_p99_s) = crate::inference::median_p99(&work);
     let servo_lag_s = tracking.map(|t| t.servo_lag_s);
     let live = matches!(clock, AudioClock::Live { .. });
     let beat_lead_s = live_lead_s.filter(|_| live);
@@ -650,6 +650,7 @@ fn latency_budget(
         live_margin_s,
         beat_lead_s,
         control_work_s,
+        control_work_p99_s,
         servo_lag_s,
         total_s,
         compensated_s,

@@ -88,12 +88,23 @@ pub trait ServoBus {
     /// Restarts one servo, clearing its hardware error (torque comes back off).
     fn reboot(&mut self, id: u8) -> Result<(), BusError>;
 
-    /// Answers still awaited at `at` are given up for lost (a control cycle that must end
-    /// then), though each is given at least its own wire time and how late the port's answers
-    /// usually come; `None` waits for each its due time and the ROBOTIS SDK's 34 ms. Buses that never wait ignore it.
-    fn give_up_at(&mut self, at: Option<std::time::Instant>) {
-        let _ = at;
+    /// How long answers are awaited beyond their due time from now on ([`AnswerWait`]).
+    /// Buses that never wait ignore it.
+    fn set_answer_wait(&mut self, wait: AnswerWait) {
+        let _ = wait;
     }
+}
+
+/// How long a bus awaits an answer beyond its due time (the request's and the answers' wire
+/// time and the servos' Return Delay Times).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AnswerWait {
+    /// The ROBOTIS SDK's 34 ms: start-up, pings, a servo's fault.
+    #[default]
+    Patient,
+    /// As late as this port's answers usually come (learnt from them, 1.5–34 ms): a control
+    /// cycle's read, where a lost answer should cost a few milliseconds, not the cycle.
+    Usual,
 }
 
 /// Checks the buffers of a [`ServoBus::sync_read`] call.

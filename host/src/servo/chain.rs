@@ -5,7 +5,7 @@ use firmware_shared::dynamixel::control_table::{HardwareError, Model, address};
 use firmware_shared::dynamixel::units::{self, Ticks};
 use firmware_shared::safety::{LimitReport, LimiterError, LimiterMode, SafetyLimiter};
 
-use super::bus::{BusError, ServoBus};
+use super::bus::{AnswerWait, BusError, ServoBus};
 use super::config::ServoMap;
 
 /// The most joints one chain drives.
@@ -475,7 +475,7 @@ impl<B: ServoBus> ServoChain<B> {
         let mut next = 0;
         if self.answers.contains(&Some(true)) {
             // A fault is worth its time, whatever the cycle's read was given.
-            self.bus.give_up_at(None);
+            self.bus.set_answer_wait(AnswerWait::Patient);
         }
         while let Some(offset) = self.answers[next..].iter().position(|&a| a == Some(true)) {
             let index = next + offset;

@@ -6,10 +6,10 @@
 //! 34 ms beyond its wire time, for a USB adapter's latency timer, so one lost answer costs three
 //! and a half 100 Hz cycles); and dynamixel2 0.9.1 subtracts 2 from a status packet's length
 //! field unchecked, which panics on a short header (see `host/tests/dynamixel2_short_status.rs`).
-//! Here an answer is awaited for its wire time and the same 34 ms, or until a control cycle
-//! must end ([`ServoBus::give_up_at`]; never before its wire time and how late this port's
-//! answers come, learnt in [`super::latency`]), a Sync Read keeps the answers that came, and a
-//! malformed packet is an error like any other.
+//! Here an answer is awaited for its wire time and the same 34 ms, or in a control cycle's
+//! read only as long beyond its wire time as this port's answers usually come
+//! ([`AnswerWait::Usual`], learnt in [`super::latency`]); a Sync Read keeps the answers that
+//! came, and a malformed packet is an error like any other.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -21,7 +21,7 @@ use firmware_shared::dynamixel::{
 };
 use serial2::SerialPort;
 
-use super::bus::{BusError, PingReply, ServoBus, check_sync_read};
+use super::bus::{AnswerWait, BusError, PingReply, ServoBus, check_sync_read};
 use super::latency::{REPLY_MARGIN, ReplyLatency};
 
 /// Bytes of the driver's write buffer: a Sync Write to 32 servos of 4 bytes, stuffed.
@@ -42,7 +42,7 @@ pub struct DynamixelBus {
     /// Packets (or broken ones) read but not yet taken.
     events: VecDeque<Result<Packet<PACKET_BYTES>, ParseError>>,
     received: Vec<u8>,
-    give_up_at: Option<Instant>,
+    wait: AnswerWait,
     latency: ReplyLatency,
     path: PathBuf,
 }
@@ -65,7 +65,7 @@ impl DynamixelBus {
             parser: Parser::new(),
             events: VecDeque::new(),
             received: vec![0; 256],
-            give_up_at: None,
+            wait: AnswerWait::Patient,
             latency: ReplyLatency::new(),
             path: path.to_path_buf(),
         })
@@ -120,19 +120,18 @@ impl DynamixelBus {
             .map_err(write_error)
     }
 
-    /// The next status packet, or `None` once `due` and the margin have passed (or the
-    /// caller's deadline). Bytes that
-    /// are not a packet are skipped; a packet that is framed but broken is an error naming its
-    /// ID.
+    /// The next status packet, or `None` once `due` and the margin of the [`AnswerWait`] have
+    /// passed. Bytes that are not a packet are skipped; a packet that is framed but broken is an
+    /// error naming its ID.
     fn next_status(
         &mut self,
         due: Instant,
     ) -> Result<Option<Packet<PACKET_BYTES>>, (u8, ParseError)> {
-        let mut deadline = due + REPLY_MARGIN;
-        if let Some(at) = self.give_up_at {
-            // The caller's cycle may cut the margin, never below how late this port answers.
-            deadline = deadline.min(at.max(due + self.latency.floor()));
-        }
+        let deadline = due
+            + match self.wait {
+                AnswerWait::Patient => REPLY_MARGIN,
+                AnswerWait::Usual => self.latency.floor(),
+            };
         loop {
             while let Some(event) = self.events.pop_front() {
                 match event {
@@ -388,6 +387,9 @@ impl ServoBus for DynamixelBus {
             out[index * stride..(index + 1) * stride].copy_from_slice(&packet.params);
             answers[index] = Some(status.alert);
         }
+        if answers.iter().all(Option::is_none) {
+            self.latency.unanswered();
+        }
         if let Some(index) = answers.iter().position(Option::is_none) {
             return Err(failure.unwrap_or(BusError::Timeout { id: ids[index] }));
         }
@@ -400,7 +402,7 @@ impl ServoBus for DynamixelBus {
         self.answer(id, due, Some(0)).map(|_| ())
     }
 
-    fn give_up_at(&mut self, at: Option<Instant>) {
-        self.give_up_at = at;
+    fn set_answer_wait(&mut self, wait: AnswerWait) {
+        self.wait = wait;
     }
 }

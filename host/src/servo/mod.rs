@@ -18,7 +18,7 @@ mod latency;
 pub mod scan;
 mod virtual_bus;
 
-pub use bus::{BusError, PingReply, ServoBus};
+pub use bus::{AnswerWait, BusError, PingReply, ServoBus};
 pub use chain::{ChainError, MAX_JOINTS, ServoChain, ServoState, Unanswered};
 pub use config::{
     ConfigError, LimiterModeName, LimiterSettings, ServoConfig, ServoJoint, ServoMap, known_models,

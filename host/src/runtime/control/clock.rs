@@ -143,11 +143,6 @@ impl Pacer {
         }
     }
 
-    /// When this cycle should end.
-    pub fn cycle_end(&self) -> Instant {
-        self.deadline + self.period
-    }
-
     /// Waits for the end of this cycle; returns whether it overran.
     pub fn wait(&mut self) -> bool {
         self.deadline += self.period;

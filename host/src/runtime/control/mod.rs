@@ -29,7 +29,7 @@ use firmware_shared::safety::LimitReport;
 
 use crate::inference::StampedKeypoints;
 use crate::record::telemetry::{ControlSample, KeypointValues, Phase, Telemetry, TelemetrySender};
-use crate::servo::{ChainError, MAX_JOINTS, ServoBus, ServoChain};
+use crate::servo::{AnswerWait, ChainError, MAX_JOINTS, ServoBus, ServoChain};
 
 use super::config::ConductConfig;
 use clock::{MusicClock, MusicTimes, Pacer};
@@ -192,9 +192,6 @@ pub struct ControlLoop<'a, B: ServoBus> {
     /// A file's music played aloud: its clock times the loop (see [`MusicClock::with_playback`]).
     pub playback: Option<Arc<crate::audio::PlaybackClock>>,
 }
-
-/// What a cycle keeps for itself after its state read: telemetry and the pacing, s.
-const READ_RESERVE: Duration = Duration::from_millis(1);
 
 impl ControlCounters {
     fn count_limits(&mut self, report: &LimitReport) {
@@ -407,12 +404,11 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 }
             };
             counters.count_limits(&report);
-            // The read gives up in time for the cycle to end on time: a lost answer costs
-            // this cycle its angles, not the next cycle its start.
-            let give_up = pacer.cycle_end().checked_sub(READ_RESERVE);
-            self.chain.bus_mut().give_up_at(give_up);
+            // A lost answer costs this cycle its angle and a few milliseconds, not the cycle
+            // its period.
+            self.chain.bus_mut().set_answer_wait(AnswerWait::Usual);
             let read = self.chain.read_positions(&mut measured);
-            self.chain.bus_mut().give_up_at(None);
+            self.chain.bus_mut().set_answer_wait(AnswerWait::Patient);
             match reads.read(read) {
                 CycleRead::Read => {}
                 CycleRead::Partial { in_row, why, .. } => {

@@ -268,6 +268,7 @@ pub fn report(results: &[(String, ConductReport)]) -> String {
             ("inference per frame, median", Some(l.inference_s)),
             ("inference per frame, p99", Some(l.inference_p99_s)),
             ("control cycle's work, median", Some(l.control_work_s)),
+            ("control cycle's work, p99", Some(l.control_work_p99_s)),
             ("servo response (measured lag)", l.servo_lag_s),
             ("total, sound to motion", Some(l.total_s)),
             (
