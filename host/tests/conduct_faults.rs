@@ -181,7 +181,7 @@ fn one_percent_of_each_wire_fault_costs_neither_the_period_nor_the_beat() {
     // ... and no cycle after it: only the cycles that lost an answer may run late. (At 1 Mbps
     // and the servos' default Return Delay Time the Sync Write and Sync Read of ten servos take
     // 7.5 of the 10 ms, and a debug build's cycle has little more than a millisecond to spare;
-    // the release build keeps 99.7 % of the cycles on time, `bench --conduct --faults` in the
+    // the release build keeps 99.6 % of the cycles or more on time, `bench --conduct --faults` in the
     // README. The reads' old waits, and a simulator that queued what a late servo held up, made
     // late cycles of later ones: 538 of 2 120, 40 % of the cycles lost.)
     let share =

@@ -102,7 +102,7 @@ pub enum AnswerWait {
     /// The ROBOTIS SDK's 34 ms: start-up, pings, a servo's fault.
     #[default]
     Patient,
-    /// As late as this port's answers usually come (learnt from them, 1.5–34 ms): a control
+    /// As late as this port's answers usually come (learnt from them, 1–34 ms): a control
     /// cycle's read, where a lost answer should cost a few milliseconds, not the cycle.
     Usual,
 }

@@ -7,11 +7,11 @@
 //! recommends), a pseudo-terminal's scheduling on a loaded machine. A cycle's read awaits an
 //! answer beyond its due time twice the 3rd quartile of how late the last 256 answers came,
 //! plus 1 ms, within 1–34 ms (the ROBOTIS SDK's allowance, also the wait until 32 answers have
-//! come), twice as long after each read beyond the fourth in a row that no servo answered. A port's latency
-//! timer delays every answer, so it moves the quartile; servos late by tens of milliseconds,
-//! even one answer in five, do not (the 95th percentile did, once a wait grew long enough to
-//! hear them, and then every lost answer cost 20 ms). An answer later than the wait is lost,
-//! which the cycle survives. At 1 Mbps and the servos' default Return Delay Time the Sync
+//! come), twice as long after each read beyond the fourth in a row that no servo answered. A
+//! port's latency timer delays every answer, so it moves the quartile; servos late by tens of
+//! milliseconds, even one answer in five, do not (the 95th percentile did, once a wait grew
+//! long enough to hear them, and then every lost answer cost 20 ms). An answer later than the
+//! wait is lost, which the cycle survives. At 1 Mbps and the servos' default Return Delay Time the Sync
 //! Write and Sync Read of ten servos take 7.5 of a 100 Hz cycle's 10 ms: a lost answer may
 //! cost little more than a millisecond.
 
@@ -61,7 +61,7 @@ impl ReplyLatency {
 
     /// How long beyond its due time a control cycle's read should await an answer.
     pub fn floor(&self) -> Duration {
-        let doublings = (self.unanswered_in_row + 1)
+        let doublings = (self.unanswered_in_row.saturating_add(1))
             .saturating_sub(BACKOFF_AFTER)
             .min(6);
         (self.floor * (1 << doublings)).min(REPLY_MARGIN)
