@@ -43,7 +43,7 @@ if ls /usr/local/share/ca-certificates/*.crt >/dev/null 2>&1; then
 fi
 git clone -q "$repo" "$root/root/conductor"
 
-chroot "$root" /bin/sh -eu -c '
+chroot "$root" /bin/bash -eu -c '
     export HOME=/root PATH=/opt/cargo-bin:$PATH
     apt-get update -q
     apt-get install -y -q libasound2-dev pkg-config    # the README line
