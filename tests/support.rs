@@ -198,6 +198,32 @@ impl SoundServer {
         command
     }
 
+    /// Adds a source, `name`, that delivers whatever is written into the FIFO it returns (mono
+    /// 32-bit floats at 22 050 Hz) as soon as it is written: an input device as fast or as slow
+    /// as its writer, or one that gives samples that are not numbers.
+    pub fn pipe_source(&self, name: &str) -> PathBuf {
+        let fifo = self.runtime_dir.path().join(format!("{name}.fifo"));
+        let loaded = self
+            .command("pactl")
+            .args([
+                "load-module",
+                "module-pipe-source",
+                &format!("source_name={name}"),
+                &format!("file={}", fifo.display()),
+                "format=float32le",
+                "rate=22050",
+                "channels=1",
+            ])
+            .output()
+            .expect("pactl runs");
+        assert!(
+            loaded.status.success(),
+            "module-pipe-source: {}",
+            String::from_utf8_lossy(&loaded.stderr)
+        );
+        fifo
+    }
+
     /// Stops the server (as when the sound server dies under a running program).
     pub fn kill(&self) {
         let _ = self.command("pulseaudio").arg("--kill").output();

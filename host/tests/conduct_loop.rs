@@ -7,7 +7,9 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
 
 use conductor_host::inference::StampedKeypoints;
-use conductor_host::record::telemetry::{ControlSample, Phase, Telemetry, telemetry_channel};
+use conductor_host::record::telemetry::{
+    ControlSample, Phase, Telemetry, WallClock, telemetry_channel,
+};
 use conductor_host::robot::{self, simulate};
 use conductor_host::runtime::config::ConductConfig;
 use conductor_host::runtime::control::{AudioClock, ControlLoop, StageMessage, StopReason};
@@ -92,6 +94,7 @@ fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
         duration_s: None,
         status: Default::default(),
         playback: None,
+        wall_clock: WallClock::start(),
     };
     let outcome = control
         .run(

@@ -3,7 +3,7 @@
 //! not fit are counted as overruns).
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use cpal::traits::{DeviceTrait, StreamTrait};
@@ -12,6 +12,7 @@ use ringbuf::HeapRb;
 use ringbuf::traits::{Producer, Split};
 
 use super::devices::{self, AudioDevice, Direction};
+use super::pace::{self, PaceFault};
 use super::resample::{ResampleError, StreamingResampler};
 use super::source::{SampleReceiver, SourceStats};
 
@@ -47,10 +48,12 @@ pub fn input_devices() -> Result<Vec<AudioDevice>, MicError> {
     devices::list(Direction::Input).map_err(MicError::NoDevice)
 }
 
-/// A running capture; dropping it stops the stream.
+/// A running capture; dropping it stops the stream (unless its device failed: see the `Drop`).
 pub struct MicSource {
-    _stream: cpal::Stream,
+    /// `Some` until dropped.
+    stream: Option<cpal::Stream>,
     stats: Arc<SourceStats>,
+    heard: Heard,
     /// The device's name.
     pub device: String,
     /// Its sample rate, Hz.
@@ -95,13 +98,18 @@ impl MicSource {
         let capacity = ((ring_s * f64::from(rate_hz)) as usize).max(4096);
         let (producer, consumer) = HeapRb::<f32>::new(capacity).split();
         let stats = Arc::new(SourceStats::default());
+        let heard = Heard {
+            origin: Instant::now(),
+            last_us: Arc::new(AtomicU64::new(0)),
+        };
+        let (c, h) = (&config.config(), heard.clone());
         let stream = match config.sample_format() {
-            SampleFormat::F32 => build::<f32>(&device, &config.config(), producer, stats.clone()),
-            SampleFormat::I16 => build::<i16>(&device, &config.config(), producer, stats.clone()),
-            SampleFormat::I32 => build::<i32>(&device, &config.config(), producer, stats.clone()),
-            SampleFormat::U16 => build::<u16>(&device, &config.config(), producer, stats.clone()),
-            SampleFormat::U8 => build::<u8>(&device, &config.config(), producer, stats.clone()),
-            SampleFormat::I8 => build::<i8>(&device, &config.config(), producer, stats.clone()),
+            SampleFormat::F32 => build::<f32>(&device, c, producer, stats.clone(), h),
+            SampleFormat::I16 => build::<i16>(&device, c, producer, stats.clone(), h),
+            SampleFormat::I32 => build::<i32>(&device, c, producer, stats.clone(), h),
+            SampleFormat::U16 => build::<u16>(&device, c, producer, stats.clone(), h),
+            SampleFormat::U8 => build::<u8>(&device, c, producer, stats.clone(), h),
+            SampleFormat::I8 => build::<i8>(&device, c, producer, stats.clone(), h),
             other => {
                 return Err(unavailable(format!(
                     "sample format {other:?} is not supported"
@@ -112,8 +120,9 @@ impl MicSource {
         stream.play().map_err(|e| unavailable(e.to_string()))?;
         Ok((
             Self {
-                _stream: stream,
+                stream: Some(stream),
                 stats,
+                heard,
                 device: device_name,
                 rate_hz,
                 channels,
@@ -131,6 +140,52 @@ impl MicSource {
     /// When capture started.
     pub fn started(&self) -> Instant {
         self.started
+    }
+
+    /// Whether the device has stopped calling back, or is delivering its samples faster or
+    /// slower than real time (see [`super::pace`]); its samples lost to a full ring count as
+    /// delivered.
+    pub fn pace_fault(&self) -> Option<PaceFault> {
+        let delivered = self.stats.pushed_samples.load(Ordering::Relaxed)
+            + self.stats.overrun_samples.load(Ordering::Relaxed);
+        let elapsed_s = self.started.elapsed().as_secs_f64();
+        let quiet_s = self.heard.quiet_s().min(elapsed_s);
+        pace::check(delivered, self.rate_hz, elapsed_s, quiet_s)
+    }
+}
+
+/// When the device last called back: µs from `origin`, shared with the callback.
+#[derive(Clone, Debug)]
+struct Heard {
+    origin: Instant,
+    last_us: Arc<AtomicU64>,
+}
+
+impl Heard {
+    /// Stamps a callback (a clock read and a store: nothing that blocks).
+    fn now(&self) {
+        let us = self.origin.elapsed().as_micros() as u64;
+        self.last_us.store(us, Ordering::Relaxed);
+    }
+
+    /// How long since the last callback, s.
+    fn quiet_s(&self) -> f64 {
+        let last_us = self.last_us.load(Ordering::Relaxed);
+        self.origin.elapsed().as_secs_f64() - last_us as f64 * 1e-6
+    }
+}
+
+impl Drop for MicSource {
+    fn drop(&mut self) {
+        // When the device has failed, or stopped calling back, the stream is left running: after
+        // a PulseAudio server dies, cpal's capture thread can be blocked for good inside ALSA's
+        // pulse plugin (waiting for the client's mainloop, which waits for a buffer that thread
+        // holds), and stopping the stream joins that thread, so the run would hang after the
+        // robot stopped, its report unwritten. Seen in `tests/playback_pulse.rs`; the thread
+        // ends with the process.
+        if self.stats.ended.load(Ordering::Acquire) || self.heard.quiet_s() > 1.0 {
+            std::mem::forget(self.stream.take());
+        }
     }
 }
 
@@ -158,6 +213,7 @@ fn build<T>(
     config: &cpal::StreamConfig,
     mut producer: ringbuf::HeapProd<f32>,
     stats: Arc<SourceStats>,
+    heard: Heard,
 ) -> Result<cpal::Stream, cpal::Error>
 where
     T: SizedSample,
@@ -170,6 +226,7 @@ where
         *config,
         move |data: &[T], _: &cpal::InputCallbackInfo| {
             // The callback: mix down and push, nothing else.
+            heard.now();
             let (mut lost, mut not_numbers) = (0u64, 0u64);
             for frame in data.chunks_exact(channels) {
                 let mono: f32 = frame.iter().map(|&s| f32::from_sample_(s)).sum::<f32>() * scale;

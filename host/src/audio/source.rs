@@ -42,9 +42,14 @@ pub enum Drained {
 /// Samples popped from the ring at a time, at most.
 const DRAIN_BLOCK: usize = 4096;
 
+/// How long the ring may stay empty before [`drain`] hands `take` an empty block, s.
+const IDLE_BLOCK_S: f64 = 0.1;
+
 /// The reader's side of a ring: hands each block of samples (at most 4096) to `take` as they
 /// come, waiting a millisecond whenever the ring is empty, until the source has ended and its
-/// ring is drained, `stop` is set, or `take` breaks. The first error of `take` ends it.
+/// ring is drained, `stop` is set, or `take` breaks. While the ring stays empty, `take` gets an
+/// empty block every 100 ms, so that it can judge a device that stopped delivering. The first
+/// error of `take` ends it.
 pub fn drain<E>(
     samples: &mut SampleReceiver,
     stats: &SourceStats,
@@ -52,9 +57,12 @@ pub fn drain<E>(
     mut take: impl FnMut(&[f32]) -> Result<ControlFlow<()>, E>,
 ) -> Result<Drained, E> {
     let mut block = vec![0.0f32; DRAIN_BLOCK];
+    let mut last_block = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         let n = samples.pop_slice(&mut block);
-        if n > 0 {
+        let idle = n == 0 && last_block.elapsed().as_secs_f64() >= IDLE_BLOCK_S;
+        if n > 0 || idle {
+            last_block = Instant::now();
             if take(&block[..n])?.is_break() {
                 return Ok(Drained::Stopped);
             }
@@ -152,5 +160,31 @@ impl Drop for FileSource {
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_silent_ring_hands_the_reader_empty_blocks_until_it_stops() {
+        let (mut producer, mut consumer) = HeapRb::<f32>::new(64).split();
+        let stats = SourceStats::default();
+        let stop = AtomicBool::new(false);
+        assert_eq!(producer.push_slice(&[0.5; 10]), 10);
+        let (mut samples, mut empty) = (0, 0);
+        let drained = drain(&mut consumer, &stats, &stop, |block| {
+            samples += block.len();
+            empty += usize::from(block.is_empty());
+            // The reader judges the device after a few empty blocks and stops.
+            Ok::<_, ()>(if empty == 3 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            })
+        });
+        assert_eq!(drained, Ok(Drained::Stopped));
+        assert_eq!((samples, empty), (10, 3));
     }
 }

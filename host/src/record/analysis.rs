@@ -267,6 +267,49 @@ pub fn beats(
     })
 }
 
+/// The wall time, s, at which the control cycles heard `audio_s` (linear between the two
+/// cycles around it); `None` outside the run. The cycles' audio time does not go back.
+pub fn wall_of_audio(control: &[ControlSample], audio_s: f64) -> Option<f64> {
+    let after = control.partition_point(|s| s.audio_s < audio_s);
+    let next = control.get(after)?;
+    if after == 0 {
+        return (next.audio_s == audio_s).then_some(next.wall_s);
+    }
+    let before = &control[after - 1];
+    let span = next.audio_s - before.audio_s;
+    let t = if span > 0.0 {
+        (audio_s - before.audio_s) / span
+    } else {
+        0.0
+    };
+    Some(before.wall_s + t * (next.wall_s - before.wall_s))
+}
+
+/// Where the robot's measured hand struck: its ictus (the right hand's lowest points), on the
+/// music's timeline and on the run's wall clock.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RobotIctus {
+    /// Audio time of each ictus, s.
+    pub audio_s: Vec<f64>,
+    /// Its wall time, s from the run's start (`started_unix_s` in the report), where the
+    /// cycles place it.
+    pub wall_s: Vec<f64>,
+}
+
+/// The measured hand's ictus over the run (`None` without a measured hand).
+pub fn robot_ictus(
+    control: &[ControlSample],
+    retargeter: &mut Retargeter,
+    hinge_of_servo: &[usize],
+) -> Option<RobotIctus> {
+    let (rate, y) = hand_height(control, Angles::Measured, retargeter, hinge_of_servo)?;
+    let (audio_s, wall_s) = ictus_times_in(&y, rate)
+        .into_iter()
+        .filter_map(|t| Some((t, wall_of_audio(control, t)?)))
+        .unzip();
+    Some(RobotIctus { audio_s, wall_s })
+}
+
 /// The delay from a sound to the robot's motion, stage by stage, s.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LatencyBudget {
@@ -399,5 +442,31 @@ mod tests {
             ictus_times_in(&clean, rate).len(),
             ictus_times_in(&held, rate).len()
         );
+    }
+
+    #[test]
+    fn audio_time_is_placed_on_the_wall_clock_between_cycles() {
+        let cycle = |audio_s: f64, wall_s: f64| ControlSample {
+            audio_s,
+            keypoints_s: audio_s,
+            wall_s,
+            phase: Phase::Running,
+            joints: 0,
+            targets_rad: [0.0; crate::servo::MAX_JOINTS],
+            commanded_rad: [0.0; crate::servo::MAX_JOINTS],
+            measured_rad: [0.0; crate::servo::MAX_JOINTS],
+            position_limited: 0,
+            motion_limited: 0,
+            work_s: 0.0,
+        };
+        // The music starts 2 s into the run and is heard at half speed after 1 s of it.
+        let control = [cycle(0.0, 2.0), cycle(1.0, 3.0), cycle(1.5, 4.0)];
+        assert_eq!(wall_of_audio(&control, 0.0), Some(2.0));
+        assert_eq!(wall_of_audio(&control, 0.5), Some(2.5));
+        assert_eq!(wall_of_audio(&control, 1.25), Some(3.5));
+        assert_eq!(wall_of_audio(&control, 1.5), Some(4.0));
+        assert_eq!(wall_of_audio(&control, -0.1), None);
+        assert_eq!(wall_of_audio(&control, 1.6), None);
+        assert_eq!(wall_of_audio(&[], 0.0), None);
     }
 }

@@ -22,7 +22,7 @@ use std::thread::JoinHandle;
 
 use super::mcap_log::{McapLog, McapLogError};
 use super::scene::RobotScene;
-use super::telemetry::{ControlSample, KeypointSample, Telemetry};
+use super::telemetry::{ControlSample, KeypointSample, Telemetry, WallClock};
 
 /// Everything the recorder received.
 #[derive(Debug, Default)]
@@ -65,13 +65,14 @@ pub struct Recorder {
 
 impl Recorder {
     /// Starts recording `receiver`; with `dir`, logs to `dir/run.mcap` as messages come (with
-    /// `scene`, the robot and the figure too). The folder is created first, so that a bad path
-    /// is said before the robot moves.
+    /// `scene`, the robot and the figure too), stamped on the system clock through `clock`.
+    /// The folder is created first, so that a bad path is said before the robot moves.
     pub fn start(
         receiver: Receiver<Telemetry>,
         dir: Option<&Path>,
         joint_names: Vec<String>,
         scene: Option<RobotScene>,
+        clock: &WallClock,
     ) -> Result<Self, RecordingError> {
         let mut log = match dir {
             Some(dir) => {
@@ -79,13 +80,10 @@ impl Recorder {
                     path: dir.to_path_buf(),
                     source,
                 })?;
-                let start_ns = std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_nanos() as u64);
                 Some(McapLog::create(
                     &dir.join("run.mcap"),
                     joint_names,
-                    start_ns,
+                    clock.unix_ns(),
                     scene,
                 )?)
             }

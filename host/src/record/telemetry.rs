@@ -4,6 +4,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use crate::servo::MAX_JOINTS;
 
@@ -35,6 +36,48 @@ pub enum Phase {
     Stopping,
 }
 
+/// The run's wall clock: the telemetry's `wall_s` counts from an instant at which the system
+/// clock read [`WallClock::unix_s`], so that a run's times can be set beside another
+/// recording's (a microphone's, a camera's) made on the same machine.
+#[derive(Clone, Copy, Debug)]
+pub struct WallClock {
+    origin: Instant,
+    unix_ns: u64,
+}
+
+impl WallClock {
+    /// A clock whose time 0 is now.
+    pub fn start() -> Self {
+        let unix_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Self {
+            origin: Instant::now(),
+            unix_ns,
+        }
+    }
+
+    /// Its time 0.
+    pub fn origin(&self) -> Instant {
+        self.origin
+    }
+
+    /// `at` on this clock, s (0 for an instant before its start).
+    pub fn wall_s(&self, at: Instant) -> f64 {
+        at.saturating_duration_since(self.origin).as_secs_f64()
+    }
+
+    /// The system clock at time 0, ns since the Unix epoch.
+    pub fn unix_ns(&self) -> u64 {
+        self.unix_ns
+    }
+
+    /// The system clock at time 0, s since the Unix epoch.
+    pub fn unix_s(&self) -> f64 {
+        self.unix_ns as f64 * 1e-9
+    }
+}
+
 /// One control cycle.
 #[derive(Clone, Copy, Debug)]
 pub struct ControlSample {
@@ -42,7 +85,7 @@ pub struct ControlSample {
     pub audio_s: f64,
     /// The keypoint time the targets were made from, s.
     pub keypoints_s: f64,
-    /// Wall time since the loop started, s.
+    /// Wall time on the run's [`WallClock`], s.
     pub wall_s: f64,
     /// The phase.
     pub phase: Phase,
@@ -88,7 +131,7 @@ pub enum Telemetry {
     Keypoints(KeypointSample),
     /// Something that happened (a phase change, a fault, a retry), at wall time `wall_s`.
     Event {
-        /// Wall time since the loop started, s.
+        /// Wall time on the run's [`WallClock`], s.
         wall_s: f64,
         /// What, in words.
         text: String,

@@ -9,15 +9,15 @@ use crate::inference::InferenceError;
 use crate::inference::listener::{KeypointStream, StampedKeypoints};
 
 /// Reads `samples` into `listener` (any [`KeypointStream`]) until the source has ended and
-/// its ring is drained, or `stop` is set; calls `status` about once a second. Returns the
-/// keypoint frames and whether the source ended (then [`KeypointStream::finish`] gives the
-/// frames still held back, if the caller wants them).
+/// its ring is drained, `stop` is set, or `status` (called about once a second) breaks.
+/// Returns the keypoint frames and whether the source ended (then [`KeypointStream::finish`]
+/// gives the frames still held back, if the caller wants them).
 pub fn listen_to<L: KeypointStream>(
     listener: &mut L,
     source: &SourceStats,
     samples: &mut SampleReceiver,
     stop: &AtomicBool,
-    mut status: impl FnMut(&L, &[StampedKeypoints]),
+    mut status: impl FnMut(&L, &[StampedKeypoints]) -> ControlFlow<()>,
 ) -> Result<(Vec<StampedKeypoints>, bool), InferenceError> {
     let mut frames = Vec::new();
     let mut last_status = Instant::now();
@@ -25,7 +25,7 @@ pub fn listen_to<L: KeypointStream>(
         listener.feed(block, &mut frames)?;
         if last_status.elapsed() >= Duration::from_secs(1) {
             last_status = Instant::now();
-            status(listener, &frames);
+            return Ok(status(listener, &frames));
         }
         Ok::<_, InferenceError>(ControlFlow::Continue(()))
     })?;

@@ -19,11 +19,11 @@ use crate::servo::{BusError, ChainError, DynamixelBus, ServoChain, ServoMap};
 use super::config::{BusChoice, ConductConfig, ConductConfigError, SyncMode};
 use super::control::{AudioClock, ControlLoop, ControlOutcome, LiveStatus};
 use super::stage::{self, LiveInput, LiveStageError, StageTimings};
-use crate::record::analysis::{self, Beats, LatencyBudget, Tracking};
+use crate::record::analysis::{self, Beats, LatencyBudget, RobotIctus, Tracking};
 use crate::record::output::{self, RecordedRobot};
 use crate::record::recording::{Recorder, RecordingError};
 use crate::record::scene::RobotScene;
-use crate::record::telemetry::telemetry_channel;
+use crate::record::telemetry::{WallClock, telemetry_channel};
 
 /// What to conduct.
 #[derive(Clone, Debug)]
@@ -182,10 +182,16 @@ pub struct ConductReport {
     pub telemetry_dropped: u64,
     /// The median control period, s.
     pub control_period_s: Option<f64>,
+    /// The system clock at the run's wall time 0, s since the Unix epoch: the recording's
+    /// `wall_s` and the MCAP's log times count from it.
+    pub started_unix_s: f64,
     /// The servos' lag and tracking error.
     pub tracking: Option<Tracking>,
     /// Beat alignment against the file's beats, or (without them) against the tracked ones.
     pub beats: Option<Beats>,
+    /// Where the robot's measured hand struck, on the music's timeline and the wall clock
+    /// (to set beside a recording of what the audience heard).
+    pub robot_ictus: Option<RobotIctus>,
     /// What `beats` is measured against: `"known"` (the file's beats.json) or `"tracked"`.
     pub beats_reference: Option<String>,
     /// The file's beats as tracked for the lock (`sync.mode = "beats"`).
@@ -416,7 +422,14 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let scene = run
         .record
         .map(|_| RobotScene::new(&retargeter, &hinge_of_servo));
-    let recorder = Recorder::start(receiver, run.record, joint_names.clone(), scene)?;
+    let wall_clock = WallClock::start();
+    let recorder = Recorder::start(
+        receiver,
+        run.record,
+        joint_names.clone(),
+        scene,
+        &wall_clock,
+    )?;
     let mut control = ControlLoop {
         chain: &mut chain,
         retargeter,
@@ -426,6 +439,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         duration_s: run.duration_s,
         status: run.status.clone(),
         playback: player.as_ref().map(Player::clock),
+        wall_clock,
     };
     let outcome = control.run(&frames, clock, &run.stop, &telemetry);
     let playback = playback_report(player, silent_because);
@@ -470,6 +484,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             &hinge_of_servo,
         )
     });
+    let robot_ictus = analysis::robot_ictus(&collected.control, &mut retargeter, &hinge_of_servo);
     let beats_reference = beats
         .as_ref()
         .and(reference)
@@ -496,8 +511,10 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         outcome,
         telemetry_dropped: dropped,
         control_period_s,
+        started_unix_s: wall_clock.unix_s(),
         tracking,
         beats,
+        robot_ictus,
         beats_reference,
         tracked_beats: timings.tracked_beats.clone(),
         playback,

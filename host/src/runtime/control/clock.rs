@@ -126,8 +126,11 @@ impl MusicClock {
     }
 }
 
-/// A fixed cycle period: each cycle sleeps to its deadline; a late cycle counts as an overrun
-/// and the next one starts at once, rather than a burst of cycles catching up.
+/// A fixed cycle period on a fixed grid: each cycle sleeps to its deadline. A cycle that ends
+/// late counts as an overrun; if it is late by less than a period the grid holds (the next cycle
+/// starts at once and ends on its own deadline, so a slow cycle now and then costs no period),
+/// and if it is later than that the grid starts again from now, rather than a burst of cycles
+/// catching up (ROS's `Rate::sleep` does the same).
 #[derive(Clone, Debug)]
 pub struct Pacer {
     period: Duration,
@@ -143,18 +146,36 @@ impl Pacer {
         }
     }
 
-    /// Waits for the end of this cycle; returns whether it overran.
-    pub fn wait(&mut self) -> bool {
+    /// Waits for the end of this cycle.
+    pub fn wait(&mut self) -> Pace {
         self.deadline += self.period;
         let now = Instant::now();
-        if now > self.deadline {
-            self.deadline = now;
-            true
-        } else {
+        if now <= self.deadline {
             std::thread::sleep(self.deadline - now);
-            false
+            return Pace::OnTime;
+        }
+        let late = now - self.deadline;
+        if late <= self.period {
+            return Pace::Late { skipped: 0 };
+        }
+        self.deadline = now;
+        Pace::Late {
+            skipped: (late.as_secs_f64() / self.period.as_secs_f64()) as u64,
         }
     }
+}
+
+/// How a cycle ended against its deadline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pace {
+    /// In time: the pacer slept to the deadline.
+    OnTime,
+    /// After it; `skipped` whole periods were lost when it was later than a period (the grid
+    /// started again).
+    Late {
+        /// Periods lost, 0 when the grid held.
+        skipped: u64,
+    },
 }
 
 #[cfg(test)]
@@ -224,20 +245,39 @@ mod tests {
     }
 
     #[test]
-    fn the_pacer_keeps_the_period_and_a_late_cycle_does_not_start_a_burst() {
+    fn the_pacer_holds_its_grid_through_a_slow_cycle_and_restarts_it_after_a_stall() {
         let start = Instant::now();
-        let mut pacer = Pacer::new(20 * MS, start);
-        pacer.wait();
+        let mut pacer = Pacer::new(40 * MS, start);
+        assert_eq!(pacer.wait(), Pace::OnTime);
         assert!(
-            Instant::now() >= start + 20 * MS,
+            Instant::now() >= start + 40 * MS,
             "a cycle lasts its period"
         );
-        std::thread::sleep(50 * MS);
-        let late = Instant::now();
-        assert!(pacer.wait(), "50 ms of work in a 20 ms cycle is late");
-        // The next cycle has a whole period again, rather than a burst of cycles catching up
-        // (which would return at once).
+        // 70 ms of work in a 40 ms cycle: late by less than a period, so the next cycle ends
+        // on the grid, 120 ms from the start (a pacer that started again from the late cycle's
+        // end would end it at 150 ms or later).
+        std::thread::sleep(70 * MS);
+        assert_eq!(
+            pacer.wait(),
+            Pace::Late { skipped: 0 },
+            "70 ms of work in a 40 ms cycle is late"
+        );
+        assert_eq!(
+            pacer.wait(),
+            Pace::OnTime,
+            "the next cycle had time to spare"
+        );
+        let at = Instant::now().duration_since(start);
+        assert!(at >= 120 * MS && at < 145 * MS, "the grid held: {at:?}");
+        // A stall of several periods starts the grid again: the next cycle has a whole period,
+        // rather than a burst of cycles catching up (which would return at once).
+        std::thread::sleep(150 * MS);
+        let stalled = Instant::now();
+        assert!(
+            matches!(pacer.wait(), Pace::Late { skipped: 2 | 3 }),
+            "110 ms past a deadline is two whole periods lost"
+        );
         pacer.wait();
-        assert!(Instant::now() >= late + 20 * MS);
+        assert!(Instant::now() >= stalled + 40 * MS);
     }
 }

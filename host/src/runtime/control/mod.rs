@@ -28,11 +28,13 @@ use firmware_shared::KeypointFrame;
 use firmware_shared::safety::LimitReport;
 
 use crate::inference::StampedKeypoints;
-use crate::record::telemetry::{ControlSample, KeypointValues, Phase, Telemetry, TelemetrySender};
+use crate::record::telemetry::{
+    ControlSample, KeypointValues, Phase, Telemetry, TelemetrySender, WallClock,
+};
 use crate::servo::{AnswerWait, ChainError, MAX_JOINTS, ServoBus, ServoChain};
 
 use super::config::ConductConfig;
-use clock::{MusicClock, MusicTimes, Pacer};
+use clock::{MusicClock, MusicTimes, Pace, Pacer};
 use cycle::{CycleRead, StateReads};
 use intake::{FrameIntake, StageNews};
 use ramp::{RampStep, Ramps};
@@ -74,8 +76,8 @@ pub enum StopReason {
     Duration,
     /// No keypoints came for the watchdog's time.
     InferenceStalled(String),
-    /// The inference stage failed.
-    InferenceFailed(String),
+    /// The listening stage failed: its input device, its features or its network.
+    ListeningFailed(String),
     /// A servo reported a fault or stopped answering.
     ServoFault(String),
     /// The bus itself failed: nothing more could be sent.
@@ -99,7 +101,7 @@ impl std::fmt::Display for StopReason {
             StopReason::Interrupted => write!(f, "interrupted"),
             StopReason::Duration => write!(f, "the requested duration passed"),
             StopReason::InferenceStalled(d) => write!(f, "inference stalled: {d}"),
-            StopReason::InferenceFailed(d) => write!(f, "inference failed: {d}"),
+            StopReason::ListeningFailed(d) => write!(f, "listening failed: {d}"),
             StopReason::ServoFault(d) => write!(f, "servo fault: {d}"),
             StopReason::BusLost(d) => write!(f, "servo bus lost: {d}"),
         }
@@ -111,8 +113,12 @@ impl std::fmt::Display for StopReason {
 pub struct ControlCounters {
     /// Control cycles run.
     pub cycles: u64,
-    /// Cycles that ended after their deadline.
+    /// Cycles that ended after their deadline (on the 100 Hz grid: a cycle after a late one
+    /// starts late, and is late too unless it has time to spare).
     pub overruns: u64,
+    /// Whole periods lost to cycles later than a period (the grid then starts again): what
+    /// lateness cost the loop's rate.
+    pub skipped_periods: u64,
     /// Cycles in which some servos did not answer the state read (their angles missing).
     pub partial_reads: u64,
     /// Cycles without a state read.
@@ -191,6 +197,8 @@ pub struct ControlLoop<'a, B: ServoBus> {
     pub status: Arc<LiveStatus>,
     /// A file's music played aloud: its clock times the loop (see [`MusicClock::with_playback`]).
     pub playback: Option<Arc<crate::audio::PlaybackClock>>,
+    /// The run's wall clock, the telemetry's time (the loop's time 0 is its origin).
+    pub wall_clock: WallClock,
 }
 
 impl ControlCounters {
@@ -286,8 +294,9 @@ impl<B: ServoBus> ControlLoop<'_, B> {
     ) -> Result<ControlOutcome, ChainError> {
         let n = self.hinge_of_servo.len();
         let safety = self.config.safety.clone();
-        let loop_start = Instant::now();
-        let wall = |t: Instant| t.duration_since(loop_start).as_secs_f64();
+        let wall_clock = self.wall_clock;
+        let loop_start = wall_clock.origin();
+        let wall = |t: Instant| wall_clock.wall_s(t);
         let event = |text: String, warning: bool| {
             telemetry.send(Telemetry::Event {
                 wall_s: wall(Instant::now()),
@@ -338,7 +347,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             match intake.take(frames, clock, wall(now), &mut counters, telemetry) {
                 Some(StageNews::Ended) => event("the music has ended".into(), false),
                 Some(StageNews::Failed(message)) => {
-                    stopping.get_or_insert(StopReason::InferenceFailed(message));
+                    stopping.get_or_insert(StopReason::ListeningFailed(message));
                 }
                 None => {}
             }
@@ -452,8 +461,9 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             let work_s = now.elapsed().as_secs_f64();
             let sample = control_sample(times, wall(now), ramps.phase(), &angles, &report, work_s);
             telemetry.send(Telemetry::Control(sample));
-            if pacer.wait() {
+            if let Pace::Late { skipped } = pacer.wait() {
                 counters.overruns += 1;
+                counters.skipped_periods += skipped;
             }
         }
         let torque_off = self.chain.disable_torque().is_ok();

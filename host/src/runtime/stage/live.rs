@@ -17,7 +17,8 @@ use conductor_models::{MelFrame, Reference};
 
 use super::{Stage, StageTimings, timings};
 use crate::audio::{
-    Drained, FileSource, MicSource, SampleReceiver, SourceStats, StreamingResampler, drain,
+    Drained, FileSource, MicSource, PaceFault, SampleReceiver, SourceStats, StreamingResampler,
+    drain,
 };
 use crate::inference::{InferenceError, Listener, PulsedGenerator, StampedKeypoints};
 use crate::runtime::control::StageMessage;
@@ -101,6 +102,14 @@ impl Source {
             Source::File(file) => file.started(),
         }
     }
+
+    /// A device off the wall clock (a file is played on it).
+    fn pace_fault(&self) -> Option<PaceFault> {
+        match self {
+            Source::Mic(mic) => mic.pace_fault(),
+            Source::File(_) => None,
+        }
+    }
 }
 
 /// A source, its ring, and the resampler its samples need.
@@ -151,7 +160,7 @@ fn run_live(
         source,
         mut samples,
         mut resampler,
-        ..
+        label,
     } = opened;
     let started = source.started();
     // A microphone has no loudest band known ahead: the default reference, for a file too.
@@ -162,6 +171,7 @@ fn run_live(
     }
     let (mut resampled, mut frames, mut processing) = (Vec::new(), Vec::new(), Vec::new());
     let mut not_numbers = None;
+    let mut off_the_clock = None;
     let drained = drain(
         &mut samples,
         source.stats(),
@@ -174,6 +184,12 @@ fn run_live(
             let pushed = stats.pushed_samples.load(Ordering::Relaxed);
             if bad >= u64::from(SAMPLE_RATE_HZ) && 2 * bad > pushed {
                 not_numbers = Some((bad, pushed));
+                return Ok(ControlFlow::Break(()));
+            }
+            // Nor is one that delivers faster or slower than real time: the robot would
+            // conduct music nobody is hearing.
+            if let Some(fault) = source.pace_fault() {
+                off_the_clock = Some(fault);
                 return Ok(ControlFlow::Break(()));
             }
             let block = match &mut resampler {
@@ -210,6 +226,9 @@ fn run_live(
                  {pushed}: check its sample format"
             ))
         }),
+        _ if off_the_clock.is_some() => {
+            off_the_clock.map(|fault| StageMessage::Failed(format!("{label}: {fault}")))
+        }
         (Ok(Drained::Ended), Source::File(_)) => Some(StageMessage::Ended),
         (Ok(Drained::Ended), Source::Mic(_)) => Some(StageMessage::Failed(
             "the input device stopped (unplugged?)".into(),

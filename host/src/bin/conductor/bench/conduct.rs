@@ -147,7 +147,7 @@ pub fn faults_report(
     faulted: &[(String, ConductReport)],
 ) -> String {
     let mut s = String::from(
-        "under wire faults      cycles (clean / faulted / ratio)   late cycles % (clean / faulted)   reads missing servos / none, %   robot beat F (clean / faulted)   stop\n",
+        "under wire faults      cycles (clean / faulted / ratio)   late cycles % (clean / faulted)   periods skipped (clean / faulted)   reads missing servos / none, %   robot beat F (clean / faulted)   stop\n",
     );
     for ((name, c), (_, f)) in clean.iter().zip(faulted) {
         let (cc, fc) = (&c.outcome.counters, &f.outcome.counters);
@@ -159,13 +159,15 @@ pub fn faults_report(
                 .map_or_else(|| "—".into(), |m| format!("{:.2}", m.f_measure))
         };
         s += &format!(
-            "{:<22} {:>6} / {:>6} / {:>5.3}            {:>5.1} / {:<5.1}                   {:>5.1} / {:<5.1}                      {:>4} / {:<4}                   {}\n",
+            "{:<22} {:>6} / {:>6} / {:>5.3}            {:>5.1} / {:<5.1}                   {:>5} / {:<5}                         {:>5.1} / {:<5.1}                      {:>4} / {:<4}                   {}\n",
             name.chars().take(22).collect::<String>(),
             cc.cycles,
             fc.cycles,
             fc.cycles as f64 / cc.cycles.max(1) as f64,
             percent(cc.overruns, cc.cycles),
             percent(fc.overruns, fc.cycles),
+            cc.skipped_periods,
+            fc.skipped_periods,
             percent(fc.partial_reads, fc.cycles),
             percent(fc.failed_reads, fc.cycles),
             robot_f(c),

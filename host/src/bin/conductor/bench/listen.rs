@@ -2,6 +2,7 @@
 //! inference time of the pulsed generator (median and p99), the features' time per block, and
 //! the audio-to-keypoint latency beyond the network's lookahead.
 
+use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
 
 use conductor_models::Reference;
@@ -48,7 +49,7 @@ pub fn run(model: ModelFile) -> Result<ListenBench, InferenceError> {
         source.stats(),
         &mut samples,
         &AtomicBool::new(false),
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )?;
     listener.finish(&mut frames)?;
     // The flushed tail after the end was not heard in real time: only frames before it count.

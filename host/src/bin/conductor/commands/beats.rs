@@ -104,6 +104,9 @@ fn listen(device: Option<&str>, duration_s: Option<f64>, network: bool) -> Resul
         if duration_s.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             return Ok(ControlFlow::Break(()));
         }
+        if let Some(fault) = mic.pace_fault() {
+            bail!("{}: {fault}", mic.device);
+        }
         resampled.clear();
         resampler
             .push(block, &mut resampled)

@@ -1,6 +1,7 @@
 //! `conductor listen` (a file played in real time, or a microphone) and `conductor devices`.
 
 use std::io::Write as _;
+use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -64,15 +65,27 @@ fn listen_mic(args: &ListenArgs, device: Option<&str>, stop: &AtomicBool) -> Res
         resampler,
         Listener::new(pulsed, Reference::default(), None, args.seed),
     );
+    let mut off_the_clock = None;
     let (frames, ended) = listen_to(&mut listener, mic.stats(), &mut samples, stop, |l, f| {
-        status(mic.stats(), mic.started(), l, f, 1.0)
+        status(mic.stats(), mic.started(), l, f, 1.0);
+        // A device that delivers faster or slower than real time is not a microphone.
+        off_the_clock = mic.pace_fault();
+        if off_the_clock.is_some() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
     })?;
     if ended {
         eprintln!("\nthe input device stopped (unplugged?)");
     }
     eprintln!();
     summary(mic.stats(), mic.started(), &listener, &frames, 1.0);
-    record(args, &frames)
+    record(args, &frames)?;
+    match off_the_clock {
+        Some(fault) => bail!("\"{}\": {fault}", mic.device),
+        None => Ok(()),
+    }
 }
 
 fn record(args: &ListenArgs, frames: &[StampedKeypoints]) -> Result<()> {
@@ -132,7 +145,8 @@ fn play_file<L: KeypointStream>(
     let (source, mut samples) = FileSource::play(audio, 2.0, args.speed);
     let (mut frames, ended) =
         listen_to(&mut listener, source.stats(), &mut samples, stop, |l, f| {
-            status(source.stats(), source.started(), l, f, args.speed)
+            status(source.stats(), source.started(), l, f, args.speed);
+            ControlFlow::Continue(())
         })?;
     if ended {
         listener.finish(&mut frames)?;
