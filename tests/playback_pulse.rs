@@ -596,3 +596,54 @@ fn a_microphone_whose_sound_server_dies_stops_the_run_softly() {
         .expect("cycles");
     assert!(cycles < 1_500, "{cycles} cycles");
 }
+
+#[test]
+fn listen_to_the_sound_server_s_monitor_keeps_pace_with_the_music() {
+    let _turn = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(server) = SoundServer::start("listen, monitor") else {
+        return;
+    };
+    let work = tempfile::tempdir().expect("temp");
+    let wav = work.path().join("demo.wav");
+    conductor_tests::write_wav_i16(&wav, &demo_samples(), 1, 22_050).expect("wav");
+    let frames_path = work.path().join("frames.npy");
+    let started = std::time::Instant::now();
+    let listener = server
+        .command(conductor_binary())
+        .env("PULSE_SOURCE", "stage.monitor")
+        .args(["listen", "--mic", "alsa:pulse", "--record"])
+        .arg(&frames_path)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(work.path().join("stderr.txt")).expect("stderr"))
+        .spawn()
+        .expect("runs");
+    let player = server
+        .command("paplay")
+        .arg("--device=stage")
+        .arg(&wav)
+        .spawn()
+        .expect("paplay");
+    std::thread::sleep(Duration::from_secs(15));
+    let heard_s = started.elapsed().as_secs_f64();
+    interrupt(listener);
+    interrupt(player);
+    let stderr = std::fs::read_to_string(work.path().join("stderr.txt")).expect("stderr");
+    let summary = stderr
+        .lines()
+        .rev()
+        .find(|l| l.contains("frames;"))
+        .unwrap_or_else(|| {
+            panic!("no summary:\n{stderr}");
+        });
+    eprintln!("{summary}");
+    // Captured in real time: no overrun, and no more keypoint frames than 30 a second of the
+    // time it listened (an unpaced device gives thousands), nor many fewer (the model loads and
+    // the network's lookahead take their seconds first).
+    assert!(summary.ends_with("overruns 0"), "{summary}");
+    let frames = conductor_models::npy::read_f32(&frames_path).expect("frames.npy");
+    let count = frames.shape[0] as f64;
+    assert!(
+        count <= 30.0 * heard_s && count >= 30.0 * (heard_s - 6.0),
+        "{count} frames in {heard_s:.1} s"
+    );
+}
