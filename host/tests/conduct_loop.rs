@@ -20,8 +20,13 @@ use firmware_shared::dynamixel::control_table::address;
 /// A conductor beating 1.5 strokes a second with the right hand (image left), the left hand
 /// mirroring it: frame `index` of 30 Hz.
 fn beating(index: usize) -> StampedKeypoints {
+    beating_at(index, 1.5, 0.08)
+}
+
+/// The same, `per_s` strokes a second of `amplitude` (image units).
+fn beating_at(index: usize, per_s: f64, amplitude: f64) -> StampedKeypoints {
     let t = index as f64 / 30.0;
-    let stroke = 0.08 * (std::f64::consts::TAU * 1.5 * t).sin() as f32;
+    let stroke = (amplitude * (std::f64::consts::TAU * per_s * t).sin()) as f32;
     let points: [[f32; 2]; 13] = [
         [0.5, 0.3],
         [0.52, 0.28],
@@ -246,7 +251,12 @@ fn a_stalled_stage_trips_the_watchdog_and_the_arm_comes_to_rest() {
     // The watchdog's half second after the last frame (1 s of music).
     let at = run.samples[stopping].audio_s;
     assert!((1.3..1.7).contains(&at), "stopped at {at} s");
-    // It ended at the rest pose.
+    assert_ended_at_rest(&run);
+}
+
+/// The last command is the rest pose — exactly: the stop's ramp is followed, not scaled about
+/// the strokes' centre.
+fn assert_ended_at_rest(run: &Run) {
     let robot = robot::find("conductor").expect("bundled");
     let map = robot.servos.expect("map");
     let rest = robot.model.rest_pose_rad();
@@ -255,10 +265,27 @@ fn a_stalled_stage_trips_the_watchdog_and_the_arm_comes_to_rest() {
         let h = robot.model.hinge_index(&joint.name).expect("joint");
         let want = map.limits[j].clamp_position(rest[h] as f32);
         assert!(
-            (last.commanded_rad[j] - want).abs() < 0.02,
+            (last.commanded_rad[j] - want).abs() < 1e-4,
             "{}: {} for {want}",
             joint.name,
             last.commanded_rad[j]
         );
     }
+}
+
+#[test]
+fn strokes_too_fast_for_the_servos_are_shrunk_and_the_soft_stop_still_ends_at_rest() {
+    // 3 strokes a second, twice the depth: the limiter has to shrink them (its gain is below
+    // 1 when the stop begins), and the stop must not inherit that.
+    let run = run(|sender| {
+        for index in 0..60 {
+            let _ = sender.send(StageMessage::Frame(beating_at(index, 3.0, 0.16)));
+        }
+        std::thread::sleep(Duration::from_secs(4));
+        drop(sender);
+    });
+    assert!(run.soft_stopped && run.torque_off);
+    assert!(run.counters.motion_limited_cycles > 0, "{:?}", run.counters);
+    assert_within_limits(&run.samples);
+    assert_ended_at_rest(&run);
 }

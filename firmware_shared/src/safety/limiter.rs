@@ -165,6 +165,12 @@ impl<const N: usize> SafetyLimiter<N> {
         self.mode
     }
 
+    /// Changes the mode, carrying on from the present motion (each joint's position and speed
+    /// kept): a switch mid-stroke never asks a joint to stop at once.
+    pub fn set_mode(&mut self, mode: LimiterMode) {
+        self.mode = mode;
+    }
+
     /// (Re)starts from the measured pose, at rest.
     pub fn start(&mut self, present_rad: &[f32]) -> Result<(), LimiterError> {
         self.check_len(present_rad.len())?;
@@ -511,5 +517,34 @@ mod tests {
             SafetyLimiter::<2>::new(&[joint(), bad], LimiterMode::Delay),
             Err(LimiterError::Limits { joint: 1, .. })
         ));
+    }
+
+    #[test]
+    fn a_switch_to_delay_mid_stroke_keeps_the_speed_and_then_reaches_the_target() {
+        let l = joint();
+        let mut limiter = SafetyLimiter::<4>::new(&[l], LimiterMode::preserve_beat()).expect("ok");
+        limiter.start(&[0.0]).expect("finite");
+        // A stroke that is too fast (the beat mode shrinks it), then a stop at 0.5 in Delay.
+        let mut c = [0.0];
+        let (mut p, mut v) = (0.0f32, 0.0f32);
+        for k in 0..150 {
+            if k == 100 {
+                limiter.set_mode(LimiterMode::Delay);
+            }
+            let t = if k < 100 {
+                0.8 * libm::sinf(TAU * 2.5 * k as f32 * DT)
+            } else {
+                0.5
+            };
+            limiter.limit(&[t], DT, &mut c).expect("ok");
+            let v_next = (c[0] - p) / DT;
+            let a = (v_next - v) / DT;
+            assert!(
+                a.abs() <= l.max_acceleration_rad_s2 * 1.001 + 0.1,
+                "step {k}: accel {a}"
+            );
+            (p, v) = (c[0], v_next);
+        }
+        assert!((c[0] - 0.5).abs() < 1e-5, "{}", c[0]);
     }
 }

@@ -199,15 +199,15 @@ impl<B: ServoBus> ServoChain<B> {
     }
 
     /// Changes how the limiter meets its bounds (say, [`LimiterMode::Delay`] for a
-    /// point-to-point move), carrying on from the last commanded pose, at rest.
-    pub fn set_limiter_mode(&mut self, mode: LimiterMode) -> Result<(), ChainError> {
-        let positions: Vec<f32> = self.limiter.positions().collect();
-        let mut limiter = SafetyLimiter::new(&self.map.limits, mode)?;
-        if !positions.is_empty() {
-            limiter.start(&positions)?;
-        }
-        self.limiter = limiter;
-        Ok(())
+    /// point-to-point move or the soft stop), carrying on from the last command's pose and
+    /// speed.
+    pub fn set_limiter_mode(&mut self, mode: LimiterMode) {
+        self.limiter.set_mode(mode);
+    }
+
+    /// How the limiter meets its bounds now.
+    pub fn limiter_mode(&self) -> LimiterMode {
+        self.limiter.mode()
     }
 
     fn joint_error(&self, index: usize, source: BusError) -> ChainError {

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 use conductor_kinematics::retarget::Retargeter;
 use conductor_models::contract::MOTION_VALUES_PER_FRAME;
 use firmware_shared::KeypointFrame;
-use firmware_shared::safety::LimitReport;
+use firmware_shared::safety::{LimitReport, LimiterMode};
 
 use crate::inference::StampedKeypoints;
 use crate::record::telemetry::{
@@ -307,6 +307,8 @@ impl<B: ServoBus> ControlLoop<'_, B> {
 
         // The chain is set to leave faults to us: a fault stops the run softly.
         self.chain.set_torque_off_on_fault(false);
+        // The soft stop switches the limiter to Delay; the next run starts in this mode again.
+        let run_mode = self.chain.limiter_mode();
         let start_pose = self.chain.enable_torque()?;
         event(format!("torque on at {start_pose:?} rad"), false);
 
@@ -365,6 +367,10 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             if let Some(reason) = &stopping
                 && ramps.begin_stop(now, &commanded)
             {
+                // No beat to keep on the way to rest: the stop's ramp is followed as it is, not
+                // scaled about the strokes' centre (which left a joint 6° short of rest when the
+                // torque went off).
+                self.chain.set_limiter_mode(LimiterMode::Delay);
                 event(format!("soft stop: {reason}"), reason.is_fault());
             }
 
@@ -402,6 +408,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                     let reason = StopReason::BusLost(crate::error_chain(&e));
                     event(format!("stopped at once: {reason}"), true);
                     let torque_off = self.chain.disable_torque().is_ok();
+                    self.chain.set_limiter_mode(run_mode);
                     return Ok(ControlOutcome {
                         stop: stopping.filter(|s| s.is_fault()).unwrap_or(reason),
                         soft_stopped: false,
@@ -467,6 +474,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             }
         }
         let torque_off = self.chain.disable_torque().is_ok();
+        self.chain.set_limiter_mode(run_mode);
         event(
             if torque_off {
                 "torque off".into()

@@ -205,7 +205,7 @@ fn move_joint(
         );
     }
     // Point to point: keep the amplitude, arrive when the bounds allow.
-    chain.set_limiter_mode(LimiterMode::Delay)?;
+    chain.set_limiter_mode(LimiterMode::Delay);
     let mut targets = chain.enable_torque()?;
     targets[index] = reachable;
     let mut commands = vec![0.0; targets.len()];
