@@ -120,6 +120,39 @@ fn scan_info_and_move_through_the_limiter() {
 }
 
 #[test]
+fn the_return_delay_is_written_to_every_servo_and_read_back() {
+    let (pty, _dir, map) = setup();
+    let port = pty.path().to_str().expect("utf-8 path").to_string();
+    let map = map.to_str().expect("utf-8 path").to_string();
+    let delay = |pty: &PtyServos| {
+        pty.with_bus(|b| {
+            b.servos()
+                .iter()
+                .map(|s| s.table()[usize::from(address::RETURN_DELAY_TIME)])
+                .collect::<Vec<_>>()
+        })
+    };
+    // The factory's 250 × 2 µs.
+    assert_eq!(delay(&pty), [250, 250]);
+    let args = ["servos", "return-delay", "--port", &port, "--robot", &map];
+    let (ok, out, err) = run(&args);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("right_elbow") && out.contains("servo   7: return delay 0 µs"),
+        "{out}"
+    );
+    assert_eq!(delay(&pty), [0, 0]);
+    let (ok, _, err) = run(&[&args[..], &["--us", "100"]].concat());
+    assert!(ok, "{err}");
+    assert_eq!(delay(&pty), [50, 50]);
+    // Beyond the register: refused before anything is written.
+    let (ok, _, err) = run(&[&args[..], &["--us", "1000"]].concat());
+    assert!(!ok);
+    assert!(err.contains("0–508 µs"), "{err}");
+    assert_eq!(delay(&pty), [50, 50]);
+}
+
+#[test]
 fn bad_maps_ports_and_joints_are_clear_errors() {
     let (pty, dir, map) = setup();
     let port = pty.path().to_str().expect("utf-8 path").to_string();

@@ -56,6 +56,9 @@ pub enum ChainError {
         /// The faults, in words.
         faults: String,
     },
+    /// A Return Delay Time the servos cannot take.
+    #[error("a Return Delay Time of {0} µs: the servos take 0–508 µs")]
+    ReturnDelay(u32),
     /// The limiter refused the call.
     #[error("safety limiter")]
     Limiter(#[from] LimiterError),
@@ -254,6 +257,29 @@ impl<B: ServoBus> ServoChain<B> {
                 .map_err(|e| self.joint_error(index, e))?;
         }
         Ok(())
+    }
+
+    /// Writes every servo's Return Delay Time (EEPROM, so the torque goes off first), the wait
+    /// between an instruction and its answer: `delay_us` rounded down to the register's 2 µs,
+    /// at most 508 µs. The factory's 500 µs is 5 ms of every control cycle with ten servos
+    /// (their Sync Read answers one after another). Reads each back; returns them, µs.
+    pub fn write_return_delay(&mut self, delay_us: u32) -> Result<Vec<u32>, ChainError> {
+        let register = u8::try_from(delay_us / 2)
+            .ok()
+            .filter(|r| *r <= 254)
+            .ok_or(ChainError::ReturnDelay(delay_us))?;
+        self.disable_torque()?;
+        let mut written = Vec::with_capacity(self.ids.len());
+        for index in 0..self.ids.len() {
+            let id = self.ids[index];
+            let mut back = [0u8];
+            let bus = &mut self.bus;
+            with_retries(|| bus.write(id, address::RETURN_DELAY_TIME, &[register]))
+                .and_then(|_| with_retries(|| bus.read(id, address::RETURN_DELAY_TIME, &mut back)))
+                .map_err(|e| self.joint_error(index, e))?;
+            written.push(2 * u32::from(back[0]));
+        }
+        Ok(written)
     }
 
     /// Switches the torque on without a jump: reads the present pose, makes it the goal,

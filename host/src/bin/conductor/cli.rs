@@ -587,6 +587,16 @@ pub enum ServosCommand {
     },
     /// Write each joint's range into its servo's Min/Max Position Limit (EEPROM; torque goes off).
     WriteLimits(RobotArgs),
+    /// Set each servo's Return Delay Time, the wait before it answers (EEPROM; torque goes off).
+    /// The factory's 500 µs is 5 ms of every 10 ms control cycle with ten servos.
+    ReturnDelay {
+        /// The robot.
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// The delay, µs (0–508, in steps of 2).
+        #[arg(long, default_value_t = 0)]
+        us: u32,
+    },
     /// Reboot a joint's servo, clearing its hardware error (its torque comes back off).
     Reboot {
         /// The robot.

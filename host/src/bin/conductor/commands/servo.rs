@@ -78,6 +78,18 @@ pub fn run(command: ServosCommand) -> Result<()> {
             }
             Ok(())
         }
+        ServosCommand::ReturnDelay { robot, us } => {
+            let mut chain = connect(&robot)?;
+            let written = chain.write_return_delay(us)?;
+            for (joint, delay_us) in chain.map().joints().iter().zip(written) {
+                say!(
+                    "{:<20} servo {:>3}: return delay {delay_us} µs",
+                    joint.name,
+                    joint.id
+                );
+            }
+            Ok(())
+        }
         ServosCommand::Reboot { robot, joint } => {
             let mut chain = connect(&robot)?;
             let index = joint_index(chain.map(), &joint)?;
