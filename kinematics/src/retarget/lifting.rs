@@ -4,7 +4,8 @@
 //! conductor's (and the robot's) left is the image's +x, up is the image's −y, and the depth
 //! toward the camera (the robot's forward, +x) is what the image does not show. Scaled
 //! orthographic lifting recovers it from foreshortening: a bone of known length `L` that
-//! spans `d` in the image leans `±√(L² − d²)` toward or away from the camera. Conducting
+//! spans `d` in the image leans `±√(L² − d²)` toward or away from the camera (near the image
+//! plane, along that curve's tangent: its slope is infinite there). Conducting
 //! gestures happen in front of the body, so the bone leans forward, unless the previous frame
 //! leaned back and the bone is still near the image plane (temporal continuity through the
 //! ambiguous moment). Bone lengths are the longest spans seen so far, starting from
@@ -20,6 +21,9 @@ pub const FOREARM_PER_SHOULDER_WIDTH: f64 = 0.70;
 /// Below this fraction of its length out of the image plane, a bone keeps the previous frame's
 /// sign of depth.
 const AMBIGUOUS_DEPTH: f64 = 0.3;
+/// Beyond this fraction of its length in the image, a bone's depth follows the tangent of
+/// `√(L² − d²)` rather than the curve (see [`depth_fraction`]).
+const TANGENT_FROM: f64 = 0.9;
 
 /// Which arm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -70,6 +74,24 @@ pub fn image_vector(frame: &KeypointFrame, from: Joint, to: Joint) -> Vector3<f6
     Vector3::new(0.0, f64::from(x1 - x0), -f64::from(y1 - y0))
 }
 
+/// The depth of a bone seen at `u` of its length, over its length: `√(1 − u²)` up to
+/// [`TANGENT_FROM`], then along that curve's tangent. The curve's slope is infinite where the
+/// bone lies in the image plane, so a forearm swinging through it (the top of a stroke) jerked
+/// the elbow and the upper-arm yaw at 500 rad/s², five times what the servos can, and the
+/// limiter then shrank the strokes for seconds (on the demo: 210–290 of the 2 500 cycles in the
+/// middle of the piece held back, 26 with the tangent). The tangent's slope is 2.1, and a bone in
+/// the image plane leans 13° toward the camera, where conducting gestures lean anyway (a
+/// smooth curve into the plane needs a slope of 3 or more, and did not help).
+fn depth_fraction(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    if u <= TANGENT_FROM {
+        (1.0 - u * u).sqrt()
+    } else {
+        let at = (1.0 - TANGENT_FROM * TANGENT_FROM).sqrt();
+        at - TANGENT_FROM / at * (u - TANGENT_FROM)
+    }
+}
+
 /// Lifts frames one after another, keeping the bone lengths and the depth signs.
 #[derive(Clone, Debug)]
 pub struct Lifter {
@@ -91,7 +113,7 @@ impl Lifter {
     }
 
     fn lean(&self, span: Vector3<f64>, length: f64, previous: f64) -> Vector3<f64> {
-        let depth = (length * length - span.norm_squared()).max(0.0).sqrt();
+        let depth = length * depth_fraction(span.norm() / length);
         let sign = if depth < AMBIGUOUS_DEPTH * length && previous < 0.0 {
             -1.0
         } else {
@@ -156,13 +178,16 @@ mod tests {
     }
 
     #[test]
-    fn a_hanging_arm_stays_in_the_image_plane_and_a_short_one_leans_forward() {
+    fn a_hanging_arm_leans_a_little_forward_and_a_short_one_more() {
         let mut lifter = Lifter::new(false);
-        // Upper arm straight down, full length (0.166 = 0.83 × 0.2): no depth.
+        // Upper arm straight down, full length (0.166 = 0.83 × 0.2): in the image plane, so
+        // 13° toward the camera (see `depth_fraction`).
         let [right, _] = lifter
             .lift(&frame([0.0, 0.166], [0.0, 0.306]))
             .expect("finite");
-        assert!((right.upper.into_inner() - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-3);
+        let lean = right.upper.x.atan2(-right.upper.z).to_degrees();
+        assert!((lean - 12.9).abs() < 0.2, "{lean}");
+        assert!(right.upper.y.abs() < 1e-9);
         // Upper arm seen at half its length: it leans 60° toward the camera.
         let [right, _] = lifter
             .lift(&frame([0.0, 0.083], [0.0, 0.223]))
@@ -173,7 +198,25 @@ mod tests {
         let [right, _] = lifter
             .lift(&frame([0.166, 0.0], [0.306, 0.0]))
             .expect("finite");
-        assert!(right.upper.y > 0.99);
+        assert!(right.upper.y > 0.97, "{:?}", right.upper);
+    }
+
+    #[test]
+    fn the_depth_is_the_orthographic_one_until_it_turns_steep_then_its_tangent() {
+        assert_eq!(depth_fraction(0.0), 1.0);
+        assert!((depth_fraction(0.6) - 0.8).abs() < 1e-12);
+        // Continuous where the tangent takes over, its slope bounded from there on.
+        let at = depth_fraction(TANGENT_FROM);
+        assert!((depth_fraction(TANGENT_FROM + 1e-9) - at).abs() < 1e-8);
+        let mut u = TANGENT_FROM;
+        while u < 1.0 {
+            let slope = (depth_fraction(u + 1e-4) - depth_fraction(u)) / 1e-4;
+            assert!((-2.1..0.0).contains(&slope), "slope {slope} at {u}");
+            u += 1e-3;
+        }
+        // A bone in the image plane leans 13° toward the camera.
+        let lean = depth_fraction(1.0).atan().to_degrees();
+        assert!((lean - 12.9).abs() < 0.1, "{lean}");
     }
 
     #[test]
