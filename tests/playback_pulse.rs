@@ -461,8 +461,12 @@ fn demo_samples() -> Vec<f32> {
 }
 
 /// The run stopped softly because of its input device, and said so with every one of
-/// `needles`.
-fn assert_stopped_for_the_device(out: &Output, report: &serde_json::Value, needles: &[&str]) {
+/// `needles`; returns its control cycles.
+fn assert_stopped_for_the_device(
+    out: &Output,
+    report: &serde_json::Value,
+    needles: &[&str],
+) -> u64 {
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{}", stderr.lines().last().unwrap_or_default());
     assert!(!out.status.success(), "{stderr}");
@@ -477,6 +481,7 @@ fn assert_stopped_for_the_device(out: &Output, report: &serde_json::Value, needl
     assert_eq!(outcome["soft_stopped"], true, "{outcome}");
     assert_eq!(outcome["torque_off"], true, "{outcome}");
     assert!(!stderr.contains("panicked"), "{stderr}");
+    outcome["counters"]["cycles"].as_u64().expect("cycles")
 }
 
 #[test]
@@ -484,11 +489,9 @@ fn a_device_faster_than_real_time_stops_the_run_softly() {
     let Some((out, report)) = conduct_from_pipe("fast device", demo_samples(), 3.0) else {
         return;
     };
-    assert_stopped_for_the_device(&out, &report, &["× real time", "not paced by a clock"]);
+    let cycles =
+        assert_stopped_for_the_device(&out, &report, &["× real time", "not paced by a clock"]);
     // Said within seconds of the device settling, not after the music it raced through.
-    let cycles = report["outcome"]["counters"]["cycles"]
-        .as_u64()
-        .expect("cycles");
     assert!(cycles < 1_000, "{cycles} cycles before the stop");
 }
 
@@ -585,15 +588,9 @@ fn a_microphone_whose_sound_server_dies_stops_the_run_softly() {
         stderr: std::fs::read(&stderr_path).expect("stderr"),
     };
     let report = report(&dir);
-    assert_stopped_for_the_device(
-        &out,
-        &report,
-        &["delivered nothing for", "sound server gone"],
-    );
+    let needles = ["delivered nothing for", "sound server gone"];
+    let cycles = assert_stopped_for_the_device(&out, &report, &needles);
     // It stopped at the kill, not at the end of the 20 s.
-    let cycles = report["outcome"]["counters"]["cycles"]
-        .as_u64()
-        .expect("cycles");
     assert!(cycles < 1_500, "{cycles} cycles");
 }
 
