@@ -460,6 +460,12 @@ fn demo_samples() -> Vec<f32> {
     conductor_host::audio::demo::demo().expect("the demo").0
 }
 
+/// The demo three times over: 33 s of feeding at 3× real time, so that a slow start of the
+/// program under test (a debug build loading its model) still finds the device racing.
+fn demo_thrice() -> Vec<f32> {
+    demo_samples().repeat(3)
+}
+
 /// The run stopped softly because of its input device, and said so with every one of
 /// `needles`; returns its control cycles.
 fn assert_stopped_for_the_device(
@@ -486,7 +492,7 @@ fn assert_stopped_for_the_device(
 
 #[test]
 fn a_device_faster_than_real_time_stops_the_run_softly() {
-    let Some((out, report)) = conduct_from_pipe("fast device", demo_samples(), 3.0) else {
+    let Some((out, report)) = conduct_from_pipe("fast device", demo_thrice(), 3.0) else {
         return;
     };
     let cycles =
@@ -500,7 +506,7 @@ fn listen_to_a_device_faster_than_real_time_ends_with_the_reason_and_keeps_its_f
     let work = tempfile::tempdir().expect("temp");
     let frames = work.path().join("frames.npy");
     let args = ["listen", "--mic", "alsa:pulse", "--record"];
-    let Some(out) = run_on_pipe("listen, fast device", demo_samples(), 3.0, &args, &frames) else {
+    let Some(out) = run_on_pipe("listen, fast device", demo_thrice(), 3.0, &args, &frames) else {
         return;
     };
     let stderr = String::from_utf8_lossy(&out.stderr);
