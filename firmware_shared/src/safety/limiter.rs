@@ -191,11 +191,6 @@ impl<const N: usize> SafetyLimiter<N> {
         Ok(())
     }
 
-    /// The last commanded positions, rad (empty before [`start`](Self::start)).
-    pub fn positions(&self) -> impl Iterator<Item = f32> + '_ {
-        self.state.iter().map(|s| s.position_rad)
-    }
-
     fn check_len(&self, got: usize) -> Result<(), LimiterError> {
         if got == self.limits.len() {
             Ok(())

@@ -170,8 +170,8 @@ fn run_live(
         listener.keep_heard();
     }
     let (mut resampled, mut frames, mut processing) = (Vec::new(), Vec::new(), Vec::new());
-    let mut not_numbers = None;
-    let mut off_the_clock = None;
+    // Why the device is not heard as music, when it is not.
+    let mut device_fault: Option<String> = None;
     let drained = drain(
         &mut samples,
         source.stats(),
@@ -183,13 +183,16 @@ fn run_live(
             let bad = stats.non_finite_samples.load(Ordering::Relaxed);
             let pushed = stats.pushed_samples.load(Ordering::Relaxed);
             if bad >= u64::from(SAMPLE_RATE_HZ) && 2 * bad > pushed {
-                not_numbers = Some((bad, pushed));
+                device_fault = Some(format!(
+                    "the input device gave {bad} samples that are not numbers (NaN or \
+                     infinite) of {pushed}: check its sample format"
+                ));
                 return Ok(ControlFlow::Break(()));
             }
             // Nor is one that delivers faster or slower than real time: the robot would
             // conduct music nobody is hearing.
             if let Some(fault) = source.pace_fault() {
-                off_the_clock = Some(fault);
+                device_fault = Some(format!("{label}: {fault}"));
                 return Ok(ControlFlow::Break(()));
             }
             let block = match &mut resampler {
@@ -220,15 +223,7 @@ fn run_live(
         },
     );
     let end = match (drained, &source) {
-        _ if not_numbers.is_some() => not_numbers.map(|(bad, pushed)| {
-            StageMessage::Failed(format!(
-                "the input device gave {bad} samples that are not numbers (NaN or infinite) of \
-                 {pushed}: check its sample format"
-            ))
-        }),
-        _ if off_the_clock.is_some() => {
-            off_the_clock.map(|fault| StageMessage::Failed(format!("{label}: {fault}")))
-        }
+        _ if device_fault.is_some() => device_fault.map(StageMessage::Failed),
         (Ok(Drained::Ended), Source::File(_)) => Some(StageMessage::Ended),
         (Ok(Drained::Ended), Source::Mic(_)) => Some(StageMessage::Failed(
             "the input device stopped (unplugged?)".into(),
