@@ -107,3 +107,80 @@ fn reference_motions_stay_within_the_limits_and_report_the_metrics() {
         }
     }
 }
+
+/// The reference motions as `conduct` plays them (100 Hz, the keypoints smoothed by 50 ms):
+/// unbounded, the servos' limiter would shape nearly every cycle; retargeted within the servos'
+/// bounds it shapes (almost) none, the bones stay within a few degrees of the unbounded
+/// motion's and the strokes' low points where they were.
+#[test]
+fn within_the_servos_bounds_the_limiter_has_nothing_left_to_shape() {
+    let Some(reference) =
+        reference_dir("within_the_servos_bounds_the_limiter_has_nothing_left_to_shape")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("temp dir");
+    for robot in ["conductor", "robotis-op3"] {
+        for piece in reference_pieces(&reference) {
+            let motion = reference
+                .join("outputs")
+                .join(format!("{piece}.motion.npy"));
+            let out = dir.path().join(format!("{robot}-{piece}.npy"));
+            let report = dir.path().join(format!("{robot}-{piece}.report.json"));
+            let run = Command::new(conductor_binary())
+                .args(["retarget", motion.to_str().expect("utf-8")])
+                .args([
+                    "--robot",
+                    robot,
+                    "--rate-hz",
+                    "100",
+                    "--smoothing-s",
+                    "0.05",
+                ])
+                .args(["--within-servos", "-o", out.to_str().expect("utf-8")])
+                .args(["--report", report.to_str().expect("utf-8")])
+                .output()
+                .expect("runs");
+            assert!(
+                run.status.success(),
+                "{}",
+                String::from_utf8_lossy(&run.stderr)
+            );
+            let r = conductor_tests::read_json(&report);
+            let what = format!("{robot} {piece}");
+            eprintln!("{what}: {} {}", r["servo_limiter"], r["unbounded"]);
+            let number = |v: &serde_json::Value| v.as_f64().expect("number");
+            let limiter = &r["servo_limiter"];
+            let unbounded = &r["unbounded"];
+            let cycles = number(&limiter["cycles"]);
+            // Measured: 0 cycles bounded, 68–96 % unbounded.
+            assert!(
+                number(&limiter["limited_cycles"]) <= 0.05 * cycles,
+                "{what}: {limiter}"
+            );
+            assert!(
+                number(&unbounded["limited_cycles"]) >= 0.5 * cycles,
+                "{what}: {unbounded}"
+            );
+            assert!(number(&r["bounded_frames"]) > 0.0, "{what}");
+            // Measured: 0.5–1.2° more than unbounded.
+            let directions = number(&r["bone_direction_error_deg"]);
+            let free_directions = number(&unbounded["bone_direction_error_deg"]);
+            assert!(
+                directions <= free_directions + 3.0,
+                "{what}: {directions}° against {free_directions}°"
+            );
+            // Measured: every low point kept, the median where it was (0 ms), the largest 40 ms.
+            assert!(
+                number(&unbounded["ictus_kept"]) >= 0.9 * number(&unbounded["ictus_total"]),
+                "{what}: {unbounded}"
+            );
+            assert!(
+                number(&unbounded["ictus_shift_median_s"]) <= 0.0101,
+                "{what}: {unbounded}"
+            );
+            let joints = npy::read_f32(&out).expect("joints");
+            assert_eq!(joints.shape[0], number(&r["frames"]) as u64);
+        }
+    }
+}

@@ -67,6 +67,14 @@ struct Run {
 
 /// Runs the loop on the bundled robot with `feed` sending frames from another thread.
 fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
+    run_with(|_| {}, feed)
+}
+
+/// [`run`] with the configuration changed by `configure` (after the ramps' 0.5 s).
+fn run_with(
+    configure: impl FnOnce(&mut ConductConfig),
+    feed: impl FnOnce(Sender<StageMessage>) + Send + 'static,
+) -> Run {
     let robot = robot::find("conductor").expect("bundled");
     let map = robot.servos.clone().expect("servo map");
     let sim = simulate(&robot).expect("simulated");
@@ -86,6 +94,7 @@ fn run(feed: impl FnOnce(Sender<StageMessage>) + Send + 'static) -> Run {
     let mut config = ConductConfig::default();
     config.safety.soft_start_s = 0.5;
     config.safety.soft_stop_s = 0.5;
+    configure(&mut config);
     let (sender, frames): (Sender<StageMessage>, Receiver<StageMessage>) = channel();
     let feeder = std::thread::spawn(move || feed(sender));
     let (telemetry, receiver) = telemetry_channel(100_000);
@@ -273,17 +282,42 @@ fn assert_ended_at_rest(run: &Run) {
     }
 }
 
+/// 3 strokes a second, twice the depth, for 2 s, then the stop.
+fn too_fast(sender: Sender<StageMessage>) {
+    for index in 0..60 {
+        let _ = sender.send(StageMessage::Frame(beating_at(index, 3.0, 0.16)));
+    }
+    std::thread::sleep(Duration::from_secs(4));
+    drop(sender);
+}
+
+#[test]
+fn strokes_too_fast_for_the_servos_are_planned_within_their_bounds() {
+    // The soft start's own blend is not planned: its default length keeps it within the bounds
+    // (a 0.5 s ramp into these strokes is not).
+    let run = run_with(|c| c.safety.soft_start_s = 2.0, too_fast);
+    assert!(run.soft_stopped && run.torque_off);
+    assert!(
+        run.counters.retarget_bounded_cycles > 20,
+        "{:?}",
+        run.counters
+    );
+    // The limiter finds nothing to shape while the robot conducts.
+    let shaped = run
+        .samples
+        .iter()
+        .filter(|s| s.phase == Phase::Running && s.motion_limited > 0)
+        .count();
+    assert_eq!(shaped, 0, "{:?}", run.counters);
+    assert_within_limits(&run.samples);
+    assert_ended_at_rest(&run);
+}
+
 #[test]
 fn strokes_too_fast_for_the_servos_are_shrunk_and_the_soft_stop_still_ends_at_rest() {
-    // 3 strokes a second, twice the depth: the limiter has to shrink them (its gain is below
-    // 1 when the stop begins), and the stop must not inherit that.
-    let run = run(|sender| {
-        for index in 0..60 {
-            let _ = sender.send(StageMessage::Frame(beating_at(index, 3.0, 0.16)));
-        }
-        std::thread::sleep(Duration::from_secs(4));
-        drop(sender);
-    });
+    // Left to the limiter alone, it has to shrink them (its gain is below 1 when the stop
+    // begins), and the stop must not inherit that.
+    let run = run_with(|c| c.safety.retarget_within_limits = false, too_fast);
     assert!(run.soft_stopped && run.torque_off);
     assert!(run.counters.motion_limited_cycles > 0, "{:?}", run.counters);
     assert_within_limits(&run.samples);

@@ -259,6 +259,33 @@ impl PointIk {
         rest: &[f64],
         q: &mut [f64],
     ) -> IkOutcome {
+        self.solve_in(model, targets, rest, q, |h| model.hinges[h].range_rad)
+    }
+
+    /// [`solve`](Self::solve) with each joint kept within `bounds` (low, high, rad; one pair
+    /// per joint of the model, inside its range) instead of its range: what one control period
+    /// of bounded speed and acceleration can reach from the present pose. A joint whose bounds
+    /// are one value is held there and the others take over its share of the task. `q` must
+    /// start within the bounds.
+    pub fn solve_within(
+        &mut self,
+        model: &RobotModel,
+        targets: &[Point3<f64>],
+        rest: &[f64],
+        bounds: &[(f64, f64)],
+        q: &mut [f64],
+    ) -> IkOutcome {
+        self.solve_in(model, targets, rest, q, |h| Some(bounds[h]))
+    }
+
+    fn solve_in(
+        &mut self,
+        model: &RobotModel,
+        targets: &[Point3<f64>],
+        rest: &[f64],
+        q: &mut [f64],
+        range_of: impl Fn(usize) -> Option<(f64, f64)>,
+    ) -> IkOutcome {
         let n = self.joints.len();
         let m = 3 * self.tasks.len();
         let o = self.options;
@@ -329,7 +356,7 @@ impl PointIk {
                 solved = true;
                 let mut changed = false;
                 for (c, &h) in self.joints.iter().enumerate() {
-                    if let Some((low, high)) = model.hinges[h].range_rad
+                    if let Some((low, high)) = range_of(h)
                         && !s.locked[c]
                         && ((q[h] <= low && s.step[c] < 0.0) || (q[h] >= high && s.step[c] > 0.0))
                     {
@@ -360,7 +387,7 @@ impl PointIk {
             };
             for (c, &h) in self.joints.iter().enumerate() {
                 let mut value = q[h] + s.step[c] * scale;
-                if let Some((low, high)) = model.hinges[h].range_rad {
+                if let Some((low, high)) = range_of(h) {
                     value = value.clamp(low, high);
                 }
                 q[h] = value;

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use conductor_kinematics::retarget::{Method, Retargeter};
 use firmware_shared::KeypointFrame;
+use firmware_shared::safety::JointLimits;
 
 struct Counting;
 
@@ -96,5 +97,43 @@ fn retargeting_a_frame_allocates_nothing_once_warm() {
             );
             assert!(q.iter().all(|v| v.is_finite()));
         }
+    }
+}
+
+#[test]
+fn retargeting_within_motion_bounds_allocates_nothing_once_warm() {
+    let robots = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/robots");
+    // Fast strokes against slow joints: every frame is bounded and its arms solved again.
+    let frames: Vec<KeypointFrame> = (0..300).map(|k| frame(k as f64 / 30.0)).collect();
+    for file in ["conductor.xml", "robotis-op3.xml"] {
+        let model = conductor_kinematics::load(&robots.join(file)).expect("loads");
+        let limits = model
+            .hinges
+            .iter()
+            .map(|h| {
+                h.range_rad.map(|(low, high)| JointLimits {
+                    min_rad: low as f32,
+                    max_rad: high as f32,
+                    max_velocity_rad_s: 0.5,
+                    max_acceleration_rad_s2: 5.0,
+                })
+            })
+            .collect();
+        let mut retargeter = Retargeter::new(model.clone(), Method::BoneDirection).expect("maps");
+        retargeter.bound_motion(limits);
+        let mut q = vec![0.0; model.dof()];
+        for f in &frames[..10] {
+            retargeter.retarget_within(f, 0.01, &mut q);
+        }
+        ALLOCATIONS.store(0, Ordering::Relaxed);
+        COUNTING.with(|c| c.set(true));
+        let mut bounded = 0;
+        for f in &frames[10..] {
+            bounded += usize::from(retargeter.retarget_within(f, 0.01, &mut q).bounded_joints > 0);
+        }
+        COUNTING.with(|c| c.set(false));
+        let count = ALLOCATIONS.load(Ordering::Relaxed);
+        assert_eq!(count, 0, "{file}: {count} allocations in 290 frames");
+        assert!(bounded > 200, "{file}: bounded in {bounded} frames");
     }
 }

@@ -126,16 +126,6 @@ pub struct SafetyLimiter<const N: usize> {
     mode: LimiterMode,
 }
 
-/// The highest speed toward a bound `distance_rad` away from which the joint can still stop
-/// before it, decelerating at `acceleration`, after moving one more step of `dt`.
-fn stopping_speed(distance_rad: f32, acceleration: f32, dt: f32) -> f32 {
-    if distance_rad <= 0.0 {
-        return 0.0;
-    }
-    // v·dt + v²/(2a) = d.
-    acceleration * (libm::sqrtf(dt * dt + 2.0 * distance_rad / acceleration) - dt)
-}
-
 impl<const N: usize> SafetyLimiter<N> {
     /// A limiter for joints with these limits.
     pub fn new(limits: &[JointLimits], mode: LimiterMode) -> Result<Self, LimiterError> {
@@ -268,41 +258,18 @@ impl<const N: usize> SafetyLimiter<N> {
     }
 }
 
-/// The velocities the joint may take in the next step: within its speed bound, one step of
-/// acceleration from its present velocity, and slow enough to stop before either end of its
-/// range. Where these conflict (it is already too fast near an end), it brakes as hard as allowed.
-fn velocity_window(state: &JointState, limits: &JointLimits, dt: f32) -> (f32, f32) {
-    let (a, v_max, v) = (
-        limits.max_acceleration_rad_s2,
-        limits.max_velocity_rad_s,
-        state.velocity_rad_s,
-    );
-    let stop_high = stopping_speed(limits.max_rad - state.position_rad, a, dt);
-    let stop_low = -stopping_speed(state.position_rad - limits.min_rad, a, dt);
-    let low = (-v_max).max(v - a * dt).max(stop_low);
-    let high = v_max.min(v + a * dt).min(stop_high);
-    if low <= high {
-        (low, high)
-    } else {
-        let braked = if v > high { v - a * dt } else { v + a * dt };
-        let braked = braked.clamp(-v_max, v_max);
-        (braked, braked)
-    }
-}
-
 fn delay_step(state: &mut JointState, limits: &JointLimits, target: f32, dt: f32) -> f32 {
-    let (low, high) = velocity_window(state, limits, dt);
-    let v_max = limits.max_velocity_rad_s;
-    let target_velocity = ((target - state.target_rad) / dt).clamp(-v_max, v_max);
-    let error = target - state.position_rad;
-    // Move with the target, closing the gap no faster than lets the joint stop on it: a
-    // tracked target is followed exactly, a distant one is approached without overshoot.
-    let brake = stopping_speed(error.abs(), limits.max_acceleration_rad_s2, dt);
-    let closing = (error / dt - target_velocity).clamp(-brake, brake);
+    let velocity = limits.tracking_velocity(
+        state.position_rad,
+        state.velocity_rad_s,
+        state.target_rad,
+        target,
+        dt,
+    );
     state.target_rad = target;
     state.centre_rad = target;
     state.gain = 1.0;
-    (target_velocity + closing).clamp(low, high)
+    velocity
 }
 
 fn beat_step(
@@ -318,7 +285,7 @@ fn beat_step(
     state.centre_rad += (target - state.centre_rad) * follow;
     let stroke = target - state.centre_rad;
     let gain_allowed = (state.gain + dt / recovery_time_s.max(dt)).min(1.0);
-    let (low, high) = velocity_window(state, limits, dt);
+    let (low, high) = limits.velocity_window(state.position_rad, state.velocity_rad_s, dt);
     // The command's velocity is linear in the gain: v(g) = v0 + g·k.
     let v0 = (state.centre_rad - state.position_rad) / dt;
     let k = stroke / dt;

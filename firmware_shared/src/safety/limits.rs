@@ -43,6 +43,16 @@ impl core::fmt::Display for LimitsError {
 
 impl core::error::Error for LimitsError {}
 
+/// The highest speed toward a bound `distance_rad` away from which a joint can still stop
+/// before it, decelerating at `acceleration`, after moving one more step of `dt`.
+fn stopping_speed(distance_rad: f32, acceleration: f32, dt: f32) -> f32 {
+    if distance_rad <= 0.0 {
+        return 0.0;
+    }
+    // v·dt + v²/(2a) = d.
+    acceleration * (libm::sqrtf(dt * dt + 2.0 * distance_rad / acceleration) - dt)
+}
+
 impl JointLimits {
     /// Checks that the limits can be enforced.
     pub fn validate(&self) -> Result<(), LimitsError> {
@@ -65,6 +75,62 @@ impl JointLimits {
             return Err(LimitsError::NotPositive);
         }
         Ok(())
+    }
+
+    /// The same limits with the velocity and acceleration bounds scaled by `fraction` (0 to 1):
+    /// a planner that stays inside them leaves a margin to the limiter.
+    pub fn with_motion_scaled(&self, fraction: f32) -> Self {
+        Self {
+            max_velocity_rad_s: self.max_velocity_rad_s * fraction,
+            max_acceleration_rad_s2: self.max_acceleration_rad_s2 * fraction,
+            ..*self
+        }
+    }
+
+    /// The velocities (rad/s) the joint may take in the next step of `dt` s from
+    /// `position_rad` moving at `velocity_rad_s`: within its speed bound, one step of
+    /// acceleration from its present velocity, and slow enough to stop before either end of its
+    /// range. Where these conflict (it is already too fast near an end), it brakes as hard as
+    /// allowed.
+    pub fn velocity_window(&self, position_rad: f32, velocity_rad_s: f32, dt: f32) -> (f32, f32) {
+        let (a, v_max, v) = (
+            self.max_acceleration_rad_s2,
+            self.max_velocity_rad_s,
+            velocity_rad_s,
+        );
+        let stop_high = stopping_speed(self.max_rad - position_rad, a, dt);
+        let stop_low = -stopping_speed(position_rad - self.min_rad, a, dt);
+        let low = (-v_max).max(v - a * dt).max(stop_low);
+        let high = v_max.min(v + a * dt).min(stop_high);
+        if low <= high {
+            (low, high)
+        } else {
+            let braked = if v > high { v - a * dt } else { v + a * dt };
+            let braked = braked.clamp(-v_max, v_max);
+            (braked, braked)
+        }
+    }
+
+    /// The velocity (rad/s) of the next step of `dt` s toward `target_rad` that follows a
+    /// moving target as fast as the bounds allow without overshooting it: the target's own
+    /// velocity (from `previous_target_rad`) plus a closing speed at which the joint can still
+    /// stop on it, within [`velocity_window`](Self::velocity_window). A target the joint can
+    /// follow is followed exactly.
+    pub fn tracking_velocity(
+        &self,
+        position_rad: f32,
+        velocity_rad_s: f32,
+        previous_target_rad: f32,
+        target_rad: f32,
+        dt: f32,
+    ) -> f32 {
+        let (low, high) = self.velocity_window(position_rad, velocity_rad_s, dt);
+        let v_max = self.max_velocity_rad_s;
+        let target_velocity = ((target_rad - previous_target_rad) / dt).clamp(-v_max, v_max);
+        let error = target_rad - position_rad;
+        let brake = stopping_speed(error.abs(), self.max_acceleration_rad_s2, dt);
+        let closing = (error / dt - target_velocity).clamp(-brake, brake);
+        (target_velocity + closing).clamp(low, high)
     }
 
     /// `angle_rad` moved into the position range (NaN becomes the range's middle).

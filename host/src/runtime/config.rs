@@ -24,6 +24,7 @@
 //! max_keypoint_step = 0.2    # image units a keypoint may move in one 30 Hz frame
 //! keypoint_smoothing_s = 0.05  # centred Gaussian on the keypoints (0: none)
 //! max_failed_cycles = 25     # consecutive cycles without a servo's answer before stopping
+//! retarget_within_limits = true  # the retargeter plans within the servos' speed (false: the limiter alone)
 //!
 //! [limits]                   # tighten the servo map's limits (never loosen)
 //! velocity_scale = 1.0       # of each joint's maximum speed
@@ -168,6 +169,10 @@ pub struct Safety {
     pub keypoint_smoothing_s: f64,
     /// Consecutive control cycles without a servo's answer before the run stops.
     pub max_failed_cycles: u32,
+    /// The retargeter keeps every cycle's targets within 95 % of the servos' speed and
+    /// acceleration bounds, the other joints of an arm making up for one held back, so that
+    /// the limiter rarely shapes the motion; `false` leaves the shaping to the limiter alone.
+    pub retarget_within_limits: bool,
 }
 
 impl Default for Safety {
@@ -179,6 +184,7 @@ impl Default for Safety {
             max_keypoint_step: 0.2,
             keypoint_smoothing_s: 0.05,
             max_failed_cycles: 25,
+            retarget_within_limits: true,
         }
     }
 }

@@ -314,6 +314,37 @@ impl ServoMap {
         )
     }
 
+    /// The servos' limits for each joint of `model` (`None` for a joint without a servo), in
+    /// the range both the model and the servo allow: what the retargeter plans within.
+    pub fn motion_limits(
+        &self,
+        model: &conductor_kinematics::RobotModel,
+    ) -> Vec<Option<JointLimits>> {
+        let mut per_hinge = vec![None; model.dof()];
+        for (joint, limits) in self.joints().iter().zip(&self.limits) {
+            let Some(h) = model.hinge_index(&joint.name) else {
+                continue;
+            };
+            let (min_rad, max_rad) = model.hinges[h].range_rad.map_or(
+                (limits.min_rad, limits.max_rad),
+                |(low, high)| {
+                    (
+                        limits.min_rad.max(low as f32),
+                        limits.max_rad.min(high as f32),
+                    )
+                },
+            );
+            if min_rad < max_rad {
+                per_hinge[h] = Some(JointLimits {
+                    min_rad,
+                    max_rad,
+                    ..*limits
+                });
+            }
+        }
+        per_hinge
+    }
+
     /// The joints.
     pub fn joints(&self) -> &[ServoJoint] {
         &self.config.joints

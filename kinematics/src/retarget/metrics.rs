@@ -14,6 +14,8 @@ pub struct RetargetReport {
     pub unreachable_frames: usize,
     /// Frames with NaN keypoints (the previous pose was held).
     pub held_frames: usize,
+    /// Frames in which the motion bounds ([`Retargeter::bound_motion`]) held some joint back.
+    pub bounded_frames: usize,
     /// Mean distance between the robot's elbows and wrists projected into the image (scaled by
     /// the shoulder widths, anchored at the shoulders' midpoint) and the keypoints, image units
     /// (the shoulder width is 0.2).
@@ -29,6 +31,37 @@ pub struct RetargetReport {
     pub ictus_matched: (usize, usize),
     /// Mean |t_robot − t_conductor| of the matched ictus, s.
     pub ictus_offset_s: f64,
+    /// The robot's right wrist height per frame, m.
+    pub wrist_height_m: Vec<f64>,
+}
+
+/// How far the lowest points (ictus) of the height signal `moved` are from those of
+/// `reference` (both at `rate_hz`): (matched within 0.2 s, of the reference's; the median and
+/// the largest |shift| of the matched, s).
+pub fn ictus_shift(reference: &[f64], moved: &[f64], rate_hz: f64) -> ((usize, usize), f64, f64) {
+    let (mut shifts, total) = matched_offsets(&ictus(reference), &ictus(moved), rate_hz);
+    shifts.sort_by(f64::total_cmp);
+    let median = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
+    let largest = shifts.last().copied().unwrap_or(f64::NAN);
+    ((shifts.len(), total), median, largest)
+}
+
+/// For each of the `reference` ictus, the |offset| of the nearest `other` one within 0.2 s, s;
+/// and how many reference ictus there were.
+fn matched_offsets(reference: &[usize], other: &[usize], rate_hz: f64) -> (Vec<f64>, usize) {
+    let window = (0.2 * rate_hz).round() as isize;
+    let offsets = reference
+        .iter()
+        .filter_map(|&c| {
+            other
+                .iter()
+                .map(|&r| r as isize - c as isize)
+                .filter(|d| d.abs() <= window)
+                .min_by_key(|d| d.abs())
+                .map(|d| d.unsigned_abs() as f64 / rate_hz)
+        })
+        .collect();
+    (offsets, reference.len())
 }
 
 /// Times (frame indices) of the lowest points of a height signal: local minima that are
@@ -43,8 +76,8 @@ fn ictus(height: &[f64]) -> Vec<usize> {
         .collect()
 }
 
-/// Retargets `frames` (at `rate_hz`) and measures the result; returns the joint angles too,
-/// `(frames, dof)` row-major.
+/// Retargets `frames` (at `rate_hz`, within the retargeter's motion bounds if it has them) and
+/// measures the result; returns the joint angles too, `(frames, dof)` row-major.
 pub fn retarget_and_measure(
     retargeter: &mut Retargeter,
     frames: &[KeypointFrame],
@@ -68,9 +101,10 @@ pub fn retarget_and_measure(
     let robot_width = (left_shoulder - right_shoulder).norm();
     for (t, frame) in frames.iter().enumerate() {
         let q = &mut q_all[t * dof..(t + 1) * dof];
-        let outcome = retargeter.retarget(frame, q);
+        let outcome = retargeter.retarget_within(frame, 1.0 / rate_hz, q);
         report.unreachable_frames += usize::from(outcome.unreachable_arms > 0);
         report.held_frames += usize::from(outcome.held);
+        report.bounded_frames += usize::from(outcome.bounded_joints > 0);
         let limit = 0.5f64.to_radians();
         if retargeter
             .model()
@@ -154,22 +188,11 @@ pub fn retarget_and_measure(
             peak_accel,
         ));
     }
-    let conductor_ictus = ictus(&conductor_height);
-    let robot_ictus = ictus(&robot_height);
-    let window = (0.2 * rate_hz).round() as isize;
-    let mut offsets = Vec::new();
-    for &c in &conductor_ictus {
-        if let Some(d) = robot_ictus
-            .iter()
-            .map(|&r| r as isize - c as isize)
-            .filter(|d| d.abs() <= window)
-            .min_by_key(|d| d.abs())
-        {
-            offsets.push(d.unsigned_abs() as f64 * dt);
-        }
-    }
-    report.ictus_matched = (offsets.len(), conductor_ictus.len());
+    let (offsets, total) =
+        matched_offsets(&ictus(&conductor_height), &ictus(&robot_height), rate_hz);
+    report.ictus_matched = (offsets.len(), total);
     report.ictus_offset_s = offsets.iter().sum::<f64>() / offsets.len().max(1) as f64;
+    report.wrist_height_m = robot_height;
     (q_all, report)
 }
 

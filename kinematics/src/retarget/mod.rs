@@ -18,7 +18,9 @@
 mod lifting;
 mod map;
 pub mod metrics;
+mod motion;
 
+use firmware_shared::safety::JointLimits;
 use firmware_shared::{Joint, KeypointFrame};
 use nalgebra::{Point3, Vector3};
 
@@ -26,6 +28,8 @@ pub use lifting::{
     FOREARM_PER_SHOULDER_WIDTH, LiftedArm, Lifter, Side, UPPER_ARM_PER_SHOULDER_WIDTH, image_vector,
 };
 pub use map::{ArmMap, FoundMap, HeadMap, PointRef, RetargetError, RetargetMap};
+pub use motion::MOTION_MARGIN;
+use motion::MotionBounds;
 
 use crate::ik::{IkOptions, PointIk, PointTask};
 use crate::model::RobotModel;
@@ -87,6 +91,18 @@ struct ArmRig {
     forearm_m: f64,
     both: PointIk,
     wrist_only: PointIk,
+    /// This frame's targets: the elbow and the wrist (bone directions), or the wrist alone.
+    targets: [Point3<f64>; 2],
+}
+
+impl ArmRig {
+    /// The solver and the targets of `method`.
+    fn task(&mut self, method: Method) -> (&mut PointIk, &[Point3<f64>]) {
+        match method {
+            Method::BoneDirection | Method::Planar => (&mut self.both, &self.targets[..]),
+            Method::WristPosition => (&mut self.wrist_only, &self.targets[..1]),
+        }
+    }
 }
 
 /// What retargeting one frame did.
@@ -96,8 +112,11 @@ pub struct FrameOutcome {
     pub unreachable_arms: u8,
     /// The frame was not usable (NaN keypoints): the previous pose was kept.
     pub held: bool,
-    /// Largest distance of an arm point to its target, m.
+    /// Largest distance of an arm point to its target, m (of the pose the robot's reach
+    /// allows, before the motion bounds).
     pub worst_error_m: f64,
+    /// Joints the motion bounds held back from that pose ([`Retargeter::retarget_within`]).
+    pub bounded_joints: u8,
 }
 
 /// Distance beyond which an arm's target counts as unreachable, m.
@@ -116,6 +135,10 @@ pub struct Retargeter {
     q: Vec<f64>,
     rest: Vec<f64>,
     poses: Vec<nalgebra::Isometry3<f64>>,
+    /// The servos' bounds, when the output must be one they can follow.
+    motion: Option<MotionBounds>,
+    /// The unbounded solution of the present frame, and the bounded pose stepped toward it.
+    unbounded: Vec<f64>,
 }
 
 impl Retargeter {
@@ -174,6 +197,7 @@ impl Retargeter {
                 forearm_m: (world(arm.wrist) - world(arm.elbow)).norm(),
                 both: solver(&tasks),
                 wrist_only: solver(&tasks[1..]),
+                targets: [Point3::origin(); 2],
             });
         }
         Ok(Self {
@@ -183,10 +207,20 @@ impl Retargeter {
             lifter: Lifter::new(method == Method::Planar),
             head_half_width: 0.0,
             q: rest.clone(),
+            unbounded: rest.clone(),
             rest,
             poses,
             model,
+            motion: None,
         })
+    }
+
+    /// Keeps the output within each joint's speed and acceleration bounds (one per joint of
+    /// the model, `None` for a joint without; positions stay in the model's ranges), using
+    /// [`MOTION_MARGIN`] of them, for [`retarget_within`](Self::retarget_within). The motion
+    /// starts at rest in the present pose.
+    pub fn bound_motion(&mut self, limits: Vec<Option<JointLimits>>) {
+        self.motion = Some(MotionBounds::new(limits, &self.q));
     }
 
     /// The robot.
@@ -213,35 +247,82 @@ impl Retargeter {
     /// Retargets one frame into `q_out` (one angle per joint, rad). A frame with NaN keeps the
     /// previous pose.
     pub fn retarget(&mut self, frame: &KeypointFrame, q_out: &mut [f64]) -> FrameOutcome {
-        let mut outcome = FrameOutcome::default();
-        match self.lifter.lift(frame) {
-            None => outcome.held = true,
-            Some(lifted) => {
-                for (arm, bones) in self.arms.iter_mut().zip(&lifted) {
-                    let result = match self.method {
-                        Method::BoneDirection | Method::Planar => {
-                            let elbow = arm.shoulder + bones.upper.into_inner() * arm.upper_m;
-                            let wrist = elbow + bones.forearm.into_inner() * arm.forearm_m;
-                            arm.both
-                                .solve(&self.model, &[elbow, wrist], &self.rest, &mut self.q)
-                        }
-                        Method::WristPosition => {
-                            let scale =
-                                (arm.upper_m + arm.forearm_m) / (bones.lengths.0 + bones.lengths.1);
-                            let wrist = arm.shoulder + bones.reach * scale;
-                            arm.wrist_only
-                                .solve(&self.model, &[wrist], &self.rest, &mut self.q)
-                        }
-                    };
-                    outcome.worst_error_m = outcome.worst_error_m.max(result.error_m);
-                    if result.error_m > UNREACHABLE_M {
-                        outcome.unreachable_arms += 1;
+        let outcome = self.solve(frame);
+        q_out.copy_from_slice(&self.q);
+        outcome
+    }
+
+    /// Retargets one frame `dt_s` after the last into `q_out`, within the motion bounds of
+    /// [`bound_motion`](Self::bound_motion) (as [`retarget`](Self::retarget) without them):
+    /// every joint moves toward the pose the keypoints ask for as fast as its bounds allow
+    /// without overshooting it; where one is held back, the other joints of its arm take over
+    /// as much of the task as one step lets them.
+    pub fn retarget_within(
+        &mut self,
+        frame: &KeypointFrame,
+        dt_s: f64,
+        q_out: &mut [f64],
+    ) -> FrameOutcome {
+        let mut outcome = self.solve(frame);
+        if let Some(motion) = &mut self.motion
+            && dt_s.is_finite()
+            && dt_s > 0.0
+        {
+            self.unbounded.copy_from_slice(&self.q);
+            let model = &self.model;
+            let range = |h: usize| {
+                model.hinges[h]
+                    .range_rad
+                    .unwrap_or((f64::NEG_INFINITY, f64::INFINITY))
+            };
+            let held = motion.step(&self.unbounded, range, dt_s, &mut self.q);
+            outcome.bounded_joints = held.min(usize::from(u8::MAX)) as u8;
+            if held > 0 && !outcome.held {
+                for arm in &mut self.arms {
+                    let (solver, targets) = arm.task(self.method);
+                    if solver.joints().iter().any(|&h| motion.held(h)) {
+                        solver.solve_within(
+                            model,
+                            targets,
+                            &self.rest,
+                            motion.reach(),
+                            &mut self.q,
+                        );
                     }
                 }
-                self.head_pose(frame);
             }
+            motion.commit(&self.unbounded, &self.q, dt_s);
         }
         q_out.copy_from_slice(&self.q);
+        outcome
+    }
+
+    /// Solves one frame into `self.q`, warm-started from it.
+    fn solve(&mut self, frame: &KeypointFrame) -> FrameOutcome {
+        let mut outcome = FrameOutcome::default();
+        let Some(lifted) = self.lifter.lift(frame) else {
+            outcome.held = true;
+            return outcome;
+        };
+        for (arm, bones) in self.arms.iter_mut().zip(&lifted) {
+            arm.targets = match self.method {
+                Method::BoneDirection | Method::Planar => {
+                    let elbow = arm.shoulder + bones.upper.into_inner() * arm.upper_m;
+                    [elbow, elbow + bones.forearm.into_inner() * arm.forearm_m]
+                }
+                Method::WristPosition => {
+                    let scale = (arm.upper_m + arm.forearm_m) / (bones.lengths.0 + bones.lengths.1);
+                    [arm.shoulder + bones.reach * scale, Point3::origin()]
+                }
+            };
+            let (solver, targets) = arm.task(self.method);
+            let result = solver.solve(&self.model, targets, &self.rest, &mut self.q);
+            outcome.worst_error_m = outcome.worst_error_m.max(result.error_m);
+            if result.error_m > UNREACHABLE_M {
+                outcome.unreachable_arms += 1;
+            }
+        }
+        self.head_pose(frame);
         outcome
     }
 

@@ -329,6 +329,18 @@ pub struct RetargetArgs {
     /// Write the metrics (reprojection and bone-direction errors, limits, speeds, beat timing) as JSON.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Output rate, Hz: the 30 Hz keypoints interpolated in time as the control loop samples
+    /// them (100 is its rate).
+    #[arg(long, default_value_t = 30.0)]
+    pub rate_hz: f64,
+    /// Smooth the keypoints first by a centred Gaussian of this standard deviation, s, as the
+    /// control loop does (0.05 there).
+    #[arg(long, default_value_t = 0.0)]
+    pub smoothing_s: f64,
+    /// Keep every step within the speed and acceleration bounds of the robot's servo map, as
+    /// `conduct` does (the report then compares with the unbounded motion).
+    #[arg(long)]
+    pub within_servos: bool,
 }
 
 /// `conductor robot`.

@@ -133,8 +133,11 @@ pub struct ControlCounters {
     pub rejected_jump: u64,
     /// Cycles in which some joint's target was outside its range.
     pub position_limited_cycles: u64,
-    /// Cycles in which the speed or acceleration bound held some joint back.
+    /// Cycles in which the limiter's speed or acceleration bound held some joint back.
     pub motion_limited_cycles: u64,
+    /// Cycles in which the retargeter itself kept some joint within the servos' speed and
+    /// acceleration bounds (its output is then one they can follow).
+    pub retarget_bounded_cycles: u64,
     /// Keypoint frames retargeted out of reach (the nearest pose was used).
     pub unreachable_cycles: u64,
 }
@@ -264,6 +267,7 @@ impl<B: ServoBus> ControlLoop<'_, B> {
         &mut self,
         timeline: &mut super::timeline::KeypointTimeline,
         keypoints_s: f64,
+        dt_s: f64,
         scratch: &mut (KeypointValues, Vec<f64>),
         follow: &mut [f32],
         counters: &mut ControlCounters,
@@ -275,8 +279,12 @@ impl<B: ServoBus> ControlLoop<'_, B> {
         let Some(frame) = KeypointFrame::from_flat(keypoints) else {
             return;
         };
-        if self.retargeter.retarget(&frame, q).unreachable_arms > 0 {
+        let outcome = self.retargeter.retarget_within(&frame, dt_s, q);
+        if outcome.unreachable_arms > 0 {
             counters.unreachable_cycles += 1;
+        }
+        if outcome.bounded_joints > 0 {
+            counters.retarget_bounded_cycles += 1;
         }
         for (f, &h) in follow.iter_mut().zip(&self.hinge_of_servo) {
             *f = q[h] as f32;
@@ -305,6 +313,10 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             });
         };
 
+        if safety.retarget_within_limits {
+            let limits = self.chain.map().motion_limits(self.retargeter.model());
+            self.retargeter.bound_motion(limits);
+        }
         // The chain is set to leave faults to us: a fault stops the run softly.
         self.chain.set_torque_off_on_fault(false);
         // The soft stop switches the limiter to Delay; the next run starts in this mode again.
@@ -374,11 +386,18 @@ impl<B: ServoBus> ControlLoop<'_, B> {
                 event(format!("soft stop: {reason}"), reason.is_fault());
             }
 
+            // The time since the last command: the step the retargeter plans and the limiter
+            // checks.
+            let dt = now
+                .duration_since(last_command)
+                .as_secs_f64()
+                .clamp(1e-4, 0.1);
             if ramps.phase() != Phase::Stopping {
                 let timeline = intake.timeline();
                 self.follow(
                     timeline,
                     times.keypoints_s,
+                    dt,
                     &mut scratch,
                     &mut follow,
                     &mut counters,
@@ -397,10 +416,6 @@ impl<B: ServoBus> ControlLoop<'_, B> {
             }
 
             // Command, then read.
-            let dt = now
-                .duration_since(last_command)
-                .as_secs_f64()
-                .clamp(1e-4, 0.1);
             last_command = now;
             let report = match self.chain.command(&targets, dt as f32, &mut commanded) {
                 Ok(report) => report,

@@ -263,7 +263,7 @@ fn summary(report: &ConductReport) {
         }
     );
     eprintln!(
-        "{} cycles ({} overruns), {} keypoint frames ({} rejected), {} reads with servos missing, {} cycles without a read, {} telemetry messages dropped; limits held back {} cycles, ranges clipped {}",
+        "{} cycles ({} overruns), {} keypoint frames ({} rejected), {} reads with servos missing, {} cycles without a read, {} telemetry messages dropped; the retargeter kept {} cycles within the servos' speed, the limiter held back {}, ranges clipped {}",
         c.cycles,
         c.overruns,
         c.frames,
@@ -271,6 +271,7 @@ fn summary(report: &ConductReport) {
         c.partial_reads,
         c.failed_reads,
         report.telemetry_dropped,
+        c.retarget_bounded_cycles,
         c.motion_limited_cycles,
         c.position_limited_cycles
     );

@@ -3,9 +3,13 @@
 use anyhow::{Context, Result, bail};
 
 use conductor_host::robot;
+use conductor_host::runtime::timeline::KeypointTimeline;
+use conductor_host::servo::{MAX_JOINTS, ServoMap};
+use conductor_kinematics::RobotModel;
 use conductor_kinematics::retarget::{Retargeter, metrics};
 use conductor_models::contract::MOTION_FRAME_HZ;
 use conductor_models::npy;
+use firmware_shared::safety::{LimiterMode, SafetyLimiter};
 use firmware_shared::{KEYPOINT_COUNT, KeypointFrame};
 
 use crate::cli::{RetargetArgs, RobotCommand};
@@ -23,11 +27,43 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     if frames.is_empty() {
         bail!("{}: no keypoint frames", args.motion.display());
     }
+    if !(args.rate_hz.is_finite() && (1.0..=1000.0).contains(&args.rate_hz)) {
+        bail!("--rate-hz {}: between 1 and 1000 Hz", args.rate_hz);
+    }
+    let rate_hz = args.rate_hz;
+    if !(args.smoothing_s.is_finite() && (0.0..=0.5).contains(&args.smoothing_s)) {
+        bail!("--smoothing-s {}: between 0 and 0.5 s", args.smoothing_s);
+    }
+    let frames = if rate_hz == f64::from(MOTION_FRAME_HZ) && args.smoothing_s == 0.0 {
+        frames
+    } else {
+        resampled(&frames, rate_hz, args.smoothing_s)
+    };
     let method = args.method.method();
     let model = robot.model.clone();
-    let mut retargeter = Retargeter::with_map(robot.model.clone(), &chosen.map, method)?;
-    let (q, report) =
-        metrics::retarget_and_measure(&mut retargeter, &frames, f64::from(MOTION_FRAME_HZ));
+    let servos = robot.servos.as_ref();
+    let new_retargeter = || Retargeter::with_map(robot.model.clone(), &chosen.map, method);
+    let mut retargeter = new_retargeter()?;
+    if args.within_servos {
+        let Some(servos) = servos else {
+            bail!(
+                "{} has no servo map to bound the motion by (write one with `conductor robot servos`)",
+                robot.origin
+            );
+        };
+        retargeter.bound_motion(servos.motion_limits(&model));
+    }
+    let (q, report) = metrics::retarget_and_measure(&mut retargeter, &frames, rate_hz);
+    // Beside a bounded motion, the unbounded one it was planned from: what the bounds cost.
+    let unbounded = args
+        .within_servos
+        .then(|| {
+            let mut free = new_retargeter()?;
+            anyhow::Ok(metrics::retarget_and_measure(&mut free, &frames, rate_hz))
+        })
+        .transpose()?;
+    let limited =
+        servos.map(|servos| limiter_replay(servos, &model, retargeter.rest(), &q, rate_hz));
     let dof = model.dof();
     // The solver clamps every step; check once more before anything is written.
     for (t, row) in q.chunks_exact(dof).enumerate() {
@@ -50,7 +86,7 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     let names = serde_json::json!({
         "robot": robot.origin,
         "method": method.name(),
-        "rate_hz": MOTION_FRAME_HZ,
+        "rate_hz": rate_hz,
         "unit": "rad",
         "joints": model.joint_names().collect::<Vec<_>>(),
     });
@@ -85,9 +121,46 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
             "ictus_total": report.ictus_matched.1,
             "ictus_offset_s": report.ictus_offset_s,
             "joints": joints,
+            "rate_hz": rate_hz,
+            "within_servos": args.within_servos,
+            "bounded_frames": report.bounded_frames,
+            "servo_limiter": limited.as_ref().map(|l| serde_json::json!({
+                "mode": format!("{:?}", l.mode),
+                "cycles": l.cycles,
+                "limited_cycles": l.limited,
+                "limited_fraction": l.limited as f64 / l.cycles.max(1) as f64,
+            })),
+            "unbounded": unbounded.as_ref().map(|(q_free, free)| {
+                let ((matched, total), median_s, max_s) =
+                    metrics::ictus_shift(&free.wrist_height_m, &report.wrist_height_m, rate_hz);
+                serde_json::json!({
+                    "reprojection_error": free.reprojection_error,
+                    "bone_direction_error_deg": free.bone_direction_error_deg,
+                    "limited_cycles": servos.map(|s| limiter_replay(s, &model, retargeter.rest(), q_free, rate_hz).limited),
+                    "ictus_kept": matched,
+                    "ictus_total": total,
+                    "ictus_shift_median_s": median_s,
+                    "ictus_shift_max_s": max_s,
+                })
+            }),
         });
         std::fs::write(path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(l) = &limited {
+        eprintln!(
+            "at {rate_hz} Hz the servos' limiter would hold back {} of {} cycles{}",
+            l.limited,
+            l.cycles,
+            if args.within_servos {
+                format!(
+                    " (the bounds held back some joint in {} frames)",
+                    report.bounded_frames
+                )
+            } else {
+                String::new()
+            }
+        );
     }
     eprintln!(
         "{} frames → {} ({} joints of {}, {}); unreachable in {} frames, reprojection error {:.4}, bone directions {:.1}° off",
@@ -101,6 +174,85 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
         report.bone_direction_error_deg
     );
     Ok(())
+}
+
+/// `frames` (30 Hz) sampled at `to_hz` as the control loop samples them: smoothed by a centred
+/// Gaussian of `smoothing_s` and interpolated by its keypoint timeline.
+fn resampled(frames: &[KeypointFrame], to_hz: f64, smoothing_s: f64) -> Vec<KeypointFrame> {
+    let mut timeline = KeypointTimeline::with_smoothing(smoothing_s);
+    for (index, frame) in frames.iter().enumerate() {
+        let mut values = [0.0f32; 2 * KEYPOINT_COUNT];
+        for (v, x) in values.iter_mut().zip(frame.xy.iter().flatten()) {
+            *v = *x;
+        }
+        timeline.push(index, values);
+    }
+    let duration_s = (frames.len() - 1) as f64 / f64::from(MOTION_FRAME_HZ);
+    let count = (duration_s * to_hz + 1e-9).floor() as usize + 1;
+    let mut values = [0.0f32; 2 * KEYPOINT_COUNT];
+    (0..count)
+        .filter_map(|k| {
+            timeline.sample(k as f64 / to_hz, &mut values)?;
+            KeypointFrame::from_flat(&values)
+        })
+        .collect()
+}
+
+/// The limiter's work on a motion.
+struct Replay {
+    mode: LimiterMode,
+    cycles: usize,
+    /// Cycles in which its speed or acceleration bound held some joint back.
+    limited: usize,
+}
+
+/// `q` (frames × the model's joints, at `rate_hz`) through the servos' own limiter, as
+/// `conduct` commands it, from `rest` (the pose the retargeter starts from, still).
+fn limiter_replay(
+    servos: &ServoMap,
+    model: &RobotModel,
+    rest: &[f64],
+    q: &[f64],
+    rate_hz: f64,
+) -> Replay {
+    let dof = model.dof();
+    let hinges: Vec<Option<usize>> = servos
+        .joints()
+        .iter()
+        .map(|j| model.hinge_index(&j.name))
+        .collect();
+    let mode = servos.config.limiter.mode();
+    let mut replay = Replay {
+        mode,
+        cycles: 0,
+        limited: 0,
+    };
+    let Ok(mut limiter) = SafetyLimiter::<MAX_JOINTS>::new(&servos.limits, mode) else {
+        return replay;
+    };
+    let targets = |row: &[f64]| -> Vec<f32> {
+        hinges
+            .iter()
+            .zip(&servos.limits)
+            .map(|(h, l)| h.map_or(0.5 * (l.min_rad + l.max_rad), |h| row[h] as f32))
+            .collect()
+    };
+    let start: Vec<f32> = targets(rest)
+        .iter()
+        .zip(&servos.limits)
+        .map(|(&t, l)| l.clamp_position(t))
+        .collect();
+    if limiter.start(&start).is_err() {
+        return replay;
+    }
+    let mut commands = vec![0.0f32; start.len()];
+    for row in q.chunks_exact(dof) {
+        if let Ok(report) = limiter.limit(&targets(row), (1.0 / rate_hz) as f32, &mut commands) {
+            replay.cycles += 1;
+            replay.limited += usize::from(report.motion_limited > 0);
+        }
+    }
+    replay
 }
 
 /// Writes `text` to `output`, or prints it.
