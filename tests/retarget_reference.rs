@@ -170,13 +170,19 @@ fn within_the_servos_bounds_the_limiter_has_nothing_left_to_shape() {
                 directions <= free_directions + 3.0,
                 "{what}: {directions}° against {free_directions}°"
             );
-            // Measured: every low point kept, the median where it was (0 ms), the largest 40 ms.
+            // Measured: every low point kept, the median where it was (0 ms), the largest 30–40 ms.
             assert!(
                 number(&unbounded["ictus_kept"]) >= 0.9 * number(&unbounded["ictus_total"]),
                 "{what}: {unbounded}"
             );
             assert!(
                 number(&unbounded["ictus_shift_median_s"]) <= 0.0101,
+                "{what}: {unbounded}"
+            );
+            // Measured: 1–6 of 38–40 moved by more than one control period.
+            assert!(
+                number(&unbounded["ictus_moved_beyond_one_frame"])
+                    <= 0.2 * number(&unbounded["ictus_kept"]),
                 "{what}: {unbounded}"
             );
             let joints = npy::read_f32(&out).expect("joints");

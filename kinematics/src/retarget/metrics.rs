@@ -35,15 +35,33 @@ pub struct RetargetReport {
     pub wrist_height_m: Vec<f64>,
 }
 
-/// How far the lowest points (ictus) of the height signal `moved` are from those of
-/// `reference` (both at `rate_hz`): (matched within 0.2 s, of the reference's; the median and
-/// the largest |shift| of the matched, s).
-pub fn ictus_shift(reference: &[f64], moved: &[f64], rate_hz: f64) -> ((usize, usize), f64, f64) {
+/// How far the lowest points (ictus) of one height signal moved in another.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IctusShift {
+    /// The reference's ictus with one in the other within 0.2 s.
+    pub matched: usize,
+    /// The reference's ictus.
+    pub total: usize,
+    /// Median |shift| of the matched, s.
+    pub median_s: f64,
+    /// Largest |shift| of the matched, s.
+    pub largest_s: f64,
+    /// Matched ones moved by more than one frame.
+    pub beyond_one_frame: usize,
+}
+
+/// How far the ictus of the height signal `moved` are from those of `reference` (both at
+/// `rate_hz`).
+pub fn ictus_shift(reference: &[f64], moved: &[f64], rate_hz: f64) -> IctusShift {
     let (mut shifts, total) = matched_offsets(&ictus(reference), &ictus(moved), rate_hz);
     shifts.sort_by(f64::total_cmp);
-    let median = shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN);
-    let largest = shifts.last().copied().unwrap_or(f64::NAN);
-    ((shifts.len(), total), median, largest)
+    IctusShift {
+        matched: shifts.len(),
+        total,
+        median_s: shifts.get(shifts.len() / 2).copied().unwrap_or(f64::NAN),
+        largest_s: shifts.last().copied().unwrap_or(f64::NAN),
+        beyond_one_frame: shifts.iter().filter(|&&s| s > 1.5 / rate_hz).count(),
+    }
 }
 
 /// For each of the `reference` ictus, the |offset| of the nearest `other` one within 0.2 s, s;

@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use conductor_host::servo::ServoMap;
 use conductor_kinematics::retarget::{Method, Retargeter};
 use conductor_kinematics::{IkOptions, PositionIk, RobotModel};
 use conductor_models::npy;
@@ -33,6 +34,8 @@ pub struct IkBench {
     pub reference_success: Vec<Option<f64>>,
     /// Retargeted frames per second and per arm (bone-direction, both arms and the head).
     pub frames_per_s_per_arm: f64,
+    /// The same within the bundled robot's servo bounds, as `conduct` retargets.
+    pub within_servos: f64,
     /// The same for other robots: (robot, arm joints, frames/s per arm); the real ones from
     /// `../shared/robots` where it is.
     pub other_robots: Vec<(String, usize, f64)>,
@@ -140,10 +143,9 @@ pub fn run(
     let (ikpy_timing, ikpy_success) = run_reference(ikpy, "ikpy");
     let (k_timing, k_success) = run_reference(k, "k");
 
-    let frames_per_s_per_arm = retarget_throughput(
-        conductor_host::robot::bundled::find("conductor")?.model,
-        runs,
-    )?;
+    let conductor = conductor_host::robot::bundled::find("conductor")?;
+    let frames_per_s_per_arm = retarget_throughput(conductor.model.clone(), None, runs)?;
+    let within_servos = retarget_throughput(conductor.model, conductor.servos.as_ref(), runs)?;
     let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
     let mut other_robots = Vec::new();
     for (label, robot) in [
@@ -168,7 +170,7 @@ pub fn run(
                 other_robots.push((
                     label.to_string(),
                     joints,
-                    retarget_throughput(found.model, runs)?,
+                    retarget_throughput(found.model, None, runs)?,
                 ));
             }
             Err(e) => eprintln!("{label}: not measured ({e})"),
@@ -192,6 +194,7 @@ pub fn run(
         success: successes as f64 / SOLVES as f64,
         reference_success: vec![ikpy_success, k_success],
         frames_per_s_per_arm,
+        within_servos,
         other_robots,
     })
 }
@@ -247,13 +250,23 @@ fn strokes(frames: usize) -> Vec<KeypointFrame> {
         .collect()
 }
 
-fn retarget_throughput(model: RobotModel, runs: usize) -> anyhow::Result<f64> {
+/// Frames per second and per arm; within the servos' bounds where `servos` is given (as
+/// `conduct` retargets).
+fn retarget_throughput(
+    model: RobotModel,
+    servos: Option<&ServoMap>,
+    runs: usize,
+) -> anyhow::Result<f64> {
     let frames = strokes(FRAMES);
+    let bounds = servos.map(|s| s.motion_limits(&model));
     let mut retargeter = Retargeter::new(model, Method::BoneDirection)?;
     let mut q = vec![0.0; retargeter.model().dof()];
     let timing = time_runs(runs, || {
+        if let Some(bounds) = &bounds {
+            retargeter.bound_motion(bounds.clone());
+        }
         for frame in &frames {
-            retargeter.retarget(frame, &mut q);
+            retargeter.retarget_within(frame, 1.0 / 30.0, &mut q);
         }
     });
     Ok(2.0 * FRAMES as f64 / timing.best_s)
@@ -297,6 +310,10 @@ pub fn report(bench: &IkBench) -> String {
     out.push_str(&format!(
         "retargeting (bone-direction, both arms and the head): {:.0} frames/s per arm (goal ≥ 100 000)\n",
         bench.frames_per_s_per_arm
+    ));
+    out.push_str(&format!(
+        "  within the servos' bounds (as conduct): {:.0} frames/s per arm\n",
+        bench.within_servos
     ));
     for (robot, joints, rate) in &bench.other_robots {
         out.push_str(&format!(

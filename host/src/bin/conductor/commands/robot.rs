@@ -131,16 +131,17 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
                 "limited_fraction": l.limited as f64 / l.cycles.max(1) as f64,
             })),
             "unbounded": unbounded.as_ref().map(|(q_free, free)| {
-                let ((matched, total), median_s, max_s) =
+                let shift =
                     metrics::ictus_shift(&free.wrist_height_m, &report.wrist_height_m, rate_hz);
                 serde_json::json!({
                     "reprojection_error": free.reprojection_error,
                     "bone_direction_error_deg": free.bone_direction_error_deg,
                     "limited_cycles": servos.map(|s| limiter_replay(s, &model, retargeter.rest(), q_free, rate_hz).limited),
-                    "ictus_kept": matched,
-                    "ictus_total": total,
-                    "ictus_shift_median_s": median_s,
-                    "ictus_shift_max_s": max_s,
+                    "ictus_kept": shift.matched,
+                    "ictus_total": shift.total,
+                    "ictus_shift_median_s": shift.median_s,
+                    "ictus_shift_max_s": shift.largest_s,
+                    "ictus_moved_beyond_one_frame": shift.beyond_one_frame,
                 })
             }),
         });
