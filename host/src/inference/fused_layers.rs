@@ -8,7 +8,7 @@
 //! running [`ResidualConv3x3`] and each pool (or separable pair) by one [`MaxPoolOp`]; the noise
 //! branch, the TCN and the head stay tract's. A chain that does not match exactly (another
 //! padding, strides, a kernel size, a width the kernel does not take; for the convolutions, a
-//! CPU without AVX-512F) is left alone, so the rewrite changes speed, never results beyond
+//! CPU without AVX-512F or AVX2, or `CONDUCTOR_SIMD=none`) is left alone, so the rewrite changes speed, never results beyond
 //! rounding.
 
 use std::collections::HashSet;
@@ -41,10 +41,11 @@ impl Op for ResidualLayerOp {
 
     fn info(&self) -> TractResult<Vec<String>> {
         Ok(vec![format!(
-            "{} → {} channels, {} bins (conductor's AVX-512 kernel)",
+            "{} → {} channels, {} bins (conductor's {} kernel)",
             self.layer.channels_in(),
             self.layer.channels_out(),
-            self.layer.width()
+            self.layer.width(),
+            self.layer.simd().name()
         )])
     }
 

@@ -3,7 +3,7 @@
 //! The model is loaded with a symbolic length `S` (seconds) and specialised to each window
 //! length it is run on: a concrete shape lets tract choose its convolution kernels and layouts
 //! for that length, and the specialised plans are kept for reuse. The music encoder's max pools
-//! and, on CPUs with AVX-512F, its residual 3×3 layers run on conductor's own kernels inside
+//! and, on CPUs with AVX-512F or AVX2, its residual 3×3 layers run on conductor's own kernels inside
 //! tract's plan ([`fused_layers`]).
 //!
 //! - [`model_file`]: an ONNX file, or one of the bundled models;
@@ -107,7 +107,7 @@ pub(crate) fn chain(e: &anyhow::Error) -> String {
 /// Which kernels run the music encoder's residual layers and pools.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EncoderKernels {
-    /// conductor's pools, and its direct 3×3 convolution where the CPU has AVX-512F
+    /// conductor's pools, and its direct 3×3 convolution where the CPU has AVX-512F or AVX2
     /// ([`fused_layers`]); the rest is tract's.
     Fused,
     /// tract's own convolutions (the benchmark's and tests' comparison).

@@ -100,8 +100,10 @@ pub fn run(options: &BenchOptions) -> anyhow::Result<Vec<Comparison>> {
                 "tract alone".to_string()
             } else {
                 format!(
-                    "tract + ours: {} convs, {} pools",
-                    fused.residual_layers, fused.pools
+                    "tract + ours: {} convs ({}), {} pools",
+                    fused.residual_layers,
+                    conductor_models::kernels::Simd::chosen().map_or("none", |s| s.name()),
+                    fused.pools
                 )
             };
             results.push(Comparison {
