@@ -79,7 +79,7 @@ fn the_music_encoder_on_conductors_kernels_gives_tracts_motion() {
     let residual_layers = if ResidualConv3x3::available() {
         7
     } else {
-        eprintln!("this CPU has no AVX-512F: tract runs the convolutions");
+        eprintln!("this CPU has neither AVX-512F nor AVX2: tract runs the convolutions");
         0
     };
     let expected = Fused {

@@ -478,9 +478,11 @@ macro_rules! simd_kernel {
                                 // SAFETY: kw + LANES·(v + 1) ≤ LANES·V + 2, the length of `row`.
                                 *x = unsafe { $loadu(row.as_ptr().add(kw + v * LANES)) };
                             }
-                            let w = &weights[(ci * TAPS + kh * 3 + kw) * B..][..B];
-                            for (lanes, &w) in acc.iter_mut().zip(w) {
-                                let w = $set1(w);
+                            let tap = (ci * TAPS + kh * 3 + kw) * B;
+                            for (j, lanes) in acc.iter_mut().enumerate() {
+                                // SAFETY: (ci·9 + tap)·B + j < C_in·9·B, the length of
+                                // `weights` (unchecked: this is the innermost loop).
+                                let w = $set1(unsafe { *weights.get_unchecked(tap + j) });
                                 for (a, &x) in lanes.iter_mut().zip(&x) {
                                     *a = $fmadd(w, x, *a);
                                 }
