@@ -257,10 +257,12 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         overruns * 10 <= cycles,
         "{overruns} of {cycles} cycles late"
     );
-    // The limiter shapes the strokes (speed and acceleration) in some cycles; the range only
-    // now and then.
+    // The retargeter plans within the servos' speed and acceleration, so the limiter rarely
+    // shapes the motion (measured: 10 cycles of 3 682, in the soft stop; 377 when the limiter
+    // alone shaped it); the range only now and then.
     let limited = |key: &str| counters[key].as_u64().expect(key);
-    assert!(limited("motion_limited_cycles") < cycles / 2, "{counters}");
+    assert!(limited("retarget_bounded_cycles") > 0, "{counters}");
+    assert!(limited("motion_limited_cycles") * 20 <= cycles, "{counters}");
     assert!(
         limited("position_limited_cycles") * 20 < cycles,
         "{counters}"
