@@ -258,11 +258,14 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
         "{overruns} of {cycles} cycles late"
     );
     // The retargeter plans within the servos' speed and acceleration, so the limiter rarely
-    // shapes the motion (measured: 10 cycles of 3 682, in the soft stop; 377 when the limiter
+    // shapes the motion (measured: 10 cycles of 3 640, in the soft stop; 377 when the limiter
     // alone shaped it); the range only now and then.
     let limited = |key: &str| counters[key].as_u64().expect(key);
     assert!(limited("retarget_bounded_cycles") > 0, "{counters}");
-    assert!(limited("motion_limited_cycles") * 20 <= cycles, "{counters}");
+    assert!(
+        limited("motion_limited_cycles") * 20 <= cycles,
+        "{counters}"
+    );
     assert!(
         limited("position_limited_cycles") * 20 < cycles,
         "{counters}"

@@ -10,6 +10,8 @@ use firmware_shared::KeypointFrame;
 use firmware_shared::safety::{JointLimits, LimiterMode, SafetyLimiter};
 
 const DT: f64 = 0.01;
+/// How the limiter meets its bounds, by default.
+const MODE: LimiterMode = LimiterMode::preserve_beat();
 
 fn conductor() -> RobotModel {
     let robots = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/robots");
@@ -73,6 +75,13 @@ fn run(retargeter: &mut Retargeter, frames: &[KeypointFrame]) -> (Vec<Vec<f64>>,
 
 #[test]
 fn every_step_is_one_the_limiter_lets_through() {
+    // The limiter downstream in either mode: nothing to change.
+    for mode in [LimiterMode::Delay, MODE] {
+        every_step_within_the_bounds(mode);
+    }
+}
+
+fn every_step_within_the_bounds(mode: LimiterMode) {
     let model = conductor();
     let (speed, acceleration) = (2.0, 20.0);
     let bounds = limits(&model, speed, acceleration);
@@ -82,7 +91,7 @@ fn every_step_is_one_the_limiter_lets_through() {
     // Three deep strokes a second: far beyond 2 rad/s.
     let frames: Vec<KeypointFrame> = (0..400).map(|k| frame(k as f64 * DT, 3.0, 0.2)).collect();
     let (poses, bounded) = run(&mut retargeter, &frames);
-    assert!(bounded > 100, "bounded in {bounded} frames");
+    assert!(bounded > 100, "{mode:?}: bounded in {bounded} frames");
     let (v_max, a_max) = (
         f64::from(speed * MOTION_MARGIN),
         f64::from(acceleration * MOTION_MARGIN),
@@ -114,8 +123,7 @@ fn every_step_is_one_the_limiter_lets_through() {
     }
     // The limiter itself, at the full bounds, from the same rest: nothing to change.
     let full: Vec<JointLimits> = bounds.into_iter().map(|l| l.expect("bounded")).collect();
-    let mut limiter =
-        SafetyLimiter::<16>::new(&full, LimiterMode::preserve_beat()).expect("limits");
+    let mut limiter = SafetyLimiter::<16>::new(&full, mode).expect("limits");
     let start: Vec<f32> = rest.iter().map(|&v| v as f32).collect();
     limiter.start(&start).expect("finite");
     let mut commands = vec![0.0f32; model.dof()];
@@ -124,20 +132,20 @@ fn every_step_is_one_the_limiter_lets_through() {
         let report = limiter
             .limit(&targets, DT as f32, &mut commands)
             .expect("limits");
-        assert_eq!(report.motion_limited, 0, "frame {k}: {report:?}");
+        assert_eq!(report.motion_limited, 0, "{mode:?}, frame {k}: {report:?}");
     }
 }
 
 #[test]
 fn a_motion_the_servos_can_follow_is_left_as_it_is() {
     let model = conductor();
-    let frames: Vec<KeypointFrame> = (0..400).map(|k| frame(k as f64 * DT, 0.75, 0.05)).collect();
+    let frames: Vec<KeypointFrame> = (0..500).map(|k| frame(k as f64 * DT, 0.75, 0.05)).collect();
     let mut free = Retargeter::new(model.clone(), Method::BoneDirection).expect("maps");
-    let mut bounded = Retargeter::new(model.clone(), Method::BoneDirection).expect("maps");
-    bounded.bound_motion(limits(&model, 6.0, 200.0));
     let (free_poses, _) = run(&mut free, &frames);
     // From rest, the first pose is a jump the bounds spread over a few frames; after a second
     // the two motions are one.
+    let mut bounded = Retargeter::new(model.clone(), Method::BoneDirection).expect("maps");
+    bounded.bound_motion(limits(&model, 6.0, 200.0));
     let mut q = vec![0.0; model.dof()];
     for (k, f) in frames.iter().enumerate() {
         let outcome = bounded.retarget_within(f, DT, &mut q);

@@ -104,14 +104,83 @@ pub struct LimitReport {
     pub min_gain: f32,
 }
 
-#[derive(Clone, Copy, Debug)]
-struct JointState {
+/// One joint's motion as the limiter steps it: where it is, how fast it moves, and what
+/// [`LimiterMode::PreserveBeat`] keeps of its strokes. A planner that must stay within the
+/// bounds steps its own joints with it ([`step`](Self::step)), as the limiter would.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointMotion {
     /// The last target, to estimate the target's velocity.
     target_rad: f32,
     position_rad: f32,
     velocity_rad_s: f32,
     centre_rad: f32,
     gain: f32,
+}
+
+impl JointMotion {
+    /// A joint at rest at `position_rad`.
+    pub const fn at_rest(position_rad: f32) -> Self {
+        Self {
+            target_rad: position_rad,
+            position_rad,
+            velocity_rad_s: 0.0,
+            centre_rad: position_rad,
+            gain: 1.0,
+        }
+    }
+
+    /// Where it is, rad.
+    pub fn position_rad(&self) -> f32 {
+        self.position_rad
+    }
+
+    /// How fast it moves, rad/s.
+    pub fn velocity_rad_s(&self) -> f32 {
+        self.velocity_rad_s
+    }
+
+    /// The stroke gain of [`LimiterMode::PreserveBeat`] (1 in [`LimiterMode::Delay`]).
+    pub fn gain(&self) -> f32 {
+        self.gain
+    }
+
+    /// One step of `dt_s` toward `target_rad` (finite, within the range) in `mode`: returns
+    /// the position it moves to, within `limits` (never further out of the range than it is).
+    pub fn step(
+        &mut self,
+        limits: &JointLimits,
+        mode: LimiterMode,
+        target_rad: f32,
+        dt_s: f32,
+    ) -> f32 {
+        let velocity = match mode {
+            LimiterMode::Delay => delay_step(self, limits, target_rad, dt_s),
+            LimiterMode::PreserveBeat {
+                centre_time_constant_s,
+                recovery_time_s,
+            } => beat_step(
+                self,
+                limits,
+                target_rad,
+                dt_s,
+                centre_time_constant_s,
+                recovery_time_s,
+            ),
+        };
+        let low = limits.min_rad.min(self.position_rad);
+        let high = limits.max_rad.max(self.position_rad);
+        let next = (self.position_rad + velocity * dt_s).clamp(low, high);
+        self.velocity_rad_s = (next - self.position_rad) / dt_s;
+        self.position_rad = next;
+        next
+    }
+
+    /// Puts the joint at `position_rad` moving at `velocity_rad_s` in place of where the last
+    /// step put it (a planner that moved it elsewhere within that step's reach).
+    pub fn moved_to(&mut self, position_rad: f32, velocity_rad_s: f32) {
+        self.position_rad = position_rad;
+        self.velocity_rad_s = velocity_rad_s;
+    }
 }
 
 /// Commands for up to `N` joints that never break their [`JointLimits`].
@@ -122,7 +191,7 @@ struct JointState {
 #[derive(Clone, Debug)]
 pub struct SafetyLimiter<const N: usize> {
     limits: Vec<JointLimits, N>,
-    state: Vec<JointState, N>,
+    state: Vec<JointMotion, N>,
     mode: LimiterMode,
 }
 
@@ -170,13 +239,7 @@ impl<const N: usize> SafetyLimiter<N> {
         self.state.clear();
         for &p in present_rad {
             // Capacity checked in `new` and by `check_len`.
-            let _ = self.state.push(JointState {
-                target_rad: p,
-                position_rad: p,
-                velocity_rad_s: 0.0,
-                centre_rad: p,
-                gain: 1.0,
-            });
+            let _ = self.state.push(JointMotion::at_rest(p));
         }
         Ok(())
     }
@@ -228,27 +291,8 @@ impl<const N: usize> SafetyLimiter<N> {
                 report.non_finite_targets += 1;
                 state.position_rad
             };
-            let velocity = match mode {
-                LimiterMode::Delay => delay_step(state, limits, target, dt_s),
-                LimiterMode::PreserveBeat {
-                    centre_time_constant_s,
-                    recovery_time_s,
-                } => beat_step(
-                    state,
-                    limits,
-                    target,
-                    dt_s,
-                    centre_time_constant_s,
-                    recovery_time_s,
-                ),
-            };
+            let next = state.step(limits, mode, target, dt_s);
             report.min_gain = report.min_gain.min(state.gain);
-            // Never further out of the range than the joint already is.
-            let low = limits.min_rad.min(state.position_rad);
-            let high = limits.max_rad.max(state.position_rad);
-            let next = (state.position_rad + velocity * dt_s).clamp(low, high);
-            state.velocity_rad_s = (next - state.position_rad) / dt_s;
-            state.position_rad = next;
             if (next - target).abs() > 1e-6 {
                 report.motion_limited += 1;
             }
@@ -258,7 +302,7 @@ impl<const N: usize> SafetyLimiter<N> {
     }
 }
 
-fn delay_step(state: &mut JointState, limits: &JointLimits, target: f32, dt: f32) -> f32 {
+fn delay_step(state: &mut JointMotion, limits: &JointLimits, target: f32, dt: f32) -> f32 {
     let velocity = limits.tracking_velocity(
         state.position_rad,
         state.velocity_rad_s,
@@ -273,7 +317,7 @@ fn delay_step(state: &mut JointState, limits: &JointLimits, target: f32, dt: f32
 }
 
 fn beat_step(
-    state: &mut JointState,
+    state: &mut JointMotion,
     limits: &JointLimits,
     target: f32,
     dt: f32,

@@ -10,5 +10,5 @@
 mod limiter;
 mod limits;
 
-pub use limiter::{LimitReport, LimiterError, LimiterMode, SafetyLimiter};
+pub use limiter::{JointMotion, LimitReport, LimiterError, LimiterMode, SafetyLimiter};
 pub use limits::{JointLimits, LimitsError};

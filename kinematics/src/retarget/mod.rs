@@ -291,7 +291,7 @@ impl Retargeter {
                     }
                 }
             }
-            motion.commit(&self.unbounded, &self.q, dt_s);
+            motion.commit(&self.q, dt_s);
         }
         q_out.copy_from_slice(&self.q);
         outcome
