@@ -191,3 +191,18 @@ fn a_joint_held_back_is_made_up_by_the_rest_of_its_arm() {
         "the wrist {made_up:.3} m off in all against {held_only:.3} m with the pitch alone held"
     );
 }
+
+#[test]
+fn a_step_of_no_time_moves_no_bounded_joint() {
+    let model = conductor();
+    let mut retargeter = Retargeter::new(model.clone(), Method::BoneDirection).expect("maps");
+    retargeter.bound_motion(limits(&model, 2.0, 20.0));
+    let frames: Vec<KeypointFrame> = (0..50).map(|k| frame(k as f64 * DT, 3.0, 0.2)).collect();
+    let (poses, _) = run(&mut retargeter, &frames);
+    let last = poses.last().expect("poses");
+    let mut q = vec![0.0; model.dof()];
+    for dt in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+        retargeter.retarget_within(&frame(0.6, 3.0, 0.2), dt, &mut q);
+        assert_eq!(&q, last, "dt {dt}");
+    }
+}

@@ -137,7 +137,7 @@ pub struct Retargeter {
     poses: Vec<nalgebra::Isometry3<f64>>,
     /// The servos' bounds, when the output must be one they can follow.
     motion: Option<MotionBounds>,
-    /// The unbounded solution of the present frame, and the bounded pose stepped toward it.
+    /// The unbounded solution of the present frame.
     unbounded: Vec<f64>,
 }
 
@@ -256,7 +256,8 @@ impl Retargeter {
     /// [`bound_motion`](Self::bound_motion) (as [`retarget`](Self::retarget) without them):
     /// every joint moves toward the pose the keypoints ask for as fast as its bounds allow
     /// without overshooting it; where one is held back, the other joints of its arm take over
-    /// as much of the task as one step lets them.
+    /// as much of the task as one step lets them. A `dt_s` that is not a positive number of
+    /// seconds moves no bounded joint.
     pub fn retarget_within(
         &mut self,
         frame: &KeypointFrame,
@@ -265,9 +266,11 @@ impl Retargeter {
     ) -> FrameOutcome {
         let mut outcome = self.solve(frame);
         if let Some(motion) = &mut self.motion
-            && dt_s.is_finite()
-            && dt_s > 0.0
+            && !(dt_s.is_finite() && dt_s > 0.0)
         {
+            // No time has passed: every bounded joint stays where it is.
+            motion.hold(&mut self.q);
+        } else if let Some(motion) = &mut self.motion {
             self.unbounded.copy_from_slice(&self.q);
             let model = &self.model;
             let range = |h: usize| {

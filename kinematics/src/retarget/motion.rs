@@ -98,6 +98,15 @@ impl MotionBounds {
         held
     }
 
+    /// Puts every bounded joint of `q` where it is now.
+    pub(super) fn hold(&self, q: &mut [f64]) {
+        for (q, joint) in q.iter_mut().zip(&self.joints) {
+            if let Some((_, motion)) = joint {
+                *q = f64::from(motion.position_rad());
+            }
+        }
+    }
+
     /// What the last [`step`](Self::step) let each joint reach, (low, high) rad.
     pub(super) fn reach(&self) -> &[(f64, f64)] {
         &self.reach
