@@ -27,6 +27,8 @@ pub(super) struct MotionBounds {
     held: Vec<bool>,
     /// Where each joint was before the last step, rad.
     before: Vec<f64>,
+    /// The last output, rad.
+    output: Vec<f64>,
 }
 
 impl MotionBounds {
@@ -47,6 +49,7 @@ impl MotionBounds {
             reach: vec![(f64::NEG_INFINITY, f64::INFINITY); q.len()],
             held: vec![false; q.len()],
             before: q.to_vec(),
+            output: q.to_vec(),
         }
     }
 
@@ -98,11 +101,11 @@ impl MotionBounds {
         held
     }
 
-    /// Puts every bounded joint of `q` where it is now.
+    /// Puts every bounded joint of `q` where the last output put it.
     pub(super) fn hold(&self, q: &mut [f64]) {
-        for (q, joint) in q.iter_mut().zip(&self.joints) {
-            if let Some((_, motion)) = joint {
-                *q = f64::from(motion.position_rad());
+        for ((q, joint), &last) in q.iter_mut().zip(&self.joints).zip(&self.output) {
+            if joint.is_some() {
+                *q = last;
             }
         }
     }
@@ -120,6 +123,7 @@ impl MotionBounds {
     /// The output `q` of the last step, `dt_s` after the one before: a joint the arm's second
     /// solve moved elsewhere within its reach carries on from there.
     pub(super) fn commit(&mut self, q: &[f64], dt_s: f64) {
+        self.output.copy_from_slice(q);
         for (h, joint) in self.joints.iter_mut().enumerate() {
             if let Some((_, motion)) = joint
                 && f64::from(motion.position_rad()) != q[h]
