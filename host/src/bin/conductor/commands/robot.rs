@@ -63,7 +63,7 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
         })
         .transpose()?;
     let limited =
-        servos.map(|servos| limiter_replay(servos, &model, retargeter.rest(), &q, rate_hz));
+        servos.and_then(|servos| limiter_replay(servos, &model, retargeter.rest(), &q, rate_hz));
     let dof = model.dof();
     // The solver clamps every step; check once more before anything is written.
     for (t, row) in q.chunks_exact(dof).enumerate() {
@@ -136,7 +136,9 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
                 serde_json::json!({
                     "reprojection_error": free.reprojection_error,
                     "bone_direction_error_deg": free.bone_direction_error_deg,
-                    "limited_cycles": servos.map(|s| limiter_replay(s, &model, retargeter.rest(), q_free, rate_hz).limited),
+                    "limited_cycles": servos
+                        .and_then(|s| limiter_replay(s, &model, retargeter.rest(), q_free, rate_hz))
+                        .map(|l| l.limited),
                     "ictus_kept": shift.matched,
                     "ictus_total": shift.total,
                     "ictus_shift_median_s": shift.median_s,
@@ -208,14 +210,15 @@ struct Replay {
 }
 
 /// `q` (frames × the model's joints, at `rate_hz`) through the servos' own limiter, as
-/// `conduct` commands it, from `rest` (the pose the retargeter starts from, still).
+/// `conduct` commands it, from `rest` (the pose the retargeter starts from, still); `None`
+/// where the limiter refuses the map or a step.
 fn limiter_replay(
     servos: &ServoMap,
     model: &RobotModel,
     rest: &[f64],
     q: &[f64],
     rate_hz: f64,
-) -> Replay {
+) -> Option<Replay> {
     let dof = model.dof();
     let hinges: Vec<Option<usize>> = servos
         .joints()
@@ -228,9 +231,7 @@ fn limiter_replay(
         cycles: 0,
         limited: 0,
     };
-    let Ok(mut limiter) = SafetyLimiter::<MAX_JOINTS>::new(&servos.limits, mode) else {
-        return replay;
-    };
+    let mut limiter = SafetyLimiter::<MAX_JOINTS>::new(&servos.limits, mode).ok()?;
     let targets = |row: &[f64]| -> Vec<f32> {
         hinges
             .iter()
@@ -243,17 +244,16 @@ fn limiter_replay(
         .zip(&servos.limits)
         .map(|(&t, l)| l.clamp_position(t))
         .collect();
-    if limiter.start(&start).is_err() {
-        return replay;
-    }
+    limiter.start(&start).ok()?;
     let mut commands = vec![0.0f32; start.len()];
     for row in q.chunks_exact(dof) {
-        if let Ok(report) = limiter.limit(&targets(row), (1.0 / rate_hz) as f32, &mut commands) {
-            replay.cycles += 1;
-            replay.limited += usize::from(report.motion_limited > 0);
-        }
+        let report = limiter
+            .limit(&targets(row), (1.0 / rate_hz) as f32, &mut commands)
+            .ok()?;
+        replay.cycles += 1;
+        replay.limited += usize::from(report.motion_limited > 0);
     }
-    replay
+    Some(replay)
 }
 
 /// Writes `text` to `output`, or prints it.
