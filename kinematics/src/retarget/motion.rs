@@ -25,9 +25,7 @@ pub(super) struct MotionBounds {
     reach: Vec<(f64, f64)>,
     /// Whether the last step held the joint back from the unbounded solution.
     held: Vec<bool>,
-    /// Where each joint was before the last step, rad.
-    before: Vec<f64>,
-    /// The last output, rad.
+    /// The last output, rad: where each joint is.
     output: Vec<f64>,
 }
 
@@ -48,7 +46,6 @@ impl MotionBounds {
             joints,
             reach: vec![(f64::NEG_INFINITY, f64::INFINITY); q.len()],
             held: vec![false; q.len()],
-            before: q.to_vec(),
             output: q.to_vec(),
         }
     }
@@ -73,7 +70,6 @@ impl MotionBounds {
                 continue;
             };
             let (p, v) = (motion.position_rad(), motion.velocity_rad_s());
-            self.before[h] = f64::from(p);
             let (low, high) = limits.velocity_window(p, v, dt);
             let (r_low, r_high) = range(h);
             let (r_low, r_high) = (
@@ -123,14 +119,13 @@ impl MotionBounds {
     /// The output `q` of the last step, `dt_s` after the one before: a joint the arm's second
     /// solve moved elsewhere within its reach carries on from there.
     pub(super) fn commit(&mut self, q: &[f64], dt_s: f64) {
-        self.output.copy_from_slice(q);
-        for (h, joint) in self.joints.iter_mut().enumerate() {
+        for ((joint, &q), last) in self.joints.iter_mut().zip(q).zip(&mut self.output) {
             if let Some((_, motion)) = joint
-                && f64::from(motion.position_rad()) != q[h]
+                && f64::from(motion.position_rad()) != q
             {
-                let velocity = (q[h] - self.before[h]) / dt_s;
-                motion.moved_to(q[h] as f32, velocity as f32);
+                motion.moved_to(q as f32, ((q - *last) / dt_s) as f32);
             }
+            *last = q;
         }
     }
 }
