@@ -139,11 +139,6 @@ impl JointMotion {
         self.velocity_rad_s
     }
 
-    /// The stroke gain of [`LimiterMode::PreserveBeat`] (1 in [`LimiterMode::Delay`]).
-    pub fn gain(&self) -> f32 {
-        self.gain
-    }
-
     /// One step of `dt_s` toward `target_rad` (finite, within the range) in `mode`: returns
     /// the position it moves to, within `limits` (never further out of the range than it is).
     pub fn step(
