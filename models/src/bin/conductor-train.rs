@@ -754,6 +754,7 @@ fn time_steps(runs: usize, mut step: impl FnMut() -> Result<()>) -> Result<Vec<f
 }
 
 fn bench(args: &BenchArgs) -> Result<()> {
+    use conductor_models::kernels::flex_ops::use_own_kernels;
     use conductor_models::train::{Batch, GanBatch, GanTrainer, GanWeights, M2SNetTrainer, Pairs};
     // burn's CPU backend runs on rayon's pool of every core; PyTorch gets as many threads.
     let threads = std::thread::available_parallelism().map_or(1, usize::from);
@@ -769,13 +770,23 @@ fn bench(args: &BenchArgs) -> Result<()> {
         first: clip(),
         second: clip(),
     };
-    let mut m2snet = M2SNetTrainer::new(&device, 1e-3);
-    let m2snet_s = time_steps(args.runs, || {
-        m2snet
-            .step(pairs.clone())
-            .map(|_| ())
-            .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
-    })?;
+    // On conductor's kernels (the music encoder's convolutions and pools, every batch norm), then
+    // on burn's own. The GAN stage has none of them in training: it takes precomputed music
+    // codes, and its motion encoder is frozen.
+    let mut m2snet_s = Vec::new();
+    for own in [true, false] {
+        use_own_kernels(own);
+        let mut m2snet = M2SNetTrainer::new(&device, 1e-3);
+        m2snet_s.push(time_steps(args.runs, || {
+            m2snet
+                .step(pairs.clone())
+                .map(|_| ())
+                .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
+        })?);
+    }
+    use_own_kernels(true);
+    let burn_own_m2snet = median(m2snet_s.pop().unwrap_or_default());
+    let m2snet_s = m2snet_s.pop().unwrap_or_default();
     let weights = GanWeights {
         critic_iterations: args.critic_iterations,
         learning_rate: 5e-4,
@@ -840,14 +851,17 @@ fn bench(args: &BenchArgs) -> Result<()> {
         args.runs,
         reference["torch"].as_str().unwrap_or("?")
     );
-    println!("| step | batch | burn (flex) | PyTorch | ratio |");
-    println!("|---|---|---|---|---|");
-    for (name, batch, ours, theirs) in [
+    println!(
+        "| step | batch | burn (flex, conductor's kernels) | PyTorch | ratio | burn (flex's own operations) | ratio |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (name, batch, ours, theirs, flex_own) in [
         (
             format!("M²S-Net (Adam, 2 × {c} s clips per window)"),
             b,
             ours_m2snet,
             torch_m2snet,
+            Some(burn_own_m2snet),
         ),
         (
             format!(
@@ -857,12 +871,17 @@ fn bench(args: &BenchArgs) -> Result<()> {
             n,
             ours_gan,
             torch_gan,
+            None,
         ),
     ] {
+        let per_window = |s: f64| format!("{s:.2} s = {:.2} windows/s", batch as f64 / s);
+        let flex_own = flex_own.map_or("— (none in this step) | —".to_string(), |s| {
+            format!("{} | {:.2}×", per_window(s), theirs / s)
+        });
         println!(
-            "| {name} | {batch} | {ours:.2} s = {:.2} windows/s | {theirs:.2} s = {:.2} windows/s | {:.2}× |",
-            batch as f64 / ours,
-            batch as f64 / theirs,
+            "| {name} | {batch} | {} | {} | {:.2}× | {flex_own} |",
+            per_window(ours),
+            per_window(theirs),
             theirs / ours
         );
     }

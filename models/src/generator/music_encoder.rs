@@ -7,8 +7,9 @@ use burn::nn::conv::{Conv1d, Conv1dConfig, Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
-use burn::tensor::ops::PadMode;
 use burn::tensor::{Device, Tensor};
+
+use crate::kernels::flex_ops::{batch_norm, max_pool2d, reflect_conv3x3};
 
 /// A 1×1 convolution and batch norm that matches the channel count of a residual connection.
 #[derive(Module, Debug)]
@@ -48,10 +49,9 @@ impl ConvResLayer {
 
     /// `(N, C_in, T, F)` → `(N, C_out, T, F)`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let padded = x.clone().pad([(1, 1), (1, 1)], PadMode::Reflect);
-        let out = relu(self.bn.forward(self.conv.forward(padded)));
+        let out = relu(batch_norm(reflect_conv3x3(x.clone(), &self.conv), &self.bn));
         match (&self.residual, self.skip) {
-            (Some(projection), _) => out + projection.bn.forward(projection.conv.forward(x)),
+            (Some(projection), _) => out + batch_norm(projection.conv.forward(x), &projection.bn),
             (None, true) => out + x,
             (None, false) => out,
         }
@@ -126,7 +126,7 @@ impl MusicEncoder {
             for layer in group {
                 h = layer.forward(h);
             }
-            h = pool.forward(h);
+            h = max_pool2d(h, pool);
         }
         // (N, 32, T, 16) → (N, T, 32 · 16) → (N, 512, T)
         let [n, _, frames, _] = h.dims();
@@ -134,10 +134,7 @@ impl MusicEncoder {
             .swap_dims(1, 2)
             .reshape([n, frames, FLAT_FEATURES])
             .swap_dims(1, 2);
-        let codes = self
-            .projection
-            .bn
-            .forward(self.projection.conv.forward(flat));
+        let codes = batch_norm(self.projection.conv.forward(flat), &self.projection.bn);
         codes.swap_dims(1, 2)
     }
 }

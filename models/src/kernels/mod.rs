@@ -1,9 +1,24 @@
-//! CPU kernels for the music encoder's layers, which the runtime puts inside tract's plan in
-//! place of tract's own (see `conductor_host::inference::fused_layers`): a direct residual 3×3
-//! convolution (AVX-512F or AVX2, [`Simd`]) and a separable max pool. They compute the same layers as the
-//! exported ONNX graph, up to the order of f32 sums.
+//! CPU kernels for the music encoder's layers.
+//!
+//! For inference, the runtime puts them inside tract's plan in place of tract's own (see
+//! `conductor_host::inference::fused_layers`): a direct residual 3×3 convolution (AVX-512F or
+//! AVX2, [`Simd`]) and a separable max pool. They compute the same layers as the exported ONNX
+//! graph, up to the order of f32 sums.
+//!
+//! For training (the `train` feature), the reflect-padded 3×3 convolution with both backward
+//! passes ([`reflect_conv3x3`]), the max pool with its gradient ([`argmax_pool`]) and batch
+//! normalisation with its gradients ([`batch_norm`]), which [`flex_ops`] puts under burn's Flex
+//! backend.
 
+#[cfg(feature = "train")]
+pub mod argmax_pool;
+#[cfg(feature = "train")]
+pub mod batch_norm;
+#[cfg(feature = "train")]
+pub mod flex_ops;
 pub mod max_pool;
+#[cfg(feature = "train")]
+pub mod reflect_conv3x3;
 pub mod residual_conv;
 
 pub use max_pool::MaxPool2d;

@@ -181,6 +181,17 @@ impl M2SNetTrainer {
     /// One step on `pairs`: `(music₁, motion₁)` and `(music₂, motion₂)` in sync, the crossed
     /// pairings not. Returns the losses, or the loss when it is not finite (nothing updated).
     pub fn step(&mut self, pairs: Pairs) -> Result<M2SNetLosses, f32> {
+        let (loss, losses) = self.loss(pairs);
+        if !losses.loss.is_finite() {
+            return Err(losses.loss);
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        self.net = self.optim.step(self.learning_rate, self.net.clone(), grads);
+        Ok(losses)
+    }
+
+    /// The step's loss on `pairs` (to differentiate) and its figures.
+    pub fn loss(&self, pairs: Pairs) -> (Tensor<1>, M2SNetLosses) {
         let net = &self.net;
         let music_1 = net.music_encoder.forward(pairs.first.mel);
         let music_2 = net.music_encoder.forward(pairs.second.mel);
@@ -207,12 +218,7 @@ impl M2SNetTrainer {
             positive: ((p11.mean() + p22.mean()) / 2.0).into_scalar(),
             negative: ((p12.mean() + p21.mean()) / 2.0).into_scalar(),
         };
-        if !losses.loss.is_finite() {
-            return Err(losses.loss);
-        }
-        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
-        self.net = self.optim.step(self.learning_rate, self.net.clone(), grads);
-        Ok(losses)
+        (loss, losses)
     }
 
     /// Writes the network and the optimiser's state into the run's folder.

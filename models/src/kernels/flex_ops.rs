@@ -1,0 +1,524 @@
+//! The music encoder's reflect-padded 3×3 convolution and max pools as burn operations: on the
+//! Flex backend (CPU) their forward and backward passes run conductor's kernels
+//! ([`ReflectConv3x3`]'s matrix products, [`ArgmaxPool2d`]'s two-pass maxima) in place of burn's
+//! `pad` + `conv2d` + `max_pool2d` and their gradients; on any other backend (wgpu, CUDA) they
+//! are burn's own, so a model trains the same everywhere.
+//!
+//! burn's extension mechanism ([`backend_extension`]) routes each call to the tensor's backend;
+//! the gradients are written by hand for `Autodiff<Flex>` ([`Backward`]), as burn's own
+//! operations do for its backends.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use burn::backend::autodiff::NodeId;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{
+    Autodiff, AutodiffBackend, Backend, Dispatch, Flex, TensorMetadata, backend_extension,
+};
+use burn::module::RunningState;
+use burn::nn::conv::Conv2d;
+use burn::nn::pool::MaxPool2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
+use burn::tensor::ops::PadMode;
+use burn::tensor::{DType, Device, Tensor, TensorData};
+
+use super::argmax_pool::ArgmaxPool2d;
+use super::batch_norm::{ChannelNorm, Moments};
+use super::reflect_conv3x3::ReflectConv3x3;
+
+/// The operations, routed to the tensor's backend.
+#[backend_extension(Flex, Autodiff)]
+pub trait MusicEncoderOps: Backend {
+    /// `conv(reflect_pad(x, 1), weight) + bias`: `x` `(N, C_in, T, F)`, `weight`
+    /// `(C_out, C_in, 3, 3)`, `bias` `(C_out)` → `(N, C_out, T, F)`.
+    fn reflect_conv3x3(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// The maximum of each `kernel` window, `stride` apart, of `x` `(N, C, T, F)` padded by
+    /// `padding` on both sides of each axis (padded places never win).
+    fn max_pool2d(
+        x: FloatTensor<Self>,
+        kernel: [usize; 2],
+        stride: [usize; 2],
+        padding: [usize; 2],
+    ) -> FloatTensor<Self>;
+
+    /// Each channel's mean and biased variance over the batch, `(2, C)`, of `x` `(N, C, ...)`;
+    /// not differentiated.
+    fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// Batch normalisation of `x` `(N, C, ...)` by its own `moments` (`channel_moments(x)`),
+    /// differentiated through them: `(x − μ) · γ / √(σ² + ε) + β`.
+    fn batch_norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        moments: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> FloatTensor<Self>;
+}
+
+/// Whether [`reflect_conv3x3`] and [`max_pool2d`] run conductor's kernels on Flex (the default).
+static OWN_KERNELS: AtomicBool = AtomicBool::new(true);
+
+/// Makes [`reflect_conv3x3`] and [`max_pool2d`] run conductor's kernels on Flex (`true`, the
+/// default) or burn's own operations everywhere (`false`), for the whole process: to compare the
+/// two (`conductor-train bench`, the tests).
+pub fn use_own_kernels(on: bool) {
+    OWN_KERNELS.store(on, Ordering::Relaxed);
+}
+
+/// `conv(reflect_pad(x, 1))` with a 3×3 `conv` (stride 1, no padding of its own): on Flex through
+/// [`ReflectConvOps`], elsewhere (and for a layer or input it does not fit) burn's `pad` and
+/// `conv2d`, the same function.
+pub fn reflect_conv3x3(x: Tensor<4>, conv: &Conv2d) -> Tensor<4> {
+    let [_, channels_in, frames, width] = x.dims();
+    let fits = OWN_KERNELS.load(Ordering::Relaxed)
+        && conv.kernel_size == [3, 3]
+        && conv.stride == [1, 1]
+        && conv.dilation == [1, 1]
+        && conv.groups == 1
+        && matches!(conv.padding, PaddingConfig2d::Valid)
+        && conv.weight.dims()[1] == channels_in
+        && frames >= 2
+        && width >= 2
+        && on_flex_f32(&x);
+    match (&conv.bias, fits) {
+        (Some(bias), true) => {
+            Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::reflect_conv3x3(
+                x.into_dispatch(),
+                conv.weight.val().into_dispatch(),
+                bias.val().into_dispatch(),
+            ))
+        }
+        _ => conv.forward(x.pad([(1, 1), (1, 1)], PadMode::Reflect)),
+    }
+}
+
+/// `pool.forward(x)`: on Flex through [`MusicEncoderOps`] for a pool with symmetric explicit
+/// padding and no dilation (the music encoder's), elsewhere burn's own.
+pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
+    let [planes_n, planes_c, frames, width] = x.dims();
+    let padding = match pool.padding {
+        PaddingConfig2d::Valid => Some([0, 0]),
+        PaddingConfig2d::Explicit(top, left, bottom, right) if top == bottom && left == right => {
+            Some([top, left])
+        }
+        _ => None,
+    };
+    let shape = padding.map(|padding| ArgmaxPool2d {
+        planes: planes_n * planes_c,
+        size: [frames, width],
+        kernel: pool.kernel_size,
+        stride: pool.stride,
+        padding,
+    });
+    match shape {
+        Some(shape)
+            if OWN_KERNELS.load(Ordering::Relaxed)
+                && pool.dilation == [1, 1]
+                && !pool.ceil_mode
+                && shape.fits()
+                && on_flex_f32(&x) =>
+        {
+            Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::max_pool2d(
+                x.into_dispatch(),
+                shape.kernel,
+                shape.stride,
+                shape.padding,
+            ))
+        }
+        _ => pool.forward(x),
+    }
+}
+
+/// `bn.forward(x)`: in training (an autodiff device, the layer not frozen) on Flex through
+/// [`MusicEncoderOps`], with the running statistics updated as burn updates them; elsewhere
+/// burn's own.
+pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
+    let channels = bn.gamma.dims()[0];
+    let fits = OWN_KERNELS.load(Ordering::Relaxed)
+        && D >= 2
+        && x.dims()[1] == channels
+        && x.device().is_autodiff()
+        && bn.training.is_enabled()
+        && on_flex_f32(&x);
+    if !fits {
+        return bn.forward(x);
+    }
+    let moments = Tensor::<2>::from_dispatch(<Dispatch as MusicEncoderOps>::channel_moments(
+        x.clone().detach().into_dispatch(),
+    ));
+    let device = x.device();
+    let statistic = |row: usize| moments.clone().narrow(0, row, 1).reshape([channels]);
+    let update = |state: &RunningState<Tensor<1>>, batch: Tensor<1>| {
+        let running = state.value_sync().to_device(&device);
+        let running = running
+            .mul_scalar(1.0 - bn.momentum)
+            .add(batch.mul_scalar(bn.momentum));
+        state.update(running.detach());
+    };
+    update(&bn.running_mean, statistic(0));
+    update(&bn.running_var, statistic(1));
+    Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::batch_norm_train(
+        x.into_dispatch(),
+        bn.gamma.val().into_dispatch(),
+        bn.beta.val().into_dispatch(),
+        moments.into_dispatch(),
+        bn.epsilon,
+    ))
+}
+
+/// Whether `x` is f32 on the Flex backend (with autodiff or not): the kernels' home.
+fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
+    x.dtype() == DType::F32 && x.device().inner() == Device::flex()
+}
+
+/// The shape of the convolution of `x` by `weight`.
+fn shape_of(x: &FlexTensor, weight: &FlexTensor) -> ReflectConv3x3 {
+    let [batch, channels_in, frames, width] = x.shape().dims();
+    ReflectConv3x3 {
+        batch,
+        channels_in,
+        channels_out: weight.shape().dims::<4>()[0],
+        frames,
+        width,
+    }
+}
+
+/// The values of an f32 tensor in row-major order.
+fn values(tensor: &FlexTensor) -> Vec<f32> {
+    match tensor.as_slice::<f32>() {
+        Some(values) => values.to_vec(),
+        None => tensor
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default(),
+    }
+}
+
+fn tensor(values: Vec<f32>, shape: impl Into<burn::tensor::Shape>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape))
+}
+
+/// Panics on a shape the caller was to check ([`reflect_conv3x3`] and [`max_pool2d`] do): like
+/// burn's own operations, a backend operation has no error path.
+fn checked<E: std::fmt::Display>(result: Result<(), E>) {
+    if let Err(e) = result {
+        panic!("a music encoder kernel called with a shape it does not take: {e}");
+    }
+}
+
+/// The pool of `x`'s shape.
+fn pool_of(
+    x: &FlexTensor,
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    padding: [usize; 2],
+) -> ArgmaxPool2d {
+    let [n, c, frames, width] = x.shape().dims();
+    ArgmaxPool2d {
+        planes: n * c,
+        size: [frames, width],
+        kernel,
+        stride,
+        padding,
+    }
+}
+
+/// The pool's maxima `(N, C, T', F')` and their places.
+fn pool_forward(x: &FlexTensor, pool: &ArgmaxPool2d) -> (FlexTensor, Vec<u32>) {
+    let [n, c, _, _] = x.shape().dims();
+    let [frames, width] = pool.output_size();
+    let (mut y, mut argmax) = (vec![0.0; pool.output_len()], vec![0; pool.output_len()]);
+    checked(pool.forward(&values(x), &mut y, &mut argmax));
+    (tensor(y, [n, c, frames, width]), argmax)
+}
+
+impl MusicEncoderOps for Flex {
+    fn reflect_conv3x3(x: FlexTensor, weight: FlexTensor, bias: FlexTensor) -> FlexTensor {
+        let shape = shape_of(&x, &weight);
+        let mut y = vec![0.0; shape.output_len()];
+        checked(shape.forward(&values(&x), &values(&weight), Some(&values(&bias)), &mut y));
+        tensor(
+            y,
+            [shape.batch, shape.channels_out, shape.frames, shape.width],
+        )
+    }
+
+    fn max_pool2d(
+        x: FlexTensor,
+        kernel: [usize; 2],
+        stride: [usize; 2],
+        padding: [usize; 2],
+    ) -> FlexTensor {
+        pool_forward(&x, &pool_of(&x, kernel, stride, padding)).0
+    }
+
+    fn channel_moments(x: FlexTensor) -> FlexTensor {
+        let norm = norm_of(&x);
+        let moments = norm.moments(&values(&x)).unwrap_or_else(|e| {
+            panic!("a music encoder kernel called with a shape it does not take: {e}")
+        });
+        let mut both = moments.mean;
+        both.extend(moments.variance);
+        tensor(both, [2, norm.channels])
+    }
+
+    fn batch_norm_train(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        moments: FlexTensor,
+        epsilon: f64,
+    ) -> FlexTensor {
+        let norm = norm_of(&x);
+        let mut y = vec![0.0; norm.len()];
+        let moments = moments_of(&moments, norm.channels);
+        checked(norm.forward(
+            &values(&x),
+            &moments,
+            &values(&gamma),
+            &values(&beta),
+            epsilon,
+            &mut y,
+        ));
+        tensor(y, x.shape())
+    }
+}
+
+/// The normalisation of `x` `(N, C, ...)`.
+fn norm_of(x: &FlexTensor) -> ChannelNorm {
+    let dims = x.shape().to_vec();
+    let (batch, channels) = (
+        dims.first().copied().unwrap_or(0),
+        dims.get(1).copied().unwrap_or(0),
+    );
+    ChannelNorm {
+        batch,
+        channels,
+        positions: dims.iter().skip(2).product(),
+    }
+}
+
+/// The `(2, C)` tensor of [`MusicEncoderOps::channel_moments`] as [`Moments`].
+fn moments_of(moments: &FlexTensor, channels: usize) -> Moments {
+    let mut mean = values(moments);
+    let variance = mean.split_off(channels.min(mean.len()));
+    Moments { mean, variance }
+}
+
+/// The backward step: the gradients of `x`, the weights and the bias.
+#[derive(Debug)]
+struct ReflectConv3x3Backward;
+
+impl Backward<Flex, 3> for ReflectConv3x3Backward {
+    /// The checkpointed input and weights.
+    type State = (NodeId, NodeId);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_weight, node_bias] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let (x_state, weight_state) = ops.state;
+        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+        let weight: FlexTensor = checkpointer.retrieve_node_output(weight_state);
+        let shape = shape_of(&x, &weight);
+        let dy = values(&dy);
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; shape.input_len()];
+            checked(shape.backward_input(&values(&weight), &dy, &mut dx));
+            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
+        }
+        if node_weight.is_some() || node_bias.is_some() {
+            let mut dw = vec![0.0; shape.weight_len()];
+            let mut db = vec![0.0; shape.channels_out];
+            checked(shape.backward_weight(&values(&x), &dy, &mut dw, Some(&mut db)));
+            if let Some(node) = node_weight {
+                grads.register::<Flex>(node.id, tensor(dw, weight.shape()));
+            }
+            if let Some(node) = node_bias {
+                grads.register::<Flex>(node.id, tensor(db, [shape.channels_out]));
+            }
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
+    fn reflect_conv3x3(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
+            <Flex as MusicEncoderOps>::reflect_conv3x3(
+                x.primitive().clone(),
+                w.primitive().clone(),
+                b.primitive().clone(),
+            )
+        };
+        match ReflectConv3x3Backward
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let weight_state = prep.checkpoint(&weight);
+                let y = forward(&x, &weight, &bias);
+                prep.finish((x_state, weight_state), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &weight, &bias)),
+        }
+    }
+
+    fn max_pool2d(
+        x: FloatTensor<Self>,
+        kernel: [usize; 2],
+        stride: [usize; 2],
+        padding: [usize; 2],
+    ) -> FloatTensor<Self> {
+        let pool = pool_of(x.primitive(), kernel, stride, padding);
+        match MaxPool2dBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let (y, argmax) = pool_forward(x.primitive(), &pool);
+                prep.finish((pool, Arc::from(argmax)), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(pool_forward(x.primitive(), &pool).0),
+        }
+    }
+
+    fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        Self::from_inner(<Flex as MusicEncoderOps>::channel_moments(
+            x.into_primitive(),
+        ))
+    }
+
+    fn batch_norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        moments: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> FloatTensor<Self> {
+        let moments = moments.into_primitive();
+        let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
+            <Flex as MusicEncoderOps>::batch_norm_train(
+                x.primitive().clone(),
+                g.primitive().clone(),
+                b.primitive().clone(),
+                moments.clone(),
+                epsilon,
+            )
+        };
+        match BatchNormBackward
+            .prepare::<C>([x.node(), gamma.node(), beta.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let gamma_state = prep.checkpoint(&gamma);
+                let y = forward(&x, &gamma, &beta);
+                let channels = norm_of(x.primitive()).channels;
+                let state = (
+                    x_state,
+                    gamma_state,
+                    Arc::new(moments_of(&moments, channels)),
+                    epsilon,
+                );
+                prep.finish(state, y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &gamma, &beta)),
+        }
+    }
+}
+
+/// The pool's backward step: each output's gradient to its window's maximum.
+#[derive(Debug)]
+struct MaxPool2dBackward;
+
+impl Backward<Flex, 1> for MaxPool2dBackward {
+    /// The pool and the places of its maxima.
+    type State = (ArgmaxPool2d, Arc<[u32]>);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 1>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let (pool, argmax) = ops.state;
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; pool.input_len()];
+            checked(pool.backward(&values(&dy), &argmax, &mut dx));
+            let [n, c, _, _] = dy.shape().dims();
+            grads.register::<Flex>(node.id, tensor(dx, [n, c, pool.size[0], pool.size[1]]));
+        }
+    }
+}
+
+/// Batch normalisation's backward step: the gradients of the input, the scale and the shift.
+#[derive(Debug)]
+struct BatchNormBackward;
+
+impl Backward<Flex, 3> for BatchNormBackward {
+    /// The checkpointed input and scale, the batch's moments and ε.
+    type State = (NodeId, NodeId, Arc<Moments>, f64);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_gamma, node_beta] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let (x_state, gamma_state, moments, epsilon) = ops.state;
+        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+        let gamma: FlexTensor = checkpointer.retrieve_node_output(gamma_state);
+        let norm = norm_of(&x);
+        let mut dx = vec![0.0; norm.len()];
+        let (mut dgamma, mut dbeta) = (vec![0.0; norm.channels], vec![0.0; norm.channels]);
+        checked(norm.backward(
+            &values(&x),
+            &moments,
+            &values(&gamma),
+            epsilon,
+            &values(&dy),
+            &mut dx,
+            &mut dgamma,
+            &mut dbeta,
+        ));
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
+        }
+        if let Some(node) = node_gamma {
+            grads.register::<Flex>(node.id, tensor(dgamma, [norm.channels]));
+        }
+        if let Some(node) = node_beta {
+            grads.register::<Flex>(node.id, tensor(dbeta, [norm.channels]));
+        }
+    }
+}
