@@ -9,8 +9,6 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use firmware_shared::KEYPOINT_COUNT;
 
-use crate::kernels::flex_ops::batch_norm;
-
 use super::graph::normalized_adjacency;
 
 /// Channels of every ST-GCN layer.
@@ -62,10 +60,9 @@ impl StGcnLayer {
             .reshape([n * c * t, v])
             .matmul(adjacency)
             .reshape([n, c, t, v]);
-        let h = batch_norm(
-            self.temporal.forward(relu(batch_norm(h, &self.bn_in))),
-            &self.bn_out,
-        );
+        let h = self
+            .bn_out
+            .forward(self.temporal.forward(relu(self.bn_in.forward(h))));
         relu(if self.residual { h + x } else { h })
     }
 }
@@ -111,7 +108,9 @@ impl MotionEncoder {
     pub fn forward(&self, motion: Tensor<4>) -> Tensor<3> {
         let [n, t, v, c] = motion.dims();
         // Batch norm over the (joint, coordinate) channels: (N, 26, T), channel = 2·joint + xy.
-        let x = batch_norm(motion.reshape([n, t, v * c]).swap_dims(1, 2), &self.data_bn);
+        let x = self
+            .data_bn
+            .forward(motion.reshape([n, t, v * c]).swap_dims(1, 2));
         // (N, 26, T) → (N, 13, 2, T) → (N, 2, T, 13)
         let mut h = x.reshape([n, v, c, t]).permute([0, 2, 3, 1]);
         let adjacency = self.adjacency.val().detach().reshape([v, v]);
@@ -124,6 +123,8 @@ impl MotionEncoder {
             .swap_dims(1, 2)
             .reshape([n, t, STGCN_CHANNELS * v])
             .swap_dims(1, 2);
-        batch_norm(self.projection.forward(flat), &self.projection_bn).swap_dims(1, 2)
+        self.projection_bn
+            .forward(self.projection.forward(flat))
+            .swap_dims(1, 2)
     }
 }
