@@ -770,9 +770,8 @@ fn bench(args: &BenchArgs) -> Result<()> {
         first: clip(),
         second: clip(),
     };
-    // On conductor's kernels (the music encoder's convolutions and pools, every batch norm), then
-    // on burn's own. The GAN stage has none of them in training: it takes precomputed music
-    // codes, and its motion encoder is frozen.
+    // On conductor's kernels (the music encoder's convolutions, pools and batch norms), then on
+    // burn's own. The GAN stage trains none of them: it takes precomputed music codes.
     let mut m2snet_s = Vec::new();
     for own in [true, false] {
         use_own_kernels(own);
