@@ -10,8 +10,9 @@ use burn::nn::pool::MaxPool2dConfig;
 use burn::nn::{BatchNormConfig, PaddingConfig2d};
 use burn::tensor::{Device, Distribution, Tensor};
 
+use conductor_models::generator::{Generator, GeneratorShape};
 use conductor_models::kernels::flex_ops::{
-    batch_norm, max_pool2d, reflect_conv3x3, use_own_kernels,
+    batch_norm, dilated_conv1d, max_pool2d, reflect_conv3x3, use_own_kernels,
 };
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
@@ -88,6 +89,108 @@ fn the_layer_and_its_gradients_match_burns_convolution() {
         }
     }
     use_own_kernels(true);
+}
+
+/// A dilated convolution's output and the gradients of its input, weights and bias under
+/// `Σ y · r`.
+fn dilated_pass(
+    own: bool,
+    x_shape: [usize; 3],
+    channels_out: usize,
+    dilation: usize,
+) -> [Vec<f32>; 4] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(9);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let x = Tensor::<3>::random(x_shape, normal, &device).require_grad();
+    let weight = Tensor::<3>::random([channels_out, x_shape[1], 5], normal, &device).require_grad();
+    let bias = Tensor::<1>::random([channels_out], normal, &device).require_grad();
+    let y = dilated_conv1d(x.clone(), weight.clone(), bias.clone(), dilation);
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    [
+        values(y),
+        values(x.grad(&grads).expect("a gradient")),
+        values(weight.grad(&grads).expect("a gradient")),
+        values(bias.grad(&grads).expect("a gradient")),
+    ]
+}
+
+#[test]
+fn the_dilated_convolution_and_its_gradients_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    // The TCN's first and last blocks (66 → 64 channels, 64 → 64 at dilation 32), and a long one.
+    for (shape, channels_out, dilation) in [
+        ([8, 66, 304], 64, 1),
+        ([8, 64, 428], 64, 32),
+        ([1, 3, 9000], 2, 4),
+    ] {
+        let ours = dilated_pass(true, shape, channels_out, dilation);
+        let burns = dilated_pass(false, shape, channels_out, dilation);
+        for (what, (a, b)) in [
+            "output",
+            "input gradient",
+            "weight gradient",
+            "bias gradient",
+        ]
+        .into_iter()
+        .zip(ours.iter().zip(&burns))
+        {
+            assert_close(
+                a,
+                b,
+                &format!("{what} of {shape:?} → {channels_out}, dilation {dilation}"),
+            );
+        }
+    }
+    use_own_kernels(true);
+}
+
+/// Every parameter's gradient of the generator after its music encoder (the GAN stage's
+/// generator: noise upsampling, the TCN) under `Σ motion · r`, the music scaled by `scale`.
+fn generator_gradients_scaled(own: bool, scale: f32) -> Vec<Vec<f32>> {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(13);
+    let generator = Generator::with_shape(&device, GeneratorShape::default());
+    let music = Tensor::<3>::random([4, 300, 64], Distribution::Normal(0.0, 1.0), &device) * scale;
+    let noise = Tensor::<3>::random([4, 10, 8], Distribution::Normal(0.0, 1.0), &device);
+    let motion = generator.forward_codes(music, noise);
+    let r = Tensor::random(motion.dims(), Distribution::Normal(0.0, 1.0), &device);
+    let grads = (motion * r).sum().backward();
+    gradients(&generator.decoder, &grads)
+}
+
+/// Every float parameter's gradient of `module`, in visiting order.
+fn gradients<M: Module>(module: &M, grads: &burn::tensor::Gradients) -> Vec<Vec<f32>> {
+    struct Collect<'a>(&'a burn::tensor::Gradients, Vec<Vec<f32>>);
+    impl burn::module::ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if let Some(g) = param.val().grad(self.0) {
+                self.1.push(values(g));
+            }
+        }
+    }
+    let mut collect = Collect(grads, Vec::new());
+    module.visit(&mut collect);
+    collect.1
+}
+
+/// The generator's whole backward pass, held as the M²S-Net step is (see
+/// [`assert_step_matches`]): its weight-norm scales' gradients are sums that mostly cancel.
+#[test]
+fn the_generators_gradients_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    let ours = generator_gradients_scaled(true, 1.0);
+    let burns = generator_gradients_scaled(false, 1.0);
+    let rounded: Vec<_> = ROUNDINGS
+        .into_iter()
+        .map(|scale| generator_gradients_scaled(false, scale))
+        .collect();
+    use_own_kernels(true);
+    assert!(ours.len() >= 24, "{} gradients", ours.len());
+    assert_step_matches(&ours, &burns, &rounded);
 }
 
 /// A batch norm's output (in training) and the gradients of its input, scale and shift under
@@ -200,17 +303,7 @@ fn m2snet_gradients(own: bool, scale: f32) -> (f32, Vec<Vec<f32>>) {
     let trainer = M2SNetTrainer::new(&device, 1e-3);
     let (loss, losses) = trainer.loss(pairs);
     let grads = loss.backward();
-    struct Collect<'a>(&'a burn::tensor::Gradients, Vec<Vec<f32>>);
-    impl burn::module::ModuleVisitor for Collect<'_> {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            if let Some(g) = param.val().grad(self.0) {
-                self.1.push(values(g));
-            }
-        }
-    }
-    let mut collect = Collect(&grads, Vec::new());
-    trainer.net.visit(&mut collect);
-    (losses.loss, collect.1)
+    (losses.loss, gradients(&trainer.net, &grads))
 }
 
 fn largest(g: &[f32]) -> f32 {
@@ -224,64 +317,71 @@ fn worst_difference(a: &[f32], b: &[f32]) -> f32 {
         .fold(0.0f32, f32::max)
 }
 
-/// The whole step's forward and backward pass: the loss within 1e-5, and every parameter's
-/// gradient within 5e-3 of its largest value, or twice what burn's own step moves when its
-/// music is rounded by an ulp or two, whichever is more. Both are limits of comparing two f32
-/// steps, not of the kernels (each operation meets 1e-5 in the tests above; a wrong gradient
-/// is off by its own size): the music encoder's overlapping max pools route each gradient to
-/// one maximum of its window, and an ulp moves a few of them, which changes every gradient
-/// below that pool by up to ~1.6e-3 of its largest value in burn's own step; and batch norm's
-/// sums run in f64 here and in f32 in burn — sums of ~600 000 terms that mostly cancel, whose
-/// difference reaches the convolutions before each norm at up to ~2e-3 (measured). Most
-/// gradients (the motion encoder's, the fusion's) meet 1e-5.
-/// Gradients that are rounding noise (the biases of convolutions a batch norm follows, which
-/// removes their mean: below 1e-4 of the network's largest) are held to the network's largest.
-#[test]
-fn an_m2snet_training_step_matches_burns_operations() {
-    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
-    let (loss_ours, ours) = m2snet_gradients(true, 1.0);
-    let (loss_burns, burns) = m2snet_gradients(false, 1.0);
-    let rounded: Vec<_> = [
-        1.0 + f32::EPSILON,
-        1.0 - f32::EPSILON / 2.0,
-        1.0 + 2.0 * f32::EPSILON,
-    ]
-    .into_iter()
-    .map(|scale| m2snet_gradients(false, scale).1)
-    .collect();
-    use_own_kernels(true);
-    assert!(
-        (loss_ours - loss_burns).abs() <= 1e-5 * loss_burns.abs(),
-        "loss {loss_ours} vs {loss_burns}"
-    );
+/// The input scalings whose effect on burn's own gradients measures their rounding: an ulp or
+/// two of the input.
+const ROUNDINGS: [f32; 3] = [
+    1.0 + f32::EPSILON,
+    1.0 - f32::EPSILON / 2.0,
+    1.0 + 2.0 * f32::EPSILON,
+];
+
+/// Every gradient of a whole pass within 5e-3 of its largest value, or twice what rounding the
+/// input moves burn's own (`rounded`), whichever is more; and most within 1e-5. Both bounds are
+/// limits of comparing two f32 passes, not of the kernels (each operation meets 1e-5 in the
+/// tests above; a wrong gradient is off by its own size): gradients that are sums of many terms
+/// that mostly cancel (batch norms' and weight norms' scales, and everything below the music
+/// encoder's overlapping max pools, whose gradient goes to one maximum of each window: an ulp
+/// moves a few) differ by up to a few 1e-3 of their largest value between burn's own passes
+/// on inputs an ulp apart, and batch norm's sums run in f64 here and in f32 in burn. Gradients
+/// that are rounding noise (the biases of convolutions a batch norm follows, which removes
+/// their mean: below 1e-4 of the pass's largest) are held to the pass's largest.
+fn assert_step_matches(ours: &[Vec<f32>], burns: &[Vec<f32>], rounded: &[Vec<Vec<f32>>]) {
     assert_eq!(ours.len(), burns.len(), "gradients");
-    assert!(ours.len() > 20, "{} gradients", ours.len());
     let network = burns.iter().map(|g| largest(g)).fold(0.0f32, f32::max);
     let mut within_1e5 = 0;
-    for (i, (a, b)) in ours.iter().zip(&burns).enumerate() {
+    for (i, (a, b)) in ours.iter().zip(burns).enumerate() {
         let noise = largest(b) < 1e-4 * network;
         let scale = if noise { network } else { largest(b) };
         let sensitivity = rounded
             .iter()
             .map(|r| worst_difference(&r[i], b))
             .fold(0.0f32, f32::max);
-        // The bound stays a bound: burn's own step keeps 1 % of every gradient under rounding.
+        // The bound stays a bound: burn's own pass keeps 1 % of every gradient under rounding.
         assert!(
             sensitivity <= 1e-2 * scale,
-            "gradient {i}: burn's own step moves by {sensitivity} of {scale}"
+            "gradient {i}: burn's own pass moves by {sensitivity} of {scale}"
         );
         let worst = worst_difference(a, b);
         assert!(
             worst <= (5e-3 * scale).max(2.0 * sensitivity),
             "gradient {i}: differs by {worst} where it reaches {scale}; \
-             rounding the music moves burn's own by {sensitivity}"
+             rounding the input moves burn's own by {sensitivity}"
         );
         within_1e5 += usize::from(worst <= 1e-5 * scale);
     }
-    // The motion encoder, the fusion and the music encoder where nothing cancels.
     assert!(
         within_1e5 * 2 > ours.len(),
         "{within_1e5} of {} gradients within 1e-5",
         ours.len()
     );
+}
+
+/// The whole M²S-Net step's forward and backward pass: the loss within 1e-5, the gradients
+/// as [`assert_step_matches`] holds them.
+#[test]
+fn an_m2snet_training_step_matches_burns_operations() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    let (loss_ours, ours) = m2snet_gradients(true, 1.0);
+    let (loss_burns, burns) = m2snet_gradients(false, 1.0);
+    let rounded: Vec<_> = ROUNDINGS
+        .into_iter()
+        .map(|scale| m2snet_gradients(false, scale).1)
+        .collect();
+    use_own_kernels(true);
+    assert!(
+        (loss_ours - loss_burns).abs() <= 1e-5 * loss_burns.abs(),
+        "loss {loss_ours} vs {loss_burns}"
+    );
+    assert!(ours.len() > 20, "{} gradients", ours.len());
+    assert_step_matches(&ours, &burns, &rounded);
 }

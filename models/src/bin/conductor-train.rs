@@ -770,8 +770,8 @@ fn bench(args: &BenchArgs) -> Result<()> {
         first: clip(),
         second: clip(),
     };
-    // On conductor's kernels (the music encoder's convolutions, pools and batch norms), then on
-    // burn's own. The GAN stage trains none of them: it takes precomputed music codes.
+    // On conductor's kernels (the music encoder's convolutions, pools and batch norms; the pose
+    // decoder's dilated convolutions), then on burn's own.
     let mut m2snet_s = Vec::new();
     for own in [true, false] {
         use_own_kernels(own);
@@ -793,12 +793,6 @@ fn bench(args: &BenchArgs) -> Result<()> {
         sync: 0.05,
         penalty: 10.0,
     };
-    let mut gan = GanTrainer::new(
-        &device,
-        m2snet::M2SNet::new(&device),
-        generator::GeneratorShape::default(),
-        weights,
-    );
     let (n, w) = (args.gan_batch, args.window_s);
     let batch = GanBatch {
         music: Tensor::<3>::random([n, 30 * w, 64], uniform, &device),
@@ -806,11 +800,24 @@ fn bench(args: &BenchArgs) -> Result<()> {
         real: Tensor::<4>::random([n, 30 * w, 13, 2], uniform, &device),
         noise: Tensor::<3>::random([n, w, 8], Distribution::Normal(0.0, 1.0), &device),
     };
-    let gan_s = time_steps(args.runs, || {
-        gan.step(batch.clone())
-            .map(|_| ())
-            .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
-    })?;
+    let mut gan_s = Vec::new();
+    for own in [true, false] {
+        use_own_kernels(own);
+        let mut gan = GanTrainer::new(
+            &device,
+            m2snet::M2SNet::new(&device),
+            generator::GeneratorShape::default(),
+            weights,
+        );
+        gan_s.push(time_steps(args.runs, || {
+            gan.step(batch.clone())
+                .map(|_| ())
+                .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
+        })?);
+    }
+    use_own_kernels(true);
+    let burn_own_gan = median(gan_s.pop().unwrap_or_default());
+    let gan_s = gan_s.pop().unwrap_or_default();
 
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/train_reference.py");
     let out = std::process::Command::new(&args.python)
@@ -860,7 +867,7 @@ fn bench(args: &BenchArgs) -> Result<()> {
             b,
             ours_m2snet,
             torch_m2snet,
-            Some(burn_own_m2snet),
+            burn_own_m2snet,
         ),
         (
             format!(
@@ -870,18 +877,17 @@ fn bench(args: &BenchArgs) -> Result<()> {
             n,
             ours_gan,
             torch_gan,
-            None,
+            burn_own_gan,
         ),
     ] {
         let per_window = |s: f64| format!("{s:.2} s = {:.2} windows/s", batch as f64 / s);
-        let flex_own = flex_own.map_or("— (none in this step) | —".to_string(), |s| {
-            format!("{} | {:.2}×", per_window(s), theirs / s)
-        });
         println!(
-            "| {name} | {batch} | {} | {} | {:.2}× | {flex_own} |",
+            "| {name} | {batch} | {} | {} | {:.2}× | {} | {:.2}× |",
             per_window(ours),
             per_window(theirs),
-            theirs / ours
+            theirs / ours,
+            per_window(flex_own),
+            theirs / flex_own
         );
     }
     Ok(())

@@ -13,11 +13,12 @@ use burn::module::{Module, Param};
 use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::{avg_pool1d, conv1d};
-use burn::tensor::ops::{AvgPoolOptions, ConvOptions, PadMode};
+use burn::tensor::module::avg_pool1d;
+use burn::tensor::ops::{AvgPoolOptions, PadMode};
 use burn::tensor::{Device, Distribution, Tensor};
 
 use crate::contract::MOTION_VALUES_PER_FRAME;
+use crate::kernels::flex_ops::dilated_conv1d;
 
 /// Kernel size of every TCN convolution.
 pub const TCN_KERNEL: usize = 5;
@@ -93,12 +94,7 @@ impl WeightNormConv1d {
             PadMode::Reflect
         };
         let padded = x.pad([(self.pad_left, self.pad_right)], mode);
-        conv1d(
-            padded,
-            self.weight(),
-            Some(self.bias.val()),
-            ConvOptions::new([1], [0], [self.dilation], 1),
-        )
+        dilated_conv1d(padded, self.weight(), self.bias.val(), self.dilation)
     }
 }
 

@@ -8,6 +8,7 @@
 //! the gradients are written by hand for `Autodiff<Flex>` ([`Backward`]), as burn's own
 //! operations do for its backends.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -25,11 +26,13 @@ use burn::module::RunningState;
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::MaxPool2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
-use burn::tensor::ops::PadMode;
+use burn::tensor::module::conv1d;
+use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Device, Tensor, TensorData};
 
 use super::argmax_pool::ArgmaxPool2d;
 use super::batch_norm::{ChannelNorm, Moments};
+use super::dilated_conv1d::DilatedConv1d;
 use super::reflect_conv3x3::ReflectConv3x3;
 
 /// The operations, routed to the tensor's backend.
@@ -50,6 +53,15 @@ pub trait MusicEncoderOps: Backend {
         kernel: [usize; 2],
         stride: [usize; 2],
         padding: [usize; 2],
+    ) -> FloatTensor<Self>;
+
+    /// `conv1d(x, weight) + bias` with the taps `dilation` apart, no padding, stride 1: `x`
+    /// `(N, C_in, L)`, `weight` `(C_out, C_in, K)`, `bias` `(C_out)` → `(N, C_out, L − (K−1)·d)`.
+    fn dilated_conv1d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        dilation: usize,
     ) -> FloatTensor<Self>;
 
     /// Each channel's mean and biased variance over the batch, `(2, C)`, of `x` `(N, C, ...)`;
@@ -178,6 +190,46 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     ))
 }
 
+/// `conv1d(x, weight) + bias` with the taps `dilation` apart (no padding, stride 1, one group):
+/// on Flex through [`MusicEncoderOps`], elsewhere burn's `conv1d`.
+pub fn dilated_conv1d(
+    x: Tensor<3>,
+    weight: Tensor<3>,
+    bias: Tensor<1>,
+    dilation: usize,
+) -> Tensor<3> {
+    let [batch, channels_in, length] = x.dims();
+    let [channels_out, weight_in, kernel] = weight.dims();
+    let shape = DilatedConv1d {
+        batch,
+        channels_in,
+        channels_out,
+        length,
+        kernel,
+        dilation,
+    };
+    if OWN_KERNELS.load(Ordering::Relaxed)
+        && weight_in == channels_in
+        && bias.dims() == [channels_out]
+        && shape.fits()
+        && on_flex_f32(&x)
+    {
+        Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::dilated_conv1d(
+            x.into_dispatch(),
+            weight.into_dispatch(),
+            bias.into_dispatch(),
+            dilation,
+        ))
+    } else {
+        conv1d(
+            x,
+            weight,
+            Some(bias),
+            ConvOptions::new([1], [0], [dilation], 1),
+        )
+    }
+}
+
 /// Whether `x` is f32 on the Flex backend (with autodiff or not): the kernels' home.
 fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
     x.dtype() == DType::F32 && x.device().inner() == Device::flex()
@@ -195,16 +247,19 @@ fn shape_of(x: &FlexTensor, weight: &FlexTensor) -> ReflectConv3x3 {
     }
 }
 
-/// The values of an f32 tensor in row-major order.
-fn values(tensor: &FlexTensor) -> Vec<f32> {
+/// The values of an f32 tensor in row-major order: its own storage where it is contiguous,
+/// else a copy.
+fn values(tensor: &FlexTensor) -> Cow<'_, [f32]> {
     match tensor.as_slice::<f32>() {
-        Some(values) => values.to_vec(),
-        None => tensor
-            .clone()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default(),
+        Some(values) => Cow::Borrowed(values),
+        None => Cow::Owned(
+            tensor
+                .clone()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap_or_default(),
+        ),
     }
 }
 
@@ -214,10 +269,10 @@ fn tensor(values: Vec<f32>, shape: impl Into<burn::tensor::Shape>) -> FlexTensor
 
 /// Panics on a shape the caller was to check ([`reflect_conv3x3`] and [`max_pool2d`] do): like
 /// burn's own operations, a backend operation has no error path.
-fn checked<E: std::fmt::Display>(result: Result<(), E>) {
-    if let Err(e) = result {
-        panic!("a music encoder kernel called with a shape it does not take: {e}");
-    }
+fn checked<T, E: std::fmt::Display>(result: Result<T, E>) -> T {
+    result.unwrap_or_else(|e| {
+        panic!("a music encoder kernel called with a shape it does not take: {e}")
+    })
 }
 
 /// The pool of `x`'s shape.
@@ -266,11 +321,21 @@ impl MusicEncoderOps for Flex {
         pool_forward(&x, &pool_of(&x, kernel, stride, padding)).0
     }
 
+    fn dilated_conv1d(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        dilation: usize,
+    ) -> FlexTensor {
+        let shape = conv1d_of(&x, &weight, dilation);
+        let mut y = vec![0.0; shape.output_len()];
+        checked(shape.forward(&values(&x), &values(&weight), Some(&values(&bias)), &mut y));
+        tensor(y, [shape.batch, shape.channels_out, shape.output_length()])
+    }
+
     fn channel_moments(x: FlexTensor) -> FlexTensor {
         let norm = norm_of(&x);
-        let moments = norm.moments(&values(&x)).unwrap_or_else(|e| {
-            panic!("a music encoder kernel called with a shape it does not take: {e}")
-        });
+        let moments = checked(norm.moments(&values(&x)));
         let mut both = moments.mean;
         both.extend(moments.variance);
         tensor(both, [2, norm.channels])
@@ -298,6 +363,20 @@ impl MusicEncoderOps for Flex {
     }
 }
 
+/// The dilated convolution of `x` by `weight`.
+fn conv1d_of(x: &FlexTensor, weight: &FlexTensor, dilation: usize) -> DilatedConv1d {
+    let [batch, channels_in, length] = x.shape().dims();
+    let [channels_out, _, kernel] = weight.shape().dims();
+    DilatedConv1d {
+        batch,
+        channels_in,
+        channels_out,
+        length,
+        kernel,
+        dilation,
+    }
+}
+
 /// The normalisation of `x` `(N, C, ...)`.
 fn norm_of(x: &FlexTensor) -> ChannelNorm {
     let dims = x.shape().to_vec();
@@ -314,7 +393,7 @@ fn norm_of(x: &FlexTensor) -> ChannelNorm {
 
 /// The `(2, C)` tensor of [`MusicEncoderOps::channel_moments`] as [`Moments`].
 fn moments_of(moments: &FlexTensor, channels: usize) -> Moments {
-    let mut mean = values(moments);
+    let mut mean = values(moments).into_owned();
     let variance = mean.split_off(channels.min(mean.len()));
     Moments { mean, variance }
 }
@@ -404,6 +483,35 @@ impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
                 prep.finish((pool, Arc::from(argmax)), y)
             }
             OpsKind::UnTracked(prep) => prep.finish(pool_forward(x.primitive(), &pool).0),
+        }
+    }
+
+    fn dilated_conv1d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        dilation: usize,
+    ) -> FloatTensor<Self> {
+        let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
+            <Flex as MusicEncoderOps>::dilated_conv1d(
+                x.primitive().clone(),
+                w.primitive().clone(),
+                b.primitive().clone(),
+                dilation,
+            )
+        };
+        match DilatedConv1dBackward
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let weight_state = prep.checkpoint(&weight);
+                let y = forward(&x, &weight, &bias);
+                prep.finish((x_state, weight_state, dilation), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &weight, &bias)),
         }
     }
 
@@ -519,6 +627,46 @@ impl Backward<Flex, 3> for BatchNormBackward {
         }
         if let Some(node) = node_beta {
             grads.register::<Flex>(node.id, tensor(dbeta, [norm.channels]));
+        }
+    }
+}
+
+/// The dilated convolution's backward step: the gradients of `x`, the weights and the bias.
+#[derive(Debug)]
+struct DilatedConv1dBackward;
+
+impl Backward<Flex, 3> for DilatedConv1dBackward {
+    /// The checkpointed input and weights, and the taps' spacing.
+    type State = (NodeId, NodeId, usize);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_weight, node_bias] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let (x_state, weight_state, dilation) = ops.state;
+        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+        let weight: FlexTensor = checkpointer.retrieve_node_output(weight_state);
+        let shape = conv1d_of(&x, &weight, dilation);
+        let dy = values(&dy);
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; shape.input_len()];
+            checked(shape.backward_input(&values(&weight), &dy, &mut dx));
+            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
+        }
+        if node_weight.is_some() || node_bias.is_some() {
+            let mut dw = vec![0.0; shape.weight_len()];
+            let mut db = vec![0.0; shape.channels_out];
+            checked(shape.backward_weight(&values(&x), &dy, &mut dw, &mut db));
+            if let Some(node) = node_weight {
+                grads.register::<Flex>(node.id, tensor(dw, weight.shape()));
+            }
+            if let Some(node) = node_bias {
+                grads.register::<Flex>(node.id, tensor(db, [shape.channels_out]));
+            }
         }
     }
 }

@@ -7,13 +7,16 @@
 //!
 //! For training (the `train` feature), the reflect-padded 3×3 convolution with both backward
 //! passes ([`reflect_conv3x3`]), the max pool with its gradient ([`argmax_pool`]) and batch
-//! normalisation with its gradients ([`batch_norm`]), which [`flex_ops`] puts under burn's Flex
-//! backend.
+//! normalisation with its gradients ([`batch_norm`]) of the music encoder, and the pose
+//! decoder's dilated 1-D convolution ([`dilated_conv1d`]), which [`flex_ops`] puts under burn's
+//! Flex backend.
 
 #[cfg(feature = "train")]
 pub mod argmax_pool;
 #[cfg(feature = "train")]
 pub mod batch_norm;
+#[cfg(feature = "train")]
+pub mod dilated_conv1d;
 #[cfg(feature = "train")]
 pub mod flex_ops;
 pub mod max_pool;

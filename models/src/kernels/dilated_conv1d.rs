@@ -1,0 +1,438 @@
+//! The pose decoder's dilated 1-D convolution for training (the TCN's, its input already
+//! padded): the forward pass and both backward passes on channels-first `(N, C, L)` batches,
+//! each one `gemm` product per tile of positions over an im2col of the dilated taps — as
+//! [`ReflectConv3x3`](super::reflect_conv3x3::ReflectConv3x3) does for the music encoder, where
+//! the reasons are given.
+
+#![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
+
+use rayon::prelude::*;
+
+/// Output positions of one tile.
+const TILE_POSITIONS: usize = 4096;
+
+/// One convolution: `(N, C_in, L)` → `(N, C_out, L − (K − 1)·d)`, weights `(C_out, C_in, K)`,
+/// no padding (the caller pads), stride 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DilatedConv1d {
+    /// Samples `N`.
+    pub batch: usize,
+    /// Input channels `C_in`.
+    pub channels_in: usize,
+    /// Output channels `C_out`.
+    pub channels_out: usize,
+    /// Input positions `L`.
+    pub length: usize,
+    /// Taps `K`.
+    pub kernel: usize,
+    /// Spacing of the taps `d`.
+    pub dilation: usize,
+}
+
+/// A convolution longer than its input, or a buffer of the wrong length.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Conv1dShapeError {
+    /// The taps reach beyond the input, or there are none.
+    #[error("{kernel} taps {dilation} apart do not fit {length} positions")]
+    TooShort {
+        /// Input positions.
+        length: usize,
+        /// Taps.
+        kernel: usize,
+        /// Their spacing.
+        dilation: usize,
+    },
+    /// A buffer of the wrong length.
+    #[error("{what} holds {len} values where {expected} are needed")]
+    Length {
+        /// Which buffer.
+        what: &'static str,
+        /// Its length.
+        len: usize,
+        /// The length the shape needs.
+        expected: usize,
+    },
+}
+
+impl DilatedConv1d {
+    /// Output positions `L − (K − 1)·d` (0 for a convolution that does not fit).
+    pub fn output_length(&self) -> usize {
+        self.length.saturating_sub(self.reach())
+    }
+
+    /// `(K − 1)·d`.
+    fn reach(&self) -> usize {
+        self.kernel.saturating_sub(1) * self.dilation
+    }
+
+    /// Values of the input.
+    pub fn input_len(&self) -> usize {
+        self.batch * self.channels_in * self.length
+    }
+
+    /// Values of the output.
+    pub fn output_len(&self) -> usize {
+        self.batch * self.channels_out * self.output_length()
+    }
+
+    /// Values of the weights.
+    pub fn weight_len(&self) -> usize {
+        self.channels_out * self.channels_in * self.kernel
+    }
+
+    /// Whether it fits: at least one tap, spaced at least 1 apart, within the input.
+    pub fn fits(&self) -> bool {
+        self.kernel > 0 && self.dilation > 0 && self.reach() < self.length
+    }
+
+    fn check(&self, buffers: &[(&'static str, usize, usize)]) -> Result<(), Conv1dShapeError> {
+        if !self.fits() {
+            return Err(Conv1dShapeError::TooShort {
+                length: self.length,
+                kernel: self.kernel,
+                dilation: self.dilation,
+            });
+        }
+        for &(what, len, expected) in buffers {
+            if len != expected {
+                return Err(Conv1dShapeError::Length {
+                    what,
+                    len,
+                    expected,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Rows of the im2col: `C_in · K`.
+    fn depth(&self) -> usize {
+        self.channels_in * self.kernel
+    }
+
+    /// `(first position, positions)` of each tile of the output.
+    fn tiles(&self) -> impl Iterator<Item = (usize, usize)> + use<> {
+        let (n, step) = (self.output_length(), TILE_POSITIONS);
+        (0..n).step_by(step).map(move |t0| (t0, step.min(n - t0)))
+    }
+
+    /// Row `ci·K + k`, column `t − t0` holds `x[ci][t + k·d]`.
+    fn im2col(&self, x: &[f32], t0: usize, p: usize, col: &mut [f32]) {
+        for ci in 0..self.channels_in {
+            for k in 0..self.kernel {
+                let src = &x[ci * self.length + t0 + k * self.dilation..][..p];
+                col[(ci * self.kernel + k) * p..][..p].copy_from_slice(src);
+            }
+        }
+    }
+
+    /// The adjoint of [`im2col`](Self::im2col).
+    fn col2im_add(&self, col: &[f32], t0: usize, p: usize, dx: &mut [f32]) {
+        for ci in 0..self.channels_in {
+            for k in 0..self.kernel {
+                let dst = &mut dx[ci * self.length + t0 + k * self.dilation..][..p];
+                let src = &col[(ci * self.kernel + k) * p..][..p];
+                dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+            }
+        }
+    }
+
+    /// `y = conv(x, w) + bias`.
+    pub fn forward(
+        &self,
+        x: &[f32],
+        weight: &[f32],
+        bias: Option<&[f32]>,
+        y: &mut [f32],
+    ) -> Result<(), Conv1dShapeError> {
+        self.check(&[
+            ("input", x.len(), self.input_len()),
+            ("weights", weight.len(), self.weight_len()),
+            ("output", y.len(), self.output_len()),
+        ])?;
+        if let Some(bias) = bias {
+            self.check(&[("bias", bias.len(), self.channels_out)])?;
+        }
+        let out = self.output_length();
+        x.par_chunks(self.channels_in * self.length)
+            .zip(y.par_chunks_mut(self.channels_out * out))
+            .for_each(|(x, y)| {
+                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
+                for (t0, p) in self.tiles() {
+                    self.im2col(x, t0, p, &mut col[..self.depth() * p]);
+                    // SAFETY: `y` is `(C_out, L')`, of which columns t0 .. t0 + p of every row
+                    // are written; `weight` `(C_out, C_in·K)` and `col` `(C_in·K, p)` row-major
+                    // (lengths checked above and allocated here).
+                    unsafe {
+                        gemm::gemm(
+                            self.channels_out,
+                            p,
+                            self.depth(),
+                            y[t0..].as_mut_ptr(),
+                            1,
+                            out as isize,
+                            false,
+                            weight.as_ptr(),
+                            1,
+                            self.depth() as isize,
+                            col.as_ptr(),
+                            1,
+                            p as isize,
+                            0.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
+                }
+                if let Some(bias) = bias {
+                    for (row, b) in y.chunks_mut(out).zip(bias) {
+                        row.iter_mut().for_each(|v| *v += b);
+                    }
+                }
+            });
+        Ok(())
+    }
+
+    /// The input's gradient.
+    pub fn backward_input(
+        &self,
+        weight: &[f32],
+        dy: &[f32],
+        dx: &mut [f32],
+    ) -> Result<(), Conv1dShapeError> {
+        self.check(&[
+            ("weights", weight.len(), self.weight_len()),
+            ("output gradient", dy.len(), self.output_len()),
+            ("input gradient", dx.len(), self.input_len()),
+        ])?;
+        let out = self.output_length();
+        dy.par_chunks(self.channels_out * out)
+            .zip(dx.par_chunks_mut(self.channels_in * self.length))
+            .for_each(|(dy, dx)| {
+                dx.fill(0.0);
+                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
+                for (t0, p) in self.tiles() {
+                    // SAFETY: `col` is `(C_in·K, p)` row-major; `weight` `(C_out, C_in·K)` read
+                    // transposed; `dy` `(C_out, L')`, of which columns t0 .. t0 + p of every
+                    // row are read (lengths checked above and allocated here).
+                    unsafe {
+                        gemm::gemm(
+                            self.depth(),
+                            p,
+                            self.channels_out,
+                            col.as_mut_ptr(),
+                            1,
+                            p as isize,
+                            false,
+                            weight.as_ptr(),
+                            self.depth() as isize,
+                            1,
+                            dy[t0..].as_ptr(),
+                            1,
+                            out as isize,
+                            0.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
+                    self.col2im_add(&col[..self.depth() * p], t0, p, dx);
+                }
+            });
+        Ok(())
+    }
+
+    /// The weights' gradient `(C_out, C_in, K)` and the bias's `(C_out)`, summed over the batch
+    /// (the bias's in f64).
+    pub fn backward_weight(
+        &self,
+        x: &[f32],
+        dy: &[f32],
+        dweight: &mut [f32],
+        dbias: &mut [f32],
+    ) -> Result<(), Conv1dShapeError> {
+        self.check(&[
+            ("input", x.len(), self.input_len()),
+            ("output gradient", dy.len(), self.output_len()),
+            ("weight gradient", dweight.len(), self.weight_len()),
+            ("bias gradient", dbias.len(), self.channels_out),
+        ])?;
+        let out = self.output_length();
+        let per_sample = x
+            .par_chunks(self.channels_in * self.length)
+            .zip(dy.par_chunks(self.channels_out * out))
+            .map(|(x, dy)| {
+                let mut dw = vec![0.0; self.weight_len()];
+                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
+                for (i, (t0, p)) in self.tiles().enumerate() {
+                    self.im2col(x, t0, p, &mut col[..self.depth() * p]);
+                    // dWᵀ = col · dYᵀ, as in `ReflectConv3x3::backward_weight`.
+                    // SAFETY: `dw` is `(C_out, C_in·K)` row-major, written transposed; `col`
+                    // `(C_in·K, p)` row-major; `dy` `(C_out, L')`, columns t0 .. t0 + p of
+                    // every row read transposed (lengths checked above and allocated here).
+                    unsafe {
+                        gemm::gemm(
+                            self.depth(),
+                            self.channels_out,
+                            p,
+                            dw.as_mut_ptr(),
+                            self.depth() as isize,
+                            1,
+                            i > 0,
+                            col.as_ptr(),
+                            1,
+                            p as isize,
+                            dy[t0..].as_ptr(),
+                            out as isize,
+                            1,
+                            1.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
+                }
+                let db: Vec<f64> = dy
+                    .chunks(out)
+                    .map(|row| row.iter().map(|&v| f64::from(v)).sum())
+                    .collect();
+                (dw, db)
+            })
+            .collect::<Vec<_>>();
+        dweight.fill(0.0);
+        let mut bias_sum = vec![0.0f64; self.channels_out];
+        for (dw, db) in per_sample {
+            dweight.iter_mut().zip(&dw).for_each(|(a, b)| *a += b);
+            bias_sum.iter_mut().zip(&db).for_each(|(a, b)| *a += b);
+        }
+        dbias
+            .iter_mut()
+            .zip(&bias_sum)
+            .for_each(|(d, s)| *d = *s as f32);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(s: &DilatedConv1d, x: &[f32], w: &[f32]) -> Vec<f64> {
+        let out = s.output_length();
+        let mut y = vec![0.0; s.output_len()];
+        for n in 0..s.batch {
+            for o in 0..s.channels_out {
+                for t in 0..out {
+                    let mut acc = 0.0f64;
+                    for i in 0..s.channels_in {
+                        for k in 0..s.kernel {
+                            acc += w[(o * s.channels_in + i) * s.kernel + k] as f64
+                                * x[(n * s.channels_in + i) * s.length + t + k * s.dilation] as f64;
+                        }
+                    }
+                    y[(n * s.channels_out + o) * out + t] = acc;
+                }
+            }
+        }
+        y
+    }
+
+    fn values(len: usize, seed: usize) -> Vec<f32> {
+        (0..len)
+            .map(|i| ((i * 7919 + seed * 104_729) % 1000) as f32 / 500.0 - 1.0)
+            .collect()
+    }
+
+    fn close(got: &[f32], want: &[f64], what: &str) {
+        let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            assert!(
+                (*g as f64 - w).abs() <= 1e-5 * scale,
+                "{what}[{i}]: {g} vs {w}"
+            );
+        }
+    }
+
+    #[test]
+    fn forward_and_gradients_match_the_definition() {
+        for (batch, ci, co, length, kernel, dilation) in [
+            (2, 3, 4, 40, 5, 4),
+            (1, 2, 3, 9, 5, 2),
+            (2, 1, 2, 4200, 3, 1),
+        ] {
+            let s = DilatedConv1d {
+                batch,
+                channels_in: ci,
+                channels_out: co,
+                length,
+                kernel,
+                dilation,
+            };
+            let (x, w, dy) = (
+                values(s.input_len(), 1),
+                values(s.weight_len(), 2),
+                values(s.output_len(), 3),
+            );
+            let mut y = vec![f32::NAN; s.output_len()];
+            s.forward(&x, &w, None, &mut y).unwrap();
+            close(&y, &naive(&s, &x, &w), "y");
+            let dot = |y: &[f64]| y.iter().zip(&dy).map(|(a, b)| a * *b as f64).sum::<f64>();
+            if s.input_len() <= 400 {
+                let mut dx = vec![f32::NAN; s.input_len()];
+                s.backward_input(&w, &dy, &mut dx).unwrap();
+                let want: Vec<f64> = (0..s.input_len())
+                    .map(|i| {
+                        let mut unit = vec![0.0; s.input_len()];
+                        unit[i] = 1.0;
+                        dot(&naive(&s, &unit, &w))
+                    })
+                    .collect();
+                close(&dx, &want, "dx");
+            }
+            let (mut dw, mut db) = (vec![f32::NAN; s.weight_len()], vec![f32::NAN; co]);
+            s.backward_weight(&x, &dy, &mut dw, &mut db).unwrap();
+            let want: Vec<f64> = (0..s.weight_len())
+                .map(|i| {
+                    let mut unit = vec![0.0; s.weight_len()];
+                    unit[i] = 1.0;
+                    dot(&naive(&s, &x, &unit))
+                })
+                .collect();
+            close(&dw, &want, "dw");
+            let out = s.output_length();
+            let want_db: Vec<f64> = (0..co)
+                .map(|o| {
+                    (0..batch)
+                        .flat_map(|n| dy[(n * co + o) * out..][..out].iter())
+                        .map(|&v| v as f64)
+                        .sum()
+                })
+                .collect();
+            close(&db, &want_db, "db");
+        }
+    }
+
+    #[test]
+    fn taps_beyond_the_input_are_refused() {
+        let s = DilatedConv1d {
+            batch: 1,
+            channels_in: 1,
+            channels_out: 1,
+            length: 8,
+            kernel: 5,
+            dilation: 2,
+        };
+        assert!(!s.fits());
+        assert!(matches!(
+            s.forward(&[0.0; 8], &[0.0; 5], None, &mut []),
+            Err(Conv1dShapeError::TooShort { .. })
+        ));
+    }
+}
