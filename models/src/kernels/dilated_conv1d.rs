@@ -1,12 +1,9 @@
 //! The pose decoder's dilated 1-D convolution for training (the TCN's, its input already
 //! padded): the forward pass and both backward passes on channels-first `(N, C, L)` batches,
-//! each one `gemm` product per tile of positions over an im2col of the dilated taps — as
-//! [`ReflectConv3x3`](super::reflect_conv3x3::ReflectConv3x3) does for the music encoder, where
-//! the reasons are given.
+//! each one matrix product per tile of positions ([`im2col`](super::im2col)) over an im2col of
+//! the dilated taps.
 
-#![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
-
-use rayon::prelude::*;
+use super::im2col::{self, Im2col};
 
 /// Output positions of one tile.
 const TILE_POSITIONS: usize = 4096;
@@ -105,38 +102,6 @@ impl DilatedConv1d {
         Ok(())
     }
 
-    /// Rows of the im2col: `C_in · K`.
-    fn depth(&self) -> usize {
-        self.channels_in * self.kernel
-    }
-
-    /// `(first position, positions)` of each tile of the output.
-    fn tiles(&self) -> impl Iterator<Item = (usize, usize)> + use<> {
-        let (n, step) = (self.output_length(), TILE_POSITIONS);
-        (0..n).step_by(step).map(move |t0| (t0, step.min(n - t0)))
-    }
-
-    /// Row `ci·K + k`, column `t − t0` holds `x[ci][t + k·d]`.
-    fn im2col(&self, x: &[f32], t0: usize, p: usize, col: &mut [f32]) {
-        for ci in 0..self.channels_in {
-            for k in 0..self.kernel {
-                let src = &x[ci * self.length + t0 + k * self.dilation..][..p];
-                col[(ci * self.kernel + k) * p..][..p].copy_from_slice(src);
-            }
-        }
-    }
-
-    /// The adjoint of [`im2col`](Self::im2col).
-    fn col2im_add(&self, col: &[f32], t0: usize, p: usize, dx: &mut [f32]) {
-        for ci in 0..self.channels_in {
-            for k in 0..self.kernel {
-                let dst = &mut dx[ci * self.length + t0 + k * self.dilation..][..p];
-                let src = &col[(ci * self.kernel + k) * p..][..p];
-                dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
-            }
-        }
-    }
-
     /// `y = conv(x, w) + bias`.
     pub fn forward(
         &self,
@@ -153,46 +118,7 @@ impl DilatedConv1d {
         if let Some(bias) = bias {
             self.check(&[("bias", bias.len(), self.channels_out)])?;
         }
-        let out = self.output_length();
-        x.par_chunks(self.channels_in * self.length)
-            .zip(y.par_chunks_mut(self.channels_out * out))
-            .for_each(|(x, y)| {
-                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
-                for (t0, p) in self.tiles() {
-                    self.im2col(x, t0, p, &mut col[..self.depth() * p]);
-                    // SAFETY: `y` is `(C_out, L')`, of which columns t0 .. t0 + p of every row
-                    // are written; `weight` `(C_out, C_in·K)` and `col` `(C_in·K, p)` row-major
-                    // (lengths checked above and allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.channels_out,
-                            p,
-                            self.depth(),
-                            y[t0..].as_mut_ptr(),
-                            1,
-                            out as isize,
-                            false,
-                            weight.as_ptr(),
-                            1,
-                            self.depth() as isize,
-                            col.as_ptr(),
-                            1,
-                            p as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                }
-                if let Some(bias) = bias {
-                    for (row, b) in y.chunks_mut(out).zip(bias) {
-                        row.iter_mut().for_each(|v| *v += b);
-                    }
-                }
-            });
+        im2col::forward(self, x, weight, bias, y);
         Ok(())
     }
 
@@ -208,47 +134,11 @@ impl DilatedConv1d {
             ("output gradient", dy.len(), self.output_len()),
             ("input gradient", dx.len(), self.input_len()),
         ])?;
-        let out = self.output_length();
-        dy.par_chunks(self.channels_out * out)
-            .zip(dx.par_chunks_mut(self.channels_in * self.length))
-            .for_each(|(dy, dx)| {
-                dx.fill(0.0);
-                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
-                for (t0, p) in self.tiles() {
-                    // SAFETY: `col` is `(C_in·K, p)` row-major; `weight` `(C_out, C_in·K)` read
-                    // transposed; `dy` `(C_out, L')`, of which columns t0 .. t0 + p of every
-                    // row are read (lengths checked above and allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.depth(),
-                            p,
-                            self.channels_out,
-                            col.as_mut_ptr(),
-                            1,
-                            p as isize,
-                            false,
-                            weight.as_ptr(),
-                            self.depth() as isize,
-                            1,
-                            dy[t0..].as_ptr(),
-                            1,
-                            out as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                    self.col2im_add(&col[..self.depth() * p], t0, p, dx);
-                }
-            });
+        im2col::backward_input(self, weight, dy, dx);
         Ok(())
     }
 
-    /// The weights' gradient `(C_out, C_in, K)` and the bias's `(C_out)`, summed over the batch
-    /// (the bias's in f64).
+    /// The weights' gradient `(C_out, C_in, K)` and the bias's `(C_out)`, summed over the batch.
     pub fn backward_weight(
         &self,
         x: &[f32],
@@ -262,61 +152,54 @@ impl DilatedConv1d {
             ("weight gradient", dweight.len(), self.weight_len()),
             ("bias gradient", dbias.len(), self.channels_out),
         ])?;
-        let out = self.output_length();
-        let per_sample = x
-            .par_chunks(self.channels_in * self.length)
-            .zip(dy.par_chunks(self.channels_out * out))
-            .map(|(x, dy)| {
-                let mut dw = vec![0.0; self.weight_len()];
-                let mut col = vec![0.0; self.depth() * TILE_POSITIONS.min(out)];
-                for (i, (t0, p)) in self.tiles().enumerate() {
-                    self.im2col(x, t0, p, &mut col[..self.depth() * p]);
-                    // dWᵀ = col · dYᵀ, as in `ReflectConv3x3::backward_weight`.
-                    // SAFETY: `dw` is `(C_out, C_in·K)` row-major, written transposed; `col`
-                    // `(C_in·K, p)` row-major; `dy` `(C_out, L')`, columns t0 .. t0 + p of
-                    // every row read transposed (lengths checked above and allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.depth(),
-                            self.channels_out,
-                            p,
-                            dw.as_mut_ptr(),
-                            self.depth() as isize,
-                            1,
-                            i > 0,
-                            col.as_ptr(),
-                            1,
-                            p as isize,
-                            dy[t0..].as_ptr(),
-                            out as isize,
-                            1,
-                            1.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                }
-                let db: Vec<f64> = dy
-                    .chunks(out)
-                    .map(|row| row.iter().map(|&v| f64::from(v)).sum())
-                    .collect();
-                (dw, db)
-            })
-            .collect::<Vec<_>>();
-        dweight.fill(0.0);
-        let mut bias_sum = vec![0.0f64; self.channels_out];
-        for (dw, db) in per_sample {
-            dweight.iter_mut().zip(&dw).for_each(|(a, b)| *a += b);
-            bias_sum.iter_mut().zip(&db).for_each(|(a, b)| *a += b);
-        }
-        dbias
-            .iter_mut()
-            .zip(&bias_sum)
-            .for_each(|(d, s)| *d = *s as f32);
+        im2col::backward_weight(self, x, dy, dweight, Some(dbias));
         Ok(())
+    }
+}
+
+impl Im2col for DilatedConv1d {
+    fn channels_out(&self) -> usize {
+        self.channels_out
+    }
+
+    fn input_plane(&self) -> usize {
+        self.channels_in * self.length
+    }
+
+    fn positions(&self) -> usize {
+        self.output_length()
+    }
+
+    fn depth(&self) -> usize {
+        self.channels_in * self.kernel
+    }
+
+    fn tiles(&self) -> Vec<(usize, usize)> {
+        let n = self.output_length();
+        (0..n)
+            .step_by(TILE_POSITIONS)
+            .map(|t0| (t0, TILE_POSITIONS.min(n - t0)))
+            .collect()
+    }
+
+    /// Row `ci·K + k`, column `t − t0` holds `x[ci][t + k·d]`.
+    fn im2col(&self, x: &[f32], t0: usize, p: usize, col: &mut [f32]) {
+        for ci in 0..self.channels_in {
+            for k in 0..self.kernel {
+                let src = &x[ci * self.length + t0 + k * self.dilation..][..p];
+                col[(ci * self.kernel + k) * p..][..p].copy_from_slice(src);
+            }
+        }
+    }
+
+    fn col2im_add(&self, col: &[f32], t0: usize, p: usize, dx: &mut [f32]) {
+        for ci in 0..self.channels_in {
+            for k in 0..self.kernel {
+                let dst = &mut dx[ci * self.length + t0 + k * self.dilation..][..p];
+                let src = &col[(ci * self.kernel + k) * p..][..p];
+                dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+            }
+        }
     }
 }
 

@@ -19,6 +19,8 @@ pub mod batch_norm;
 pub mod dilated_conv1d;
 #[cfg(feature = "train")]
 pub mod flex_ops;
+#[cfg(feature = "train")]
+mod im2col;
 pub mod max_pool;
 #[cfg(feature = "train")]
 pub mod reflect_conv3x3;

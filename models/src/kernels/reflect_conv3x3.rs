@@ -2,18 +2,14 @@
 //! forward pass and both backward passes (the input's gradient and the weights'), on
 //! channels-first `(N, C, T, F)` batches.
 //!
-//! Each is one matrix product per tile of frames with the `gemm` crate over an im2col of the
-//! reflected input (`C_in · 9` rows, one column per output position), which the reflection is
-//! folded into: the forward pass reads `W · col`, the input's gradient scatters `Wᵀ · dY` back
-//! through the same map (the exact adjoint, so a reflected edge gets the gradient of both places
-//! it was read), and the weights' gradient is `dY · colᵀ`. burn's default backward passes
-//! compute the weights' gradient as a convolution whose kernel is the whole clip, and the
-//! input's as a transposed convolution; these products are the same sums in an order a CPU
-//! runs fast. Samples run in parallel (rayon); each tile's products run on one thread.
+//! Each is one matrix product per tile of frames ([`im2col`](super::im2col)) over an im2col of
+//! the reflected input (`C_in · 9` rows, one column per output position), which the reflection
+//! is folded into: a reflected edge gets the gradient of both places it was read. burn's default
+//! backward passes compute the weights' gradient as a convolution whose kernel is the whole
+//! clip, and the input's as a transposed convolution; these products are the same sums in an
+//! order a CPU runs fast.
 
-#![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
-
-use rayon::prelude::*;
+use super::im2col::{self, Im2col};
 
 /// Kernel taps of a 3×3 convolution.
 const TAPS: usize = 9;
@@ -104,16 +100,6 @@ impl ReflectConv3x3 {
         Ok(())
     }
 
-    /// Rows of `im2col`: `C_in · 9`.
-    fn depth(&self) -> usize {
-        self.channels_in * TAPS
-    }
-
-    /// Frames per tile.
-    fn tile_frames(&self) -> usize {
-        (TILE_POSITIONS / self.width).clamp(1, self.frames)
-    }
-
     /// `y = conv(reflect_pad(x), w) + bias`.
     pub fn forward(
         &self,
@@ -130,49 +116,7 @@ impl ReflectConv3x3 {
         if let Some(bias) = bias {
             self.check(&[("bias", bias.len(), self.channels_out)])?;
         }
-        let (plane_in, plane_out) = self.planes();
-        let positions = self.frames * self.width;
-        x.par_chunks(plane_in)
-            .zip(y.par_chunks_mut(plane_out))
-            .for_each(|(x, y)| {
-                let mut col = vec![0.0; self.depth() * self.tile_frames() * self.width];
-                for (t0, frames) in self.tiles() {
-                    let p = frames * self.width;
-                    self.im2col(x, t0, frames, &mut col[..self.depth() * p]);
-                    // SAFETY: `y` is `(C_out, T, F)`: rows of `positions` values, of which this
-                    // tile writes columns t0·F .. t0·F + p of every row; `weight` is
-                    // `(C_out, C_in·9)` and `col` `(C_in·9, p)`, both row-major (lengths
-                    // checked above and allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.channels_out,
-                            p,
-                            self.depth(),
-                            y[t0 * self.width..].as_mut_ptr(),
-                            1,
-                            positions as isize,
-                            false,
-                            weight.as_ptr(),
-                            1,
-                            self.depth() as isize,
-                            col.as_ptr(),
-                            1,
-                            p as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                }
-                if let Some(bias) = bias {
-                    for (row, b) in y.chunks_mut(positions).zip(bias) {
-                        row.iter_mut().for_each(|v| *v += b);
-                    }
-                }
-            });
+        im2col::forward(self, x, weight, bias, y);
         Ok(())
     }
 
@@ -188,45 +132,7 @@ impl ReflectConv3x3 {
             ("output gradient", dy.len(), self.output_len()),
             ("input gradient", dx.len(), self.input_len()),
         ])?;
-        let (plane_in, plane_out) = self.planes();
-        let positions = self.frames * self.width;
-        dy.par_chunks(plane_out)
-            .zip(dx.par_chunks_mut(plane_in))
-            .for_each(|(dy, dx)| {
-                dx.fill(0.0);
-                let mut col = vec![0.0; self.depth() * self.tile_frames() * self.width];
-                for (t0, frames) in self.tiles() {
-                    let p = frames * self.width;
-                    // SAFETY: `col` is `(C_in·9, p)` row-major; `weight` `(C_out, C_in·9)`
-                    // read transposed (row stride 1, column stride C_in·9); `dy` `(C_out, T, F)`,
-                    // of which columns t0·F .. t0·F + p of every row are read (lengths checked
-                    // above and allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.depth(),
-                            p,
-                            self.channels_out,
-                            col.as_mut_ptr(),
-                            1,
-                            p as isize,
-                            false,
-                            weight.as_ptr(),
-                            self.depth() as isize,
-                            1,
-                            dy[t0 * self.width..].as_ptr(),
-                            1,
-                            positions as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                    self.col2im_add(&col[..self.depth() * p], t0, frames, dx);
-                }
-            });
+        im2col::backward_input(self, weight, dy, dx);
         Ok(())
     }
 
@@ -247,92 +153,42 @@ impl ReflectConv3x3 {
         if let Some(dbias) = &dbias {
             self.check(&[("bias gradient", dbias.len(), self.channels_out)])?;
         }
-        let (plane_in, plane_out) = self.planes();
-        let positions = self.frames * self.width;
-        let per_sample = x
-            .par_chunks(plane_in)
-            .zip(dy.par_chunks(plane_out))
-            .map(|(x, dy)| {
-                let mut dw = vec![0.0; self.weight_len()];
-                let mut col = vec![0.0; self.depth() * self.tile_frames() * self.width];
-                for (i, (t0, frames)) in self.tiles().enumerate() {
-                    let p = frames * self.width;
-                    self.im2col(x, t0, frames, &mut col[..self.depth() * p]);
-                    // As dWᵀ = col · dYᵀ, `C_in·9` × `C_out`: the long reduction over the tile's
-                    // positions runs along both operands' rows (measured 1.2–1.4× faster here
-                    // than dW = dY · colᵀ).
-                    // SAFETY: `dw` is `(C_out, C_in·9)` row-major, written transposed (row
-                    // stride 1, column stride C_in·9); `col` is `(C_in·9, p)` row-major; `dy`
-                    // `(C_out, T, F)`, of which columns t0·F .. t0·F + p of every row are read
-                    // transposed (row stride 1, column stride T·F) (lengths checked above and
-                    // allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            self.depth(),
-                            self.channels_out,
-                            p,
-                            dw.as_mut_ptr(),
-                            self.depth() as isize,
-                            1,
-                            i > 0,
-                            col.as_ptr(),
-                            1,
-                            p as isize,
-                            dy[t0 * self.width..].as_ptr(),
-                            positions as isize,
-                            1,
-                            1.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
-                }
-                // In f64: a bias that a batch norm follows has a gradient of ~0, tens of
-                // thousands of values that cancel, which an f32 sum leaves at ~1e-6.
-                let db: Vec<f64> = dy
-                    .chunks(positions)
-                    .map(|row| row.iter().map(|&v| f64::from(v)).sum::<f64>())
-                    .collect();
-                (dw, db)
-            })
-            .collect::<Vec<_>>();
-        dweight.fill(0.0);
-        let mut bias_sum = vec![0.0f64; self.channels_out];
-        for (dw, db) in per_sample {
-            dweight.iter_mut().zip(&dw).for_each(|(a, b)| *a += b);
-            bias_sum.iter_mut().zip(&db).for_each(|(a, b)| *a += b);
-        }
-        if let Some(dbias) = dbias {
-            dbias
-                .iter_mut()
-                .zip(&bias_sum)
-                .for_each(|(d, s)| *d = *s as f32);
-        }
+        im2col::backward_weight(self, x, dy, dweight, dbias);
         Ok(())
     }
+}
 
-    /// Values of one sample's input and output.
-    fn planes(&self) -> (usize, usize) {
-        let positions = self.frames * self.width;
-        (self.channels_in * positions, self.channels_out * positions)
+impl Im2col for ReflectConv3x3 {
+    fn channels_out(&self) -> usize {
+        self.channels_out
     }
 
-    /// `(first frame, frames)` of each tile.
-    fn tiles(&self) -> impl Iterator<Item = (usize, usize)> + use<> {
-        let (frames, step) = (self.frames, self.tile_frames());
-        (0..frames)
+    fn input_plane(&self) -> usize {
+        self.channels_in * self.frames * self.width
+    }
+
+    fn positions(&self) -> usize {
+        self.frames * self.width
+    }
+
+    fn depth(&self) -> usize {
+        self.channels_in * TAPS
+    }
+
+    /// Whole frames: `TILE_POSITIONS / F` of them (at least one).
+    fn tiles(&self) -> Vec<(usize, usize)> {
+        let step = (TILE_POSITIONS / self.width).clamp(1, self.frames);
+        (0..self.frames)
             .step_by(step)
-            .map(move |t0| (t0, step.min(frames - t0)))
+            .map(|t0| (t0 * self.width, step.min(self.frames - t0) * self.width))
+            .collect()
     }
 
-    /// One sample's im2col for output frames `t0 .. t0 + frames`: row `ci·9 + ky·3 + kx`,
-    /// column `(t − t0)·F + f` holds `x[ci][reflect(t + ky − 1)][reflect(f + kx − 1)]`.
-    fn im2col(&self, x: &[f32], t0: usize, frames: usize, col: &mut [f32]) {
+    /// Row `ci·9 + ky·3 + kx`, column `(t − t0)·F + f` holds
+    /// `x[ci][reflect(t + ky − 1)][reflect(f + kx − 1)]`, for the tile's frames `t0 ..`.
+    fn im2col(&self, x: &[f32], first: usize, count: usize, col: &mut [f32]) {
         let (t_n, f) = (self.frames, self.width);
-        let p = frames * f;
+        let (t0, frames, p) = (first / f, count / f, count);
         for ci in 0..self.channels_in {
             for ky in 0..3 {
                 for dt in 0..frames {
@@ -358,11 +214,9 @@ impl ReflectConv3x3 {
         }
     }
 
-    /// The adjoint of [`im2col`](Self::im2col): adds each column value to the input position
-    /// it was read from.
-    fn col2im_add(&self, col: &[f32], t0: usize, frames: usize, dx: &mut [f32]) {
+    fn col2im_add(&self, col: &[f32], first: usize, count: usize, dx: &mut [f32]) {
         let (t_n, f) = (self.frames, self.width);
-        let p = frames * f;
+        let (t0, frames, p) = (first / f, count / f, count);
         for ci in 0..self.channels_in {
             for ky in 0..3 {
                 for dt in 0..frames {

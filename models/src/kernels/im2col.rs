@@ -1,0 +1,204 @@
+//! A convolution's three training passes as matrix products over an im2col, shared by the
+//! kernels whose convolutions differ only in which input value each tap reads
+//! ([`ReflectConv3x3`](super::reflect_conv3x3::ReflectConv3x3),
+//! [`DilatedConv1d`](super::dilated_conv1d::DilatedConv1d)).
+//!
+//! Per tile of output positions: the forward pass is `W · col`, the input's gradient scatters
+//! `Wᵀ · dY` back through the same map (the exact adjoint, so an input read by several taps gets
+//! the gradient of each), and the weights' gradient is `dWᵀ = col · dYᵀ` (its long reduction over
+//! the tile runs along both operands' rows: 1.2–1.4× faster here than `dW = dY · colᵀ`). Samples
+//! run in parallel (rayon); each tile's product on one thread (`gemm`).
+
+#![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
+
+use rayon::prelude::*;
+
+/// A convolution's im2col: row `ci · taps + tap`, one column per output position, holds the
+/// input value that tap reads for that position.
+pub(crate) trait Im2col: Sync {
+    /// Output channels.
+    fn channels_out(&self) -> usize;
+    /// Input values of one sample.
+    fn input_plane(&self) -> usize;
+    /// Output positions of one channel.
+    fn positions(&self) -> usize;
+    /// Rows of the im2col: input channels × taps.
+    fn depth(&self) -> usize;
+    /// `(first position, positions)` of each tile, in order, covering every output position.
+    fn tiles(&self) -> Vec<(usize, usize)>;
+    /// One sample's im2col for the tile's positions, `depth × count`.
+    fn im2col(&self, x: &[f32], first: usize, count: usize, col: &mut [f32]);
+    /// Its adjoint: each column value added to the input place it was read from.
+    fn col2im_add(&self, col: &[f32], first: usize, count: usize, dx: &mut [f32]);
+
+    /// Values of one sample's output.
+    fn output_plane(&self) -> usize {
+        self.channels_out() * self.positions()
+    }
+
+    /// The largest tile.
+    fn largest_tile(&self) -> usize {
+        self.tiles().iter().map(|t| t.1).max().unwrap_or(0)
+    }
+}
+
+/// `y = W · col + bias` for every sample. The caller has checked every length.
+pub(crate) fn forward<C: Im2col>(
+    c: &C,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+) {
+    let (depth, positions) = (c.depth(), c.positions());
+    x.par_chunks(c.input_plane())
+        .zip(y.par_chunks_mut(c.output_plane()))
+        .for_each(|(x, y)| {
+            let mut col = vec![0.0; depth * c.largest_tile()];
+            for (first, count) in c.tiles() {
+                c.im2col(x, first, count, &mut col[..depth * count]);
+                // SAFETY: `y` is `(C_out, positions)`, of which columns first .. first + count of
+                // every row are written; `weight` is `(C_out, depth)` and `col` `(depth, count)`,
+                // both row-major (lengths checked by the caller, `col` allocated here).
+                unsafe {
+                    gemm::gemm(
+                        c.channels_out(),
+                        count,
+                        depth,
+                        y[first..].as_mut_ptr(),
+                        1,
+                        positions as isize,
+                        false,
+                        weight.as_ptr(),
+                        1,
+                        depth as isize,
+                        col.as_ptr(),
+                        1,
+                        count as isize,
+                        0.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            if let Some(bias) = bias {
+                for (row, b) in y.chunks_mut(positions).zip(bias) {
+                    row.iter_mut().for_each(|v| *v += b);
+                }
+            }
+        });
+}
+
+/// The input's gradient: `Wᵀ · dY` scattered back through the im2col. The caller has checked
+/// every length.
+pub(crate) fn backward_input<C: Im2col>(c: &C, weight: &[f32], dy: &[f32], dx: &mut [f32]) {
+    let (depth, positions) = (c.depth(), c.positions());
+    dy.par_chunks(c.output_plane())
+        .zip(dx.par_chunks_mut(c.input_plane()))
+        .for_each(|(dy, dx)| {
+            dx.fill(0.0);
+            let mut col = vec![0.0; depth * c.largest_tile()];
+            for (first, count) in c.tiles() {
+                // SAFETY: `col` is `(depth, count)` row-major; `weight` `(C_out, depth)` read
+                // transposed (row stride 1, column stride depth); `dy` `(C_out, positions)`, of
+                // which columns first .. first + count of every row are read (lengths checked by
+                // the caller, `col` allocated here).
+                unsafe {
+                    gemm::gemm(
+                        depth,
+                        count,
+                        c.channels_out(),
+                        col.as_mut_ptr(),
+                        1,
+                        count as isize,
+                        false,
+                        weight.as_ptr(),
+                        depth as isize,
+                        1,
+                        dy[first..].as_ptr(),
+                        1,
+                        positions as isize,
+                        0.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+                c.col2im_add(&col[..depth * count], first, count, dx);
+            }
+        });
+}
+
+/// The weights' gradient `(C_out, depth)` and the bias's `(C_out)`, summed over the batch; the
+/// bias's in f64 (a bias that a batch norm follows has a gradient of ~0: tens of thousands of
+/// values that cancel, which an f32 sum leaves at ~1e-6). The caller has checked every length.
+pub(crate) fn backward_weight<C: Im2col>(
+    c: &C,
+    x: &[f32],
+    dy: &[f32],
+    dweight: &mut [f32],
+    dbias: Option<&mut [f32]>,
+) {
+    let (depth, positions) = (c.depth(), c.positions());
+    let per_sample = x
+        .par_chunks(c.input_plane())
+        .zip(dy.par_chunks(c.output_plane()))
+        .map(|(x, dy)| {
+            let mut dw = vec![0.0; c.channels_out() * depth];
+            let mut col = vec![0.0; depth * c.largest_tile()];
+            for (i, (first, count)) in c.tiles().into_iter().enumerate() {
+                c.im2col(x, first, count, &mut col[..depth * count]);
+                // SAFETY: `dw` is `(C_out, depth)` row-major, written transposed (row stride 1,
+                // column stride depth); `col` is `(depth, count)` row-major; `dy`
+                // `(C_out, positions)`, of which columns first .. first + count of every row are
+                // read transposed (row stride 1, column stride positions) (lengths checked by the
+                // caller, `dw` and `col` allocated here).
+                unsafe {
+                    gemm::gemm(
+                        depth,
+                        c.channels_out(),
+                        count,
+                        dw.as_mut_ptr(),
+                        depth as isize,
+                        1,
+                        i > 0,
+                        col.as_ptr(),
+                        1,
+                        count as isize,
+                        dy[first..].as_ptr(),
+                        positions as isize,
+                        1,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            let db: Vec<f64> = dy
+                .chunks(positions)
+                .map(|row| row.iter().map(|&v| f64::from(v)).sum())
+                .collect();
+            (dw, db)
+        })
+        .collect::<Vec<_>>();
+    dweight.fill(0.0);
+    let mut bias_sum = vec![0.0f64; c.channels_out()];
+    for (dw, db) in per_sample {
+        dweight.iter_mut().zip(&dw).for_each(|(a, b)| *a += b);
+        bias_sum.iter_mut().zip(&db).for_each(|(a, b)| *a += b);
+    }
+    if let Some(dbias) = dbias {
+        dbias
+            .iter_mut()
+            .zip(&bias_sum)
+            .for_each(|(d, s)| *d = *s as f32);
+    }
+}
