@@ -1,8 +1,9 @@
-//! The music encoder's reflect-padded 3×3 convolution and max pools as burn operations: on the
-//! Flex backend (CPU) their forward and backward passes run conductor's kernels
-//! ([`ReflectConv3x3`]'s matrix products, [`ArgmaxPool2d`]'s two-pass maxima) in place of burn's
-//! `pad` + `conv2d` + `max_pool2d` and their gradients; on any other backend (wgpu, CUDA) they
-//! are burn's own, so a model trains the same everywhere.
+//! conductor's training kernels as burn operations: the music encoder's reflect-padded 3×3
+//! convolution, max pools and batch norms, and the pose decoder's dilated 1-D convolution. On
+//! the Flex backend (CPU) their forward and backward passes run [`ReflectConv3x3`],
+//! [`ArgmaxPool2d`], [`ChannelNorm`] and [`DilatedConv1d`] in place of burn's own operations and
+//! their gradients; on any other backend (wgpu, CUDA), or with [`use_own_kernels`]`(false)`,
+//! they are burn's own, so a model trains the same everywhere.
 //!
 //! burn's extension mechanism ([`backend_extension`]) routes each call to the tensor's backend;
 //! the gradients are written by hand for `Autodiff<Flex>` ([`Backward`]), as burn's own
@@ -37,7 +38,7 @@ use super::reflect_conv3x3::ReflectConv3x3;
 
 /// The operations, routed to the tensor's backend.
 #[backend_extension(Flex, Autodiff)]
-pub trait MusicEncoderOps: Backend {
+pub trait TrainingOps: Backend {
     /// `conv(reflect_pad(x, 1), weight) + bias`: `x` `(N, C_in, T, F)`, `weight`
     /// `(C_out, C_in, 3, 3)`, `bias` `(C_out)` → `(N, C_out, T, F)`.
     fn reflect_conv3x3(
@@ -79,12 +80,12 @@ pub trait MusicEncoderOps: Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// Whether [`reflect_conv3x3`] and [`max_pool2d`] run conductor's kernels on Flex (the default).
+/// Whether the operations here run conductor's kernels on Flex (the default).
 static OWN_KERNELS: AtomicBool = AtomicBool::new(true);
 
-/// Makes [`reflect_conv3x3`] and [`max_pool2d`] run conductor's kernels on Flex (`true`, the
-/// default) or burn's own operations everywhere (`false`), for the whole process: to compare the
-/// two (`conductor-train bench`, the tests).
+/// Makes [`reflect_conv3x3`], [`max_pool2d`], [`batch_norm`] and [`dilated_conv1d`] run
+/// conductor's kernels on Flex (`true`, the default) or burn's own operations everywhere
+/// (`false`), for the whole process: to compare the two (`conductor-train bench`, the tests).
 pub fn use_own_kernels(on: bool) {
     OWN_KERNELS.store(on, Ordering::Relaxed);
 }
@@ -105,18 +106,16 @@ pub fn reflect_conv3x3(x: Tensor<4>, conv: &Conv2d) -> Tensor<4> {
         && width >= 2
         && on_flex_f32(&x);
     match (&conv.bias, fits) {
-        (Some(bias), true) => {
-            Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::reflect_conv3x3(
-                x.into_dispatch(),
-                conv.weight.val().into_dispatch(),
-                bias.val().into_dispatch(),
-            ))
-        }
+        (Some(bias), true) => Tensor::from_dispatch(<Dispatch as TrainingOps>::reflect_conv3x3(
+            x.into_dispatch(),
+            conv.weight.val().into_dispatch(),
+            bias.val().into_dispatch(),
+        )),
         _ => conv.forward(x.pad([(1, 1), (1, 1)], PadMode::Reflect)),
     }
 }
 
-/// `pool.forward(x)`: on Flex through [`MusicEncoderOps`] for a pool with symmetric explicit
+/// `pool.forward(x)`: on Flex through [`TrainingOps`] for a pool with symmetric explicit
 /// padding and no dilation (the music encoder's), elsewhere burn's own.
 pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
     let [planes_n, planes_c, frames, width] = x.dims();
@@ -142,7 +141,7 @@ pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
                 && shape.fits()
                 && on_flex_f32(&x) =>
         {
-            Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::max_pool2d(
+            Tensor::from_dispatch(<Dispatch as TrainingOps>::max_pool2d(
                 x.into_dispatch(),
                 shape.kernel,
                 shape.stride,
@@ -154,7 +153,7 @@ pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
 }
 
 /// `bn.forward(x)`: in training (an autodiff device, the layer not frozen) on Flex through
-/// [`MusicEncoderOps`], with the running statistics updated as burn updates them; elsewhere
+/// [`TrainingOps`], with the running statistics updated as burn updates them; elsewhere
 /// burn's own.
 pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     let channels = bn.gamma.dims()[0];
@@ -167,7 +166,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     if !fits {
         return bn.forward(x);
     }
-    let moments = Tensor::<2>::from_dispatch(<Dispatch as MusicEncoderOps>::channel_moments(
+    let moments = Tensor::<2>::from_dispatch(<Dispatch as TrainingOps>::channel_moments(
         x.clone().detach().into_dispatch(),
     ));
     let device = x.device();
@@ -181,7 +180,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     };
     update(&bn.running_mean, statistic(0));
     update(&bn.running_var, statistic(1));
-    Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::batch_norm_train(
+    Tensor::from_dispatch(<Dispatch as TrainingOps>::batch_norm_train(
         x.into_dispatch(),
         bn.gamma.val().into_dispatch(),
         bn.beta.val().into_dispatch(),
@@ -191,7 +190,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
 }
 
 /// `conv1d(x, weight) + bias` with the taps `dilation` apart (no padding, stride 1, one group):
-/// on Flex through [`MusicEncoderOps`], elsewhere burn's `conv1d`.
+/// on Flex through [`TrainingOps`], elsewhere burn's `conv1d`.
 pub fn dilated_conv1d(
     x: Tensor<3>,
     weight: Tensor<3>,
@@ -214,7 +213,7 @@ pub fn dilated_conv1d(
         && shape.fits()
         && on_flex_f32(&x)
     {
-        Tensor::from_dispatch(<Dispatch as MusicEncoderOps>::dilated_conv1d(
+        Tensor::from_dispatch(<Dispatch as TrainingOps>::dilated_conv1d(
             x.into_dispatch(),
             weight.into_dispatch(),
             bias.into_dispatch(),
@@ -267,12 +266,10 @@ fn tensor(values: Vec<f32>, shape: impl Into<burn::tensor::Shape>) -> FlexTensor
     FlexTensor::from_data(TensorData::new(values, shape))
 }
 
-/// Panics on a shape the caller was to check ([`reflect_conv3x3`] and [`max_pool2d`] do): like
-/// burn's own operations, a backend operation has no error path.
+/// Panics on a shape the caller was to check (the public functions here do): like burn's own
+/// operations, a backend operation has no error path.
 fn checked<T, E: std::fmt::Display>(result: Result<T, E>) -> T {
-    result.unwrap_or_else(|e| {
-        panic!("a music encoder kernel called with a shape it does not take: {e}")
-    })
+    result.unwrap_or_else(|e| panic!("a training kernel called with a shape it does not take: {e}"))
 }
 
 /// The pool of `x`'s shape.
@@ -301,7 +298,7 @@ fn pool_forward(x: &FlexTensor, pool: &ArgmaxPool2d) -> (FlexTensor, Vec<u32>) {
     (tensor(y, [n, c, frames, width]), argmax)
 }
 
-impl MusicEncoderOps for Flex {
+impl TrainingOps for Flex {
     fn reflect_conv3x3(x: FlexTensor, weight: FlexTensor, bias: FlexTensor) -> FlexTensor {
         let shape = shape_of(&x, &weight);
         let mut y = vec![0.0; shape.output_len()];
@@ -391,7 +388,7 @@ fn norm_of(x: &FlexTensor) -> ChannelNorm {
     }
 }
 
-/// The `(2, C)` tensor of [`MusicEncoderOps::channel_moments`] as [`Moments`].
+/// The `(2, C)` tensor of [`TrainingOps::channel_moments`] as [`Moments`].
 fn moments_of(moments: &FlexTensor, channels: usize) -> Moments {
     let mut mean = values(moments).into_owned();
     let variance = mean.split_off(channels.min(mean.len()));
@@ -438,14 +435,14 @@ impl Backward<Flex, 3> for ReflectConv3x3Backward {
     }
 }
 
-impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
+impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
     fn reflect_conv3x3(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
         let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as MusicEncoderOps>::reflect_conv3x3(
+            <Flex as TrainingOps>::reflect_conv3x3(
                 x.primitive().clone(),
                 w.primitive().clone(),
                 b.primitive().clone(),
@@ -493,7 +490,7 @@ impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
         dilation: usize,
     ) -> FloatTensor<Self> {
         let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as MusicEncoderOps>::dilated_conv1d(
+            <Flex as TrainingOps>::dilated_conv1d(
                 x.primitive().clone(),
                 w.primitive().clone(),
                 b.primitive().clone(),
@@ -516,9 +513,7 @@ impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
     }
 
     fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        Self::from_inner(<Flex as MusicEncoderOps>::channel_moments(
-            x.into_primitive(),
-        ))
+        Self::from_inner(<Flex as TrainingOps>::channel_moments(x.into_primitive()))
     }
 
     fn batch_norm_train(
@@ -530,7 +525,7 @@ impl<C: CheckpointStrategy> MusicEncoderOps for Autodiff<Flex, C> {
     ) -> FloatTensor<Self> {
         let moments = moments.into_primitive();
         let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as MusicEncoderOps>::batch_norm_train(
+            <Flex as TrainingOps>::batch_norm_train(
                 x.primitive().clone(),
                 g.primitive().clone(),
                 b.primitive().clone(),
