@@ -1,4 +1,4 @@
-//! CPU kernels for the music encoder's layers.
+//! CPU kernels for the networks' layers.
 //!
 //! For inference, the runtime puts them inside tract's plan in place of tract's own (see
 //! `conductor_host::inference::fused_layers`): a direct residual 3×3 convolution (AVX-512F or
