@@ -10,6 +10,7 @@
 //! operations do for its backends.
 
 use std::borrow::Cow;
+use std::marker::PhantomData;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -91,7 +92,7 @@ pub fn use_own_kernels(on: bool) {
 }
 
 /// `conv(reflect_pad(x, 1))` with a 3×3 `conv` (stride 1, no padding of its own): on Flex through
-/// [`ReflectConvOps`], elsewhere (and for a layer or input it does not fit) burn's `pad` and
+/// [`TrainingOps`], elsewhere (and for a layer or input it does not fit) burn's `pad` and
 /// `conv2d`, the same function.
 pub fn reflect_conv3x3(x: Tensor<4>, conv: &Conv2d) -> Tensor<4> {
     let [_, channels_in, frames, width] = x.dims();
@@ -234,18 +235,6 @@ fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
     x.dtype() == DType::F32 && x.device().inner() == Device::flex()
 }
 
-/// The shape of the convolution of `x` by `weight`.
-fn shape_of(x: &FlexTensor, weight: &FlexTensor) -> ReflectConv3x3 {
-    let [batch, channels_in, frames, width] = x.shape().dims();
-    ReflectConv3x3 {
-        batch,
-        channels_in,
-        channels_out: weight.shape().dims::<4>()[0],
-        frames,
-        width,
-    }
-}
-
 /// The values of an f32 tensor in row-major order: its own storage where it is contiguous,
 /// else a copy.
 fn values(tensor: &FlexTensor) -> Cow<'_, [f32]> {
@@ -300,13 +289,7 @@ fn pool_forward(x: &FlexTensor, pool: &ArgmaxPool2d) -> (FlexTensor, Vec<u32>) {
 
 impl TrainingOps for Flex {
     fn reflect_conv3x3(x: FlexTensor, weight: FlexTensor, bias: FlexTensor) -> FlexTensor {
-        let shape = shape_of(&x, &weight);
-        let mut y = vec![0.0; shape.output_len()];
-        checked(shape.forward(&values(&x), &values(&weight), Some(&values(&bias)), &mut y));
-        tensor(
-            y,
-            [shape.batch, shape.channels_out, shape.frames, shape.width],
-        )
+        ReflectConv3x3::of(&x, &weight, ()).output(&x, &weight, &bias)
     }
 
     fn max_pool2d(
@@ -324,10 +307,7 @@ impl TrainingOps for Flex {
         bias: FlexTensor,
         dilation: usize,
     ) -> FlexTensor {
-        let shape = conv1d_of(&x, &weight, dilation);
-        let mut y = vec![0.0; shape.output_len()];
-        checked(shape.forward(&values(&x), &values(&weight), Some(&values(&bias)), &mut y));
-        tensor(y, [shape.batch, shape.channels_out, shape.output_length()])
+        DilatedConv1d::of(&x, &weight, dilation).output(&x, &weight, &bias)
     }
 
     fn channel_moments(x: FlexTensor) -> FlexTensor {
@@ -360,20 +340,6 @@ impl TrainingOps for Flex {
     }
 }
 
-/// The dilated convolution of `x` by `weight`.
-fn conv1d_of(x: &FlexTensor, weight: &FlexTensor, dilation: usize) -> DilatedConv1d {
-    let [batch, channels_in, length] = x.shape().dims();
-    let [channels_out, _, kernel] = weight.shape().dims();
-    DilatedConv1d {
-        batch,
-        channels_in,
-        channels_out,
-        length,
-        kernel,
-        dilation,
-    }
-}
-
 /// The normalisation of `x` `(N, C, ...)`.
 fn norm_of(x: &FlexTensor) -> ChannelNorm {
     let dims = x.shape().to_vec();
@@ -395,72 +361,13 @@ fn moments_of(moments: &FlexTensor, channels: usize) -> Moments {
     Moments { mean, variance }
 }
 
-/// The backward step: the gradients of `x`, the weights and the bias.
-#[derive(Debug)]
-struct ReflectConv3x3Backward;
-
-impl Backward<Flex, 3> for ReflectConv3x3Backward {
-    /// The checkpointed input and weights.
-    type State = (NodeId, NodeId);
-
-    fn backward(
-        self,
-        ops: Ops<Self::State, 3>,
-        grads: &mut Gradients,
-        checkpointer: &mut Checkpointer,
-    ) {
-        let [node_x, node_weight, node_bias] = ops.parents;
-        let dy = grads.consume::<Flex>(&ops.node);
-        let (x_state, weight_state) = ops.state;
-        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
-        let weight: FlexTensor = checkpointer.retrieve_node_output(weight_state);
-        let shape = shape_of(&x, &weight);
-        let dy = values(&dy);
-        if let Some(node) = node_x {
-            let mut dx = vec![0.0; shape.input_len()];
-            checked(shape.backward_input(&values(&weight), &dy, &mut dx));
-            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
-        }
-        if node_weight.is_some() || node_bias.is_some() {
-            let mut dw = vec![0.0; shape.weight_len()];
-            let mut db = vec![0.0; shape.channels_out];
-            checked(shape.backward_weight(&values(&x), &dy, &mut dw, Some(&mut db)));
-            if let Some(node) = node_weight {
-                grads.register::<Flex>(node.id, tensor(dw, weight.shape()));
-            }
-            if let Some(node) = node_bias {
-                grads.register::<Flex>(node.id, tensor(db, [shape.channels_out]));
-            }
-        }
-    }
-}
-
 impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
     fn reflect_conv3x3(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as TrainingOps>::reflect_conv3x3(
-                x.primitive().clone(),
-                w.primitive().clone(),
-                b.primitive().clone(),
-            )
-        };
-        match ReflectConv3x3Backward
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let x_state = prep.checkpoint(&x);
-                let weight_state = prep.checkpoint(&weight);
-                let y = forward(&x, &weight, &bias);
-                prep.finish((x_state, weight_state), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &weight, &bias)),
-        }
+        conv_tracked::<ReflectConv3x3, C>(x, weight, bias, ())
     }
 
     fn max_pool2d(
@@ -489,27 +396,7 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         bias: FloatTensor<Self>,
         dilation: usize,
     ) -> FloatTensor<Self> {
-        let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as TrainingOps>::dilated_conv1d(
-                x.primitive().clone(),
-                w.primitive().clone(),
-                b.primitive().clone(),
-                dilation,
-            )
-        };
-        match DilatedConv1dBackward
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let x_state = prep.checkpoint(&x);
-                let weight_state = prep.checkpoint(&weight);
-                let y = forward(&x, &weight, &bias);
-                prep.finish((x_state, weight_state, dilation), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &weight, &bias)),
-        }
+        conv_tracked::<DilatedConv1d, C>(x, weight, bias, dilation)
     }
 
     fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -626,13 +513,130 @@ impl Backward<Flex, 3> for BatchNormBackward {
     }
 }
 
-/// The dilated convolution's backward step: the gradients of `x`, the weights and the bias.
-#[derive(Debug)]
-struct DilatedConv1dBackward;
+/// A convolution the kernels run, as the burn operations see it: its shape read from the input
+/// and the weights (and its own parameter: none for the 3×3, the taps' spacing for the 1-D),
+/// and its three passes on tensors.
+trait KernelConv: Sized + 'static {
+    /// What the tensors' shapes do not say.
+    type Param: Copy + Send + Sync + std::fmt::Debug + 'static;
 
-impl Backward<Flex, 3> for DilatedConv1dBackward {
-    /// The checkpointed input and weights, and the taps' spacing.
-    type State = (NodeId, NodeId, usize);
+    /// The convolution of `x` by `weight`.
+    fn of(x: &FlexTensor, weight: &FlexTensor, param: Self::Param) -> Self;
+    /// `conv(x, weight) + bias`.
+    fn output(&self, x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor) -> FlexTensor;
+    /// The input's gradient.
+    fn input_gradient(&self, weight: &[f32], dy: &[f32]) -> Vec<f32>;
+    /// The weights' and the bias's gradients.
+    fn weight_gradients(&self, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f32>);
+}
+
+impl KernelConv for ReflectConv3x3 {
+    type Param = ();
+
+    fn of(x: &FlexTensor, weight: &FlexTensor, (): ()) -> Self {
+        let [batch, channels_in, frames, width] = x.shape().dims();
+        Self {
+            batch,
+            channels_in,
+            channels_out: weight.shape().dims::<4>()[0],
+            frames,
+            width,
+        }
+    }
+
+    fn output(&self, x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor) -> FlexTensor {
+        let mut y = vec![0.0; self.output_len()];
+        checked(self.forward(&values(x), &values(weight), Some(&values(bias)), &mut y));
+        tensor(y, [self.batch, self.channels_out, self.frames, self.width])
+    }
+
+    fn input_gradient(&self, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+        let mut dx = vec![0.0; self.input_len()];
+        checked(self.backward_input(weight, dy, &mut dx));
+        dx
+    }
+
+    fn weight_gradients(&self, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let (mut dw, mut db) = (vec![0.0; self.weight_len()], vec![0.0; self.channels_out]);
+        checked(self.backward_weight(x, dy, &mut dw, Some(&mut db)));
+        (dw, db)
+    }
+}
+
+impl KernelConv for DilatedConv1d {
+    type Param = usize;
+
+    fn of(x: &FlexTensor, weight: &FlexTensor, dilation: usize) -> Self {
+        let [batch, channels_in, length] = x.shape().dims();
+        let [channels_out, _, kernel] = weight.shape().dims();
+        Self {
+            batch,
+            channels_in,
+            channels_out,
+            length,
+            kernel,
+            dilation,
+        }
+    }
+
+    fn output(&self, x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor) -> FlexTensor {
+        let mut y = vec![0.0; self.output_len()];
+        checked(self.forward(&values(x), &values(weight), Some(&values(bias)), &mut y));
+        tensor(y, [self.batch, self.channels_out, self.output_length()])
+    }
+
+    fn input_gradient(&self, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+        let mut dx = vec![0.0; self.input_len()];
+        checked(self.backward_input(weight, dy, &mut dx));
+        dx
+    }
+
+    fn weight_gradients(&self, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let (mut dw, mut db) = (vec![0.0; self.weight_len()], vec![0.0; self.channels_out]);
+        checked(self.backward_weight(x, dy, &mut dw, &mut db));
+        (dw, db)
+    }
+}
+
+/// `conv(x, weight) + bias` on `Autodiff<Flex>`: the forward pass recorded with its
+/// [`ConvBackward`] step where any input is tracked.
+fn conv_tracked<K: KernelConv, C: CheckpointStrategy>(
+    x: FloatTensor<Autodiff<Flex, C>>,
+    weight: FloatTensor<Autodiff<Flex, C>>,
+    bias: FloatTensor<Autodiff<Flex, C>>,
+    param: K::Param,
+) -> FloatTensor<Autodiff<Flex, C>> {
+    let output = K::of(x.primitive(), weight.primitive(), param).output(
+        x.primitive(),
+        weight.primitive(),
+        bias.primitive(),
+    );
+    match ConvBackward::<K>(PhantomData)
+        .prepare::<C>([x.node(), weight.node(), bias.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(mut prep) => {
+            let x_state = prep.checkpoint(&x);
+            let weight_state = prep.checkpoint(&weight);
+            prep.finish((x_state, weight_state, param), output)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(output),
+    }
+}
+
+/// A convolution's backward step: the gradients of `x`, the weights and the bias.
+struct ConvBackward<K>(PhantomData<fn() -> K>);
+
+impl<K> std::fmt::Debug for ConvBackward<K> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ConvBackward<{}>", std::any::type_name::<K>())
+    }
+}
+
+impl<K: KernelConv> Backward<Flex, 3> for ConvBackward<K> {
+    /// The checkpointed input and weights, and the convolution's own parameter.
+    type State = (NodeId, NodeId, K::Param);
 
     fn backward(
         self,
@@ -642,25 +646,23 @@ impl Backward<Flex, 3> for DilatedConv1dBackward {
     ) {
         let [node_x, node_weight, node_bias] = ops.parents;
         let dy = grads.consume::<Flex>(&ops.node);
-        let (x_state, weight_state, dilation) = ops.state;
+        let (x_state, weight_state, param) = ops.state;
         let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
         let weight: FlexTensor = checkpointer.retrieve_node_output(weight_state);
-        let shape = conv1d_of(&x, &weight, dilation);
+        let conv = K::of(&x, &weight, param);
         let dy = values(&dy);
         if let Some(node) = node_x {
-            let mut dx = vec![0.0; shape.input_len()];
-            checked(shape.backward_input(&values(&weight), &dy, &mut dx));
+            let dx = conv.input_gradient(&values(&weight), &dy);
             grads.register::<Flex>(node.id, tensor(dx, x.shape()));
         }
         if node_weight.is_some() || node_bias.is_some() {
-            let mut dw = vec![0.0; shape.weight_len()];
-            let mut db = vec![0.0; shape.channels_out];
-            checked(shape.backward_weight(&values(&x), &dy, &mut dw, &mut db));
+            let (dw, db) = conv.weight_gradients(&values(&x), &dy);
             if let Some(node) = node_weight {
                 grads.register::<Flex>(node.id, tensor(dw, weight.shape()));
             }
             if let Some(node) = node_bias {
-                grads.register::<Flex>(node.id, tensor(db, [shape.channels_out]));
+                let channels = db.len();
+                grads.register::<Flex>(node.id, tensor(db, [channels]));
             }
         }
     }
