@@ -14,8 +14,8 @@ use conductor_models::evaluate::{Judges, evaluate};
 use conductor_models::generator::onnx;
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
-    BEST_BEAT_NETWORK_FILE, BeatConfig, BeatStep, GanConfig, M2SNET_FILE, M2SNetConfig, M2SNetStep,
-    Negatives, RunDir, train_beat_network, train_gan, train_m2snet,
+    BEAT_NETWORK_FILE, BEST_BEAT_NETWORK_FILE, BeatConfig, BeatStep, GanConfig, M2SNET_FILE,
+    M2SNetConfig, M2SNetStep, Negatives, RunDir, train_beat_network, train_gan, train_m2snet,
 };
 
 /// burn's random draws are seeded per process: tests that check seeded runs take turns.
@@ -206,6 +206,7 @@ fn beat_config(data: &Path, steps: usize) -> BeatConfig {
         seed: 3,
         checkpoint_every: 1,
         eval_every: 3,
+        init: None,
     }
 }
 
@@ -261,6 +262,27 @@ fn the_beat_network_learns_resumes_keeps_its_best_and_exports() {
         );
     }
     assert!(split_dir.join(BEST_BEAT_NETWORK_FILE).is_file());
+
+    // A new run from the trained weights (`--init`) starts where they are, not from random
+    // ones: its first step (the same draw as the first run's first) is near the trained loss.
+    let init = BeatConfig {
+        init: Some(split_dir.join(BEAT_NETWORK_FILE)),
+        ..beat_config(&data, 1)
+    };
+    let warm = run_beats(&root.path().join("warm"), &init, false);
+    assert!(
+        warm[0].loss < 0.7 * whole[0].loss,
+        "from the trained weights {} vs from random ones {}",
+        warm[0].loss,
+        whole[0].loss
+    );
+    let missing = BeatConfig {
+        init: Some(root.path().join("none.bpk")),
+        ..beat_config(&data, 1)
+    };
+    let (run, _) = RunDir::open(&root.path().join("missing"), &missing, false).unwrap();
+    let error = train_beat_network(&missing, &run, None, &mut |_| {}).unwrap_err();
+    assert!(error.to_string().contains("none.bpk"), "{error}");
 
     // The exported network runs in tract as in burn.
     let net = conductor_models::beat_network::BeatNetwork::new(&Device::default())

@@ -255,6 +255,10 @@ struct TrainBeatsArgs {
     /// Steps between held-out evaluations.
     #[arg(long, default_value_t = 200)]
     eval_every: usize,
+    /// Start from these weights (a beat network's .bpk, such as an earlier run's
+    /// beat_network.best.bpk) instead of random ones; the optimiser starts afresh.
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -674,6 +678,7 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         seed: args.seed,
         checkpoint_every: args.checkpoint_every,
         eval_every: args.eval_every,
+        init: args.init.clone(),
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);

@@ -1,5 +1,6 @@
 //! Procedurally composed pieces: a metre, a tempo plan with changes, a dynamics plan, and a
-//! texture of bass, harmony, melody and (sometimes) timpani whose onsets mark the beats.
+//! texture of bass, harmony, melody and (sometimes) timpani; the bass marks the beats, and some
+//! textures put as many or stronger onsets between them.
 //!
 //! Everything is timed in seconds from the beat grid, which the score keeps: the conductor is
 //! drawn on the same beats, and `beats.json` records them.
@@ -123,6 +124,24 @@ const PROGRESSIONS: [[usize; 4]; 5] = [
     [0, 1, 4, 0],
 ];
 
+/// The harmony's textures, as `beats.json`'s source names them.
+const TEXTURES: [&str; 5] = [
+    "pulsed chords",
+    "oom-pah",
+    "held chords",
+    "running accompaniment",
+    "stride",
+];
+/// [`TEXTURES`]' running accompaniment.
+const RUNNING: usize = 3;
+/// [`TEXTURES`]' stride.
+const STRIDE: usize = 4;
+
+/// The triad on scale degree `root`.
+fn chord_of(root: i32) -> [i32; 3] {
+    [root, root + 2, root + 4]
+}
+
 const MAJOR: [i32; 7] = [0, 2, 4, 5, 7, 9, 11];
 const MINOR: [i32; 7] = [0, 2, 3, 5, 7, 8, 10];
 
@@ -203,9 +222,19 @@ pub fn compose(rng: &mut impl Rng, duration_s: f64) -> Score {
     let scale = if minor { MINOR } else { MAJOR };
     let tonic = rng.random_range(45..57);
     let progression = PROGRESSIONS[rng.random_range(0..PROGRESSIONS.len())];
-    // The harmony's texture: a chord on every beat, an oom-pah (chords off the downbeat), or
-    // held chords under a busier melody.
-    let texture = rng.random_range(0..3);
+    // The harmony's texture: a chord on every beat, an oom-pah (chords off the downbeat), held
+    // chords under a busier melody, a running accompaniment (the chord broken on every
+    // subdivision, as an Alberti bass: onsets as loud between the beats as on them), or a
+    // stride (the bass on every beat, the chord on each half-beat, the melody syncopated: the
+    // strongest onsets of a rag fall between its beats). The last two teach a beat network that
+    // a steady stream of notes is not a faster beat.
+    let texture = rng.random_range(0..TEXTURES.len());
+    // Notes per beat of the running accompaniment: sixteenths under slow simple beats.
+    let runs = match metre.subdivision {
+        3 => 3,
+        _ if bpm < 100.0 => 4,
+        _ => 2,
+    };
 
     let dynamics = levels;
     let level_at = |time: f64| piecewise_linear(&dynamics, time);
@@ -227,8 +256,18 @@ pub fn compose(rng: &mut impl Rng, duration_s: f64) -> Score {
         let end = beat_end(i);
         let length = end - beat;
         let accent = if beat_in_bar == 0 { 1.15 } else { 0.95 };
-        // Bass: the root on the downbeat (and mid-bar in 4/4), held.
-        if beat_in_bar == 0 || (metre.beats_per_bar == 4 && beat_in_bar == 2) {
+        // Bass: the root on the downbeat (and mid-bar in 4/4), held; in a stride, root and
+        // fifth in turn on every beat, short.
+        if texture == STRIDE {
+            let degree = if beat_in_bar % 2 == 0 { root } else { root + 4 };
+            notes.push(Note {
+                start_s: beat,
+                end_s: beat + length * 0.4,
+                channel: 0,
+                key: key_of(degree, -1),
+                velocity: velocity(beat, accent),
+            });
+        } else if beat_in_bar == 0 || (metre.beats_per_bar == 4 && beat_in_bar == 2) {
             let hold = if metre.beats_per_bar == 4 {
                 2
             } else {
@@ -244,13 +283,38 @@ pub fn compose(rng: &mut impl Rng, duration_s: f64) -> Score {
             });
         }
         // Harmony.
-        let chord = [root, root + 2, root + 4];
+        let chord = chord_of(root);
         let (play, hold) = match texture {
             0 => (true, 0.6),
             1 => (beat_in_bar != 0, 0.45),
-            _ => (beat_in_bar == 0, metre.beats_per_bar as f64 * 0.95),
+            2 => (beat_in_bar == 0, metre.beats_per_bar as f64 * 0.95),
+            _ => (true, 0.0), // below
         };
-        if play {
+        if texture == RUNNING {
+            // Root, fifth, third, fifth, … one per subdivision, the beat's barely louder.
+            for r in 0..runs {
+                let start = beat + length * r as f64 / runs as f64;
+                let degree = root + [0, 4, 2, 4][r % 4];
+                notes.push(Note {
+                    start_s: start,
+                    end_s: start + length / runs as f64 * 0.9,
+                    channel: 1,
+                    key: key_of(degree, 0),
+                    velocity: velocity(start, if r == 0 { accent * 0.8 } else { 0.75 }),
+                });
+            }
+        } else if texture == STRIDE {
+            let start = beat + length * 0.5;
+            for degree in chord_of(root) {
+                notes.push(Note {
+                    start_s: start,
+                    end_s: start + length * 0.4,
+                    channel: 1,
+                    key: key_of(degree, 0),
+                    velocity: velocity(start, accent * 0.85),
+                });
+            }
+        } else if play {
             for degree in chord {
                 notes.push(Note {
                     start_s: beat,
@@ -280,6 +344,21 @@ pub fn compose(rng: &mut impl Rng, duration_s: f64) -> Score {
         } else {
             1
         };
+        // A stride's melody is syncopated half the time: its note comes on the half-beat and
+        // is held over the next beat.
+        if texture == STRIDE && metre.subdivision == 2 && rng.random_bool(0.5) {
+            let step = rng.random_range(-2..=2);
+            melody_degree = (melody_degree + step).clamp(-3, 10);
+            let start = beat + length * 0.5;
+            notes.push(Note {
+                start_s: start,
+                end_s: start + length * 0.95,
+                channel: 2,
+                key: key_of(melody_degree, 1),
+                velocity: velocity(start, accent),
+            });
+            continue;
+        }
         for p in 0..parts {
             let step = rng.random_range(-2..=2);
             melody_degree = (melody_degree + step).clamp(-3, 10);
@@ -302,7 +381,7 @@ pub fn compose(rng: &mut impl Rng, duration_s: f64) -> Score {
         tempo_changes[0].1,
         ensemble.3,
         if minor { "minor" } else { "major" },
-        ["pulsed chords", "oom-pah", "held chords"][texture]
+        TEXTURES[texture]
     );
     Score {
         metre,
@@ -360,6 +439,43 @@ mod tests {
             }
         }
         assert_eq!(metres.len(), METRES.len(), "{metres:?}");
+    }
+
+    #[test]
+    fn running_and_stride_textures_sound_between_the_beats() {
+        let mut seen = [false; 2];
+        for seed in 0..60 {
+            let score = compose(&mut ChaCha8Rng::seed_from_u64(seed), 30.0);
+            let Some(which) = [RUNNING, STRIDE]
+                .iter()
+                .position(|&t| score.beats.source.ends_with(TEXTURES[t]))
+            else {
+                continue;
+            };
+            seen[which] = true;
+            let beats = &score.beats.beats;
+            let on_beat = |t: f64| beats.iter().any(|b| (b - t).abs() < 1e-9);
+            let harmony: Vec<&Note> = score.notes.iter().filter(|n| n.channel == 1).collect();
+            let off = harmony.iter().filter(|n| !on_beat(n.start_s)).count();
+            // Running: one to three of every two to four notes off the beat; stride: all.
+            let share = off as f64 / harmony.len() as f64;
+            let least = if which == 0 { 0.49 } else { 0.99 };
+            assert!(share >= least, "{}: {share}", score.beats.source);
+            if which == 1 {
+                // Every beat has its bass note, and every half-beat its chord.
+                for w in beats.windows(2) {
+                    let half = 0.5 * (w[0] + w[1]);
+                    assert!(harmony.iter().any(|n| (n.start_s - half).abs() < 1e-9));
+                    assert!(
+                        score
+                            .notes
+                            .iter()
+                            .any(|n| n.channel == 0 && n.start_s == w[0])
+                    );
+                }
+            }
+        }
+        assert_eq!(seen, [true, true]);
     }
 
     #[test]

@@ -68,6 +68,10 @@ pub struct BeatConfig {
     pub checkpoint_every: usize,
     /// Steps between held-out evaluations.
     pub eval_every: usize,
+    /// Weights to start from (a beat network's module file, such as an earlier run's best)
+    /// instead of random ones; the optimiser starts afresh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
 }
 
 /// A piece's features and beats, in memory.
@@ -173,6 +177,12 @@ pub fn train_beat_network(
     let start = resume_from.unwrap_or(0);
     if start > 0 {
         trainer.load(run)?;
+    } else if let Some(init) = &config.init {
+        trainer.net = trainer
+            .net
+            .clone()
+            .try_load_file(init)
+            .map_err(|e| TrainError::checkpoint(init, e))?;
     }
     let mut best: Option<HeldOut> = read_json(&run.file(BEST_FILE)).ok();
     for step in start..config.steps {

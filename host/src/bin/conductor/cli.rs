@@ -521,6 +521,10 @@ pub struct BenchArgs {
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
     #[arg(long, requires = "piece_benches")]
     pub pieces: Option<PathBuf>,
+    /// With --beats: the beat network to measure (ONNX, as `conductor-train export-beats`
+    /// writes it) instead of the bundled one.
+    #[arg(long, requires = "beats")]
+    pub beat_network: Option<PathBuf>,
 }
 
 /// `conductor servos`.

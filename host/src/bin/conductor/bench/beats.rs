@@ -11,9 +11,8 @@ use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
 use super::conduct::BenchPiece;
-use conductor_host::beats::{
-    BeatNetwork, BeatNetworkError, BeatStream, bundled_network, track_offline,
-};
+use conductor_host::beats::{BeatNetwork, BeatNetworkError, BeatStream, track_offline};
+use conductor_host::inference::ModelFile;
 
 /// The trackers conductor brings: the causal tracker on the onset function (the runtime's).
 pub const ONLINE: &str = "conductor (online)";
@@ -115,14 +114,16 @@ pub enum BenchBeatsError {
     },
 }
 
-/// Runs conductor's trackers on every piece, then the references and the scoring.
+/// Runs conductor's trackers (the beat network's: `beat_network`) on every piece, then the
+/// references and the scoring.
 pub fn run(
     pieces: &[BenchPiece],
     python: &str,
     script: &Path,
     work_dir: &Path,
+    beat_network: &ModelFile,
 ) -> Result<BeatsBench, BenchBeatsError> {
-    let network = BeatNetwork::load(bundled_network())?;
+    let network = BeatNetwork::load(beat_network.clone())?;
     let mut inputs = Vec::new();
     let mut online_s = 0.0;
     let mut network_s = 0.0;
@@ -139,7 +140,7 @@ pub fn run(
         let online = onset_online(&mel).0.beats;
         online_s += started.elapsed().as_secs_f64();
         // The same on the network's activations, the network streamed.
-        let mut stream = BeatStream::new(bundled_network())?;
+        let mut stream = BeatStream::new(beat_network.clone())?;
         let started = Instant::now();
         let mut network_online = Vec::new();
         for t in 0..mel.frames() {

@@ -32,7 +32,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("bench")
             .join("beats_reference.py");
-        let result = bench::beats::run(&pieces, &args.python, &script, work_dir.path())?;
+        let result = bench::beats::run(
+            &pieces,
+            &args.python,
+            &script,
+            work_dir.path(),
+            &ModelFile::from_arg(args.beat_network.as_deref(), Bundled::BeatNetwork),
+        )?;
         say_raw!("{}", bench::beats::report(&result));
         return Ok(());
     }
