@@ -43,6 +43,103 @@ pub fn track_online(
     ))
 }
 
+/// The trackers on the activations chosen: the onset function, or a beat network's.
+pub struct Tracker {
+    /// The network and its file, when its activations are followed.
+    network: Option<(BeatNetwork, ModelFile)>,
+}
+
+impl Tracker {
+    /// The trackers on the onset function (no network).
+    pub fn onsets() -> Self {
+        Self { network: None }
+    }
+
+    /// The trackers on the activations of the beat network `model`.
+    pub fn network(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
+        let model = model.into();
+        Ok(Self {
+            network: Some((BeatNetwork::load(model.clone())?, model)),
+        })
+    }
+
+    /// The trackers on the activations `evidence` names (the bundled network's for
+    /// [`Evidence::Network`]).
+    pub fn load(evidence: Evidence) -> Result<Self, BeatNetworkError> {
+        match evidence {
+            Evidence::Onsets => Ok(Self::onsets()),
+            Evidence::Network => Self::network(bundled_network()),
+        }
+    }
+
+    /// What the trackers follow.
+    pub fn evidence(&self) -> Evidence {
+        if self.network.is_some() {
+            Evidence::Network
+        } else {
+            Evidence::Onsets
+        }
+    }
+
+    /// The beats of a whole piece, offline (Viterbi over the whole piece).
+    pub fn offline(&self, mel: &MelSpectrogram) -> Result<BeatTrack, BeatNetworkError> {
+        match &self.network {
+            Some((network, _)) => track_offline(network, mel),
+            None => Ok(conductor_models::beats::track_offline(mel)),
+        }
+    }
+
+    /// The beats of a whole piece as the causal tracker reports them frame by frame, and its
+    /// estimate after every frame.
+    pub fn online(
+        &self,
+        mel: &MelSpectrogram,
+    ) -> Result<(BeatTrack, Vec<BeatEstimate>), BeatNetworkError> {
+        match &self.network {
+            Some((network, _)) => track_online(network, mel),
+            None => Ok(conductor_models::beats::track_online(mel)),
+        }
+    }
+
+    /// A stream of the same trackers that has heard nothing.
+    pub fn stream(&self) -> Result<TrackerStream, BeatNetworkError> {
+        Ok(match &self.network {
+            Some((_, model)) => TrackerStream::Network(BeatStream::new(model.clone())?),
+            None => TrackerStream::Onsets(conductor_models::beats::BeatStream::new()),
+        })
+    }
+}
+
+/// A [`Tracker`]'s stream, frame by frame.
+pub enum TrackerStream {
+    /// The onset function and the causal tracker.
+    Onsets(conductor_models::beats::BeatStream),
+    /// The streamed network and the causal tracker.
+    Network(BeatStream),
+}
+
+impl TrackerStream {
+    /// The next 90 Hz frame's bands ([`N_MELS`], highest first): the frame's activation and
+    /// what the tracker knows after it.
+    pub fn push(
+        &mut self,
+        bands: &[f32; N_MELS],
+    ) -> Result<(Activation, BeatEstimate), BeatNetworkError> {
+        match self {
+            TrackerStream::Onsets(stream) => Ok(stream.push(bands)),
+            TrackerStream::Network(stream) => stream.push(bands),
+        }
+    }
+
+    /// What the stream's tracker follows.
+    pub fn evidence(&self) -> Evidence {
+        match self {
+            TrackerStream::Onsets(_) => Evidence::Onsets,
+            TrackerStream::Network(_) => Evidence::Network,
+        }
+    }
+}
+
 /// Beat tracking of a stream, frame by frame: the streamed network and the causal tracker.
 pub struct BeatStream {
     network: BeatNetworkStream,

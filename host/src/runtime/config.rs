@@ -14,6 +14,7 @@
 //!
 //! [sync]
 //! mode = "beats"             # strokes locked to the tracked beats, or "none"
+//! tracker = "onsets"         # the trackers follow the onset function, or "network" (the beat network)
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -37,6 +38,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use conductor_models::beats::Evidence;
 use firmware_shared::safety::JointLimits;
 use serde::{Deserialize, Serialize};
 
@@ -119,6 +121,8 @@ impl Default for Rates {
 pub struct Sync {
     /// Whether the strokes are locked to the music's tracked beats.
     pub mode: SyncMode,
+    /// What the beat trackers follow.
+    pub tracker: BeatTracker,
     /// The servos' response lag, s: commands lead the music by it (measured on the bundled
     /// robot in the simulator by `conductor bench --conduct`; each run reports its own).
     pub servo_lag_s: f64,
@@ -131,6 +135,7 @@ impl Default for Sync {
     fn default() -> Self {
         Self {
             mode: SyncMode::Beats,
+            tracker: BeatTracker::default(),
             servo_lag_s: 0.05,
             live_margin_s: 0.03,
         }
@@ -148,6 +153,27 @@ pub enum SyncMode {
     Beats,
     /// The network's own timing.
     None,
+}
+
+/// What the beat trackers follow (`conductor_models::beats`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeatTracker {
+    /// The onset function of the generator's own mel frames (spectral flux).
+    #[default]
+    Onsets,
+    /// The bundled beat network's activations (tract; streamed on the live path).
+    Network,
+}
+
+impl BeatTracker {
+    /// The activations' kind, as the trackers count them.
+    pub fn evidence(self) -> Evidence {
+        match self {
+            BeatTracker::Onsets => Evidence::Onsets,
+            BeatTracker::Network => Evidence::Network,
+        }
+    }
 }
 
 /// `[safety]`.

@@ -9,6 +9,7 @@ use conductor_kinematics::retarget::{RetargetError, Retargeter};
 use conductor_sim::{PtyServos, Scenario};
 
 use crate::audio::{PlaybackError, Player};
+use crate::beats::{BeatNetworkError, Tracker};
 use crate::inference::InferenceError;
 use crate::inference::PulsedGenerator;
 use crate::inference::model_file::{Bundled, ModelFile};
@@ -149,6 +150,9 @@ pub enum ConductError {
     /// The live input.
     #[error(transparent)]
     Live(#[from] LiveStageError),
+    /// The beat network the trackers were to follow.
+    #[error(transparent)]
+    BeatNetwork(#[from] BeatNetworkError),
     /// The output device asked for.
     #[error(transparent)]
     Playback(#[from] PlaybackError),
@@ -377,6 +381,11 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
 
     // Live input locked to the beats plays them this far ahead of the music heard.
     let live_lead_s = (config.sync.mode == SyncMode::Beats).then(|| live_lock_lead_s(config));
+    // The beat trackers, when the strokes are locked to the beats.
+    let tracker = match config.sync.mode {
+        SyncMode::Beats => Some(Tracker::load(config.sync.tracker.evidence())?),
+        SyncMode::None => None,
+    };
     // Read ahead, or live: the source and, for a file, its name.
     let live = match &run.input {
         ConductInput::File {
@@ -401,13 +410,17 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let (stage, frames, clock, input_label) = match live {
         Err((samples, label)) => {
             player = open_player(&samples, &run.playback)?;
-            let (stage, frames) = stage::start_file(pulsed, samples, config.seed, config.sync.mode)
+            let (stage, frames) = stage::start_file(pulsed, samples, config.seed, tracker)
                 .map_err(ConductError::Thread)?;
             (stage, frames, AudioClock::File, label)
         }
         Ok((input, label)) => {
+            let lock = match (&tracker, live_lead_s) {
+                (Some(tracker), Some(lead_s)) => Some((tracker.stream()?, lead_s)),
+                _ => None,
+            };
             let (stage, frames, started, name) =
-                stage::start_live(pulsed, input, config.seed, live_lead_s)?;
+                stage::start_live(pulsed, input, config.seed, lock)?;
             (
                 stage,
                 frames,

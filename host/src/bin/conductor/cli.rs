@@ -85,6 +85,10 @@ pub struct ConfigOverrides {
     /// live predicted by the causal tracker (the default); `none`: the network's own timing.
     #[arg(long, value_enum)]
     pub sync: Option<conductor_host::runtime::config::SyncMode>,
+    /// What the beat trackers follow: `onsets` (the onset function, the default) or `network`
+    /// (the bundled beat network).
+    #[arg(long, value_enum)]
+    pub tracker: Option<conductor_host::runtime::config::BeatTracker>,
     /// The generator's noise seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -436,6 +440,9 @@ pub struct GenerateArgs {
     /// piece from its features; `none`: the network's own timing.
     #[arg(long, value_enum, default_value = "beats")]
     pub sync: conductor_host::runtime::config::SyncMode,
+    /// What the beat tracker follows: the onset function or the bundled beat network.
+    #[arg(long, value_enum, default_value = "onsets")]
+    pub tracker: conductor_host::runtime::config::BeatTracker,
     /// Output .npy file.
     #[arg(short, long)]
     pub output: PathBuf,

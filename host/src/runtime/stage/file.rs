@@ -6,29 +6,30 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-use conductor_models::beats::{BeatTrack, LOCK_HORIZON_S, lock_to_beats, track_offline};
+use conductor_models::beats::{BeatTrack, LOCK_HORIZON_S, lock_to_beats};
 use conductor_models::contract::{
     MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, mel_frames_for_samples,
 };
 use conductor_models::{MelExtractor, Motion};
 
 use super::{Stage, StageTimings, timings};
+use crate::beats::Tracker;
 use crate::inference::{Listener, PulsedGenerator, StampedKeypoints, file_reference};
-use crate::runtime::config::SyncMode;
 use crate::runtime::control::StageMessage;
 
 /// Block of samples fed at a time.
 const BLOCK: usize = 4096;
 
 /// Starts the stage on a file's samples (at
-/// [`SAMPLE_RATE_HZ`](conductor_models::contract::SAMPLE_RATE_HZ)). With [`SyncMode::Beats`] the
-/// file's beats are tracked first (offline, over the whole file) and each frame is locked to them
-/// once the network's motion [`LOCK_HORIZON_S`] past it is known.
+/// [`SAMPLE_RATE_HZ`](conductor_models::contract::SAMPLE_RATE_HZ)). With a `tracker` the file's
+/// beats are tracked first (offline, over the whole file) and each frame is locked to them once
+/// the network's motion [`LOCK_HORIZON_S`] past it is known; without one, the network's own
+/// timing.
 pub fn start_file(
     pulsed: PulsedGenerator,
     audio: Arc<Vec<f32>>,
     seed: u64,
-    sync: SyncMode,
+    tracker: Option<Tracker>,
 ) -> std::io::Result<(Stage, Receiver<StageMessage>)> {
     let (sender, receiver) = channel();
     let done = Arc::new(AtomicBool::new(false));
@@ -36,7 +37,7 @@ pub fn start_file(
         let done = done.clone();
         std::thread::Builder::new()
             .name("listening".into())
-            .spawn(move || run_file(pulsed, &audio, seed, sync, &sender, &done))?
+            .spawn(move || run_file(pulsed, &audio, seed, tracker, &sender, &done))?
     };
     Ok((Stage { thread, done }, receiver))
 }
@@ -45,21 +46,22 @@ fn run_file(
     pulsed: PulsedGenerator,
     audio: &[f32],
     seed: u64,
-    sync: SyncMode,
+    tracker: Option<Tracker>,
     sender: &Sender<StageMessage>,
     done: &AtomicBool,
 ) -> StageTimings {
     // The file's loudest band power as the dB reference, as `conductor listen` does by default.
     let mut listener = Listener::new(pulsed, file_reference(audio), Some(audio.len()), seed);
-    let track = match sync {
-        SyncMode::None => None,
-        SyncMode::Beats => match MelExtractor::new().extract(audio) {
-            Ok(mel) => Some(track_offline(&mel)),
+    let track = match tracker {
+        None => None,
+        Some(tracker) => match MelExtractor::new()
+            .extract(audio)
+            .map_err(|e| crate::error_chain(&e))
+            .and_then(|mel| tracker.offline(&mel).map_err(|e| crate::error_chain(&e)))
+        {
+            Ok(track) => Some(track),
             Err(e) => {
-                let _ = sender.send(StageMessage::Failed(format!(
-                    "beat tracking: {}",
-                    crate::error_chain(&e)
-                )));
+                let _ = sender.send(StageMessage::Failed(format!("beat tracking: {e}")));
                 return timings(&listener, Vec::new(), 0);
             }
         },

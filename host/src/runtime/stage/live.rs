@@ -9,9 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
 
-use conductor_models::beats::{
-    Activation, BeatStream, BeatTrack, Evidence, LiveLock, track_online_activations,
-};
+use conductor_models::beats::{Activation, BeatTrack, LiveLock, track_online_activations};
 use conductor_models::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_FFT, SAMPLE_RATE_HZ};
 use conductor_models::{MelFrame, Reference};
 
@@ -20,6 +18,7 @@ use crate::audio::{
     Drained, FileSource, MicSource, PaceFault, SampleReceiver, SourceStats, StreamingResampler,
     drain,
 };
+use crate::beats::{BeatNetworkError, TrackerStream};
 use crate::inference::{InferenceError, Listener, PulsedGenerator, StampedKeypoints};
 use crate::runtime::control::StageMessage;
 
@@ -42,15 +41,15 @@ pub struct LiveStageError(String);
 const RING_S: f64 = 2.0;
 
 /// Starts the stage on live input (a device is opened on the stage's thread: audio streams stay
-/// on the thread that made them). With `lock_lead_s`, the strokes are locked to the predicted
-/// beats and sent that far ahead of the input's clock (at least the servos' lag, the timeline's
-/// smoothing and the loop's margin). Returns when it is capturing, with the instant of its audio
-/// time 0 and the input's name.
+/// on the thread that made them). With `lock` (a tracker's stream and a lead, s), the strokes are
+/// locked to the beats the stream predicts and sent that far ahead of the input's clock (at
+/// least the servos' lag, the timeline's smoothing and the loop's margin). Returns when it is
+/// capturing, with the instant of its audio time 0 and the input's name.
 pub fn start_live(
     pulsed: PulsedGenerator,
     input: LiveInput,
     seed: u64,
-    lock_lead_s: Option<f64>,
+    lock: Option<(TrackerStream, f64)>,
 ) -> Result<(Stage, Receiver<StageMessage>, Instant, String), LiveStageError> {
     let (sender, receiver) = channel();
     let (ready_tx, ready_rx) = channel::<Result<(Instant, String), String>>();
@@ -68,7 +67,7 @@ pub fn start_live(
                     }
                 };
                 let _ = ready_tx.send(Ok((opened.source.started(), opened.label.clone())));
-                run_live(opened, pulsed, seed, lock_lead_s, &sender, &done)
+                run_live(opened, pulsed, seed, lock, &sender, &done)
             })
             .map_err(|e| LiveStageError(format!("cannot start the listening thread: {e}")))?
     };
@@ -152,7 +151,7 @@ fn run_live(
     opened: Opened,
     pulsed: PulsedGenerator,
     seed: u64,
-    lock_lead_s: Option<f64>,
+    lock: Option<(TrackerStream, f64)>,
     sender: &Sender<StageMessage>,
     done: &AtomicBool,
 ) -> StageTimings {
@@ -165,13 +164,13 @@ fn run_live(
     let started = source.started();
     // A microphone has no loudest band known ahead: the default reference, for a file too.
     let mut listener = Listener::new(pulsed, Reference::default(), None, seed);
-    let mut beats = lock_lead_s.map(|lead_s| LiveBeats::new(lead_s, started));
+    let mut beats = lock.map(|(stream, lead_s)| LiveBeats::new(stream, lead_s, started));
     if beats.is_some() {
         listener.keep_heard();
     }
     let (mut resampled, mut frames, mut processing) = (Vec::new(), Vec::new(), Vec::new());
-    // Why the device is not heard as music, when it is not.
-    let mut device_fault: Option<String> = None;
+    // Why the device is not heard as music, or its beats not tracked, when so.
+    let mut fault: Option<String> = None;
     let drained = drain(
         &mut samples,
         source.stats(),
@@ -183,7 +182,7 @@ fn run_live(
             let bad = stats.non_finite_samples.load(Ordering::Relaxed);
             let pushed = stats.pushed_samples.load(Ordering::Relaxed);
             if bad >= u64::from(SAMPLE_RATE_HZ) && 2 * bad > pushed {
-                device_fault = Some(format!(
+                fault = Some(format!(
                     "the input device gave {bad} samples that are not numbers (NaN or \
                      infinite) of {pushed}: check its sample format"
                 ));
@@ -191,8 +190,8 @@ fn run_live(
             }
             // Nor is one that delivers faster or slower than real time: the robot would
             // conduct music nobody is hearing.
-            if let Some(fault) = source.pace_fault() {
-                device_fault = Some(format!("{label}: {fault}"));
+            if let Some(pace) = source.pace_fault() {
+                fault = Some(format!("{label}: {pace}"));
                 return Ok(ControlFlow::Break(()));
             }
             let block = match &mut resampler {
@@ -212,7 +211,13 @@ fn run_live(
                 None => frames
                     .drain(..)
                     .all(|f| sender.send(StageMessage::Frame(f)).is_ok()),
-                Some(beats) => beats.take(&mut listener, &mut frames, sender),
+                Some(beats) => match beats.take(&mut listener, &mut frames, sender) {
+                    Ok(listened) => listened,
+                    Err(e) => {
+                        fault = Some(format!("beat tracking: {}", crate::error_chain(&e)));
+                        return Ok(ControlFlow::Break(()));
+                    }
+                },
             };
             // Stops when nobody listens any more.
             Ok(if listened {
@@ -223,7 +228,7 @@ fn run_live(
         },
     );
     let end = match (drained, &source) {
-        _ if device_fault.is_some() => device_fault.map(StageMessage::Failed),
+        _ if fault.is_some() => fault.map(StageMessage::Failed),
         (Ok(Drained::Ended), Source::File(_)) => Some(StageMessage::Ended),
         (Ok(Drained::Ended), Source::Mic(_)) => Some(StageMessage::Failed(
             "the input device stopped (unplugged?)".into(),
@@ -245,7 +250,7 @@ fn run_live(
 /// The live beat lock's part of the stage: the causal tracker on the listener's mel frames, and
 /// the lock of the network's frames onto the beats it predicts.
 struct LiveBeats {
-    tracker: BeatStream,
+    tracker: TrackerStream,
     lock: LiveLock,
     lead_s: f64,
     /// The input's audio time 0.
@@ -258,9 +263,9 @@ struct LiveBeats {
 }
 
 impl LiveBeats {
-    fn new(lead_s: f64, started: Instant) -> Self {
+    fn new(tracker: TrackerStream, lead_s: f64, started: Instant) -> Self {
         Self {
-            tracker: BeatStream::new(),
+            tracker,
             lock: LiveLock::new(),
             lead_s,
             started,
@@ -274,16 +279,17 @@ impl LiveBeats {
     /// Follows the mel frames the listener computed and takes the network's `frames`; sends the
     /// lock's frames up to the lead past the input's clock — not past the newest frame heard, so
     /// that a device's capture latency or a scheduling delay lengthens the prediction rather
-    /// than making the hand late. Returns false when nobody listens.
+    /// than making the hand late. Returns false when nobody listens; an error when the beat
+    /// network fails.
     fn take(
         &mut self,
         listener: &mut Listener,
         frames: &mut Vec<StampedKeypoints>,
         sender: &Sender<StageMessage>,
-    ) -> bool {
+    ) -> Result<bool, BeatNetworkError> {
         listener.take_heard(&mut self.heard);
         for mel in self.heard.drain(..) {
-            let (activation, estimate) = self.tracker.push(&mel.bands);
+            let (activation, estimate) = self.tracker.push(&mel.bands)?;
             self.activations.push(activation);
             self.lock.push_estimate(&estimate);
             // The tracker's time, which its predictions are in.
@@ -293,7 +299,7 @@ impl LiveBeats {
             self.lock.push_frame(f.index, &f.values);
         }
         let Some(heard_s) = self.heard_s else {
-            return true;
+            return Ok(true);
         };
         let now_s = self.started.elapsed().as_secs_f64();
         self.lock
@@ -301,7 +307,7 @@ impl LiveBeats {
         let ready = Instant::now();
         // The newest mel frame needed half an STFT window past its centre.
         let needed_audio_s = heard_s + (N_FFT / 2) as f64 / f64::from(SAMPLE_RATE_HZ);
-        self.poses.drain(..).all(|(index, values)| {
+        Ok(self.poses.drain(..).all(|(index, values)| {
             let frame = StampedKeypoints {
                 index,
                 time_s: index as f64 / f64::from(MOTION_FRAME_HZ),
@@ -310,11 +316,11 @@ impl LiveBeats {
                 ready,
             };
             sender.send(StageMessage::Frame(frame)).is_ok()
-        })
+        }))
     }
 
     /// The beats the causal tracker reported as it heard them.
     fn track(&self) -> BeatTrack {
-        track_online_activations(&self.activations, Evidence::Onsets).0
+        track_online_activations(&self.activations, self.tracker.evidence()).0
     }
 }

@@ -11,8 +11,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 
 use conductor_host::audio::{Drained, MicSource, drain};
-use conductor_host::beats::{self, BeatNetwork, BeatStream, bundled_network};
-use conductor_models::beats::{self as tracker, BeatEstimate, BeatTrack};
+use conductor_host::beats::{Tracker, bundled_network};
+use conductor_models::beats::BeatTrack;
 use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
 use conductor_models::{MelSpectrogram, Reference, StreamingMel};
 
@@ -21,26 +21,24 @@ use crate::cli::BeatsArgs;
 
 /// Tracks the beats, prints a summary and writes the JSON.
 pub fn beats(args: &BeatsArgs) -> Result<()> {
+    let tracker = if args.network {
+        Tracker::network(bundled_network())?
+    } else {
+        Tracker::onsets()
+    };
     let (mel, what) = match (&args.audio, &args.mic) {
         (_, Some(device)) => (
-            listen(device.as_deref(), args.duration, args.network)?,
+            listen(device.as_deref(), args.duration, &tracker)?,
             "the microphone".into(),
         ),
         (Some(path), None) => (features_of(path)?, path.display().to_string()),
         (None, None) => bail!("give an audio file or --mic [DEVICE]"),
     };
     let online = args.online || args.mic.is_some();
-    let track = if args.network {
-        let network = BeatNetwork::load(bundled_network())?;
-        if online {
-            beats::track_online(&network, &mel)?.0
-        } else {
-            beats::track_offline(&network, &mel)?
-        }
-    } else if online {
-        tracker::track_online(&mel).0
+    let track = if online {
+        tracker.online(&mel)?.0
     } else {
-        tracker::track_offline(&mel)
+        tracker.offline(&mel)?
     };
     let duration_s = mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
     if track.beats.is_empty() {
@@ -73,10 +71,13 @@ fn write(path: &Path, json: &str) -> Result<()> {
 }
 
 /// Captures the microphone (the default input, or `device`) until Ctrl-C or `duration_s`,
-/// printing each beat as the causal tracker hears it (on the beat network's activations with
-/// `network`, else on the onsets); returns the features heard (the beats
-/// tracked again from them are the same: the tracker is causal and deterministic).
-fn listen(device: Option<&str>, duration_s: Option<f64>, network: bool) -> Result<MelSpectrogram> {
+/// printing each beat as `tracker`'s causal tracker hears it; returns the features heard (the
+/// beats tracked again from them are the same: the tracker is causal and deterministic).
+fn listen(
+    device: Option<&str>,
+    duration_s: Option<f64>,
+    tracker: &Tracker,
+) -> Result<MelSpectrogram> {
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, stop.clone()).context("Ctrl-C handler")?;
@@ -87,16 +88,7 @@ fn listen(device: Option<&str>, duration_s: Option<f64>, network: bool) -> Resul
         mic.device, mic.rate_hz, mic.channels
     );
     let mut features = StreamingMel::new(Reference::default());
-    let mut network_stream = network
-        .then(|| BeatStream::new(bundled_network()))
-        .transpose()?;
-    let mut onset_stream = tracker::BeatStream::new();
-    let mut push = |bands: &[f32; conductor_models::contract::N_MELS]| -> Result<BeatEstimate> {
-        Ok(match network_stream.as_mut() {
-            Some(stream) => stream.push(bands)?.1,
-            None => onset_stream.push(bands).1,
-        })
-    };
+    let mut stream = tracker.stream()?;
     let (mut resampled, mut frames) = (Vec::new(), Vec::new());
     let mut heard: Vec<f32> = Vec::new();
     let started = Instant::now();
@@ -114,7 +106,7 @@ fn listen(device: Option<&str>, duration_s: Option<f64>, network: bool) -> Resul
         features.push(&resampled, &mut frames);
         for frame in frames.drain(..) {
             heard.extend_from_slice(&frame.bands);
-            let estimate = push(&frame.bands)?;
+            let (_, estimate) = stream.push(&frame.bands)?;
             if estimate.beat {
                 let place = estimate
                     .next_beat_in_bar

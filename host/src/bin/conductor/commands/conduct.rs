@@ -35,6 +35,7 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         || settings.control_hz.is_some()
         || settings.servo_lag_s.is_some()
         || settings.sync.is_some()
+        || settings.tracker.is_some()
         || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
@@ -62,6 +63,9 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
     }
     if let Some(v) = settings.sync {
         config.sync.mode = v;
+    }
+    if let Some(v) = settings.tracker {
+        config.sync.tracker = v;
     }
     if let Some(v) = settings.seed {
         config.seed = v;

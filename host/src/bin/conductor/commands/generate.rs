@@ -4,12 +4,13 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
+use conductor_host::beats::Tracker;
 use conductor_host::inference::{
     Bundled, GeneratorModel, ModelFile, draw_noise, generate_motion, noise_seconds_for,
 };
 use conductor_host::runtime::config::SyncMode;
 use conductor_models::MelSpectrogram;
-use conductor_models::beats::{lock_to_beats, track_offline};
+use conductor_models::beats::lock_to_beats;
 use conductor_models::contract::{N_MELS, NOISE_DIM};
 use conductor_models::npy;
 
@@ -49,7 +50,10 @@ pub fn generate(args: GenerateArgs) -> Result<()> {
         (None, Some(path)) => features_of(path)?,
         (None, None) => bail!("give an audio file or --mel"),
     };
-    let track = (args.sync == SyncMode::Beats).then(|| track_offline(&mel));
+    let track = match args.sync {
+        SyncMode::Beats => Some(Tracker::load(args.tracker.evidence())?.offline(&mel)?),
+        SyncMode::None => None,
+    };
     let frames = mel.frames();
     let noise = match &args.noise {
         Some(path) => read_sequence(path, NOISE_DIM as u64)?,
