@@ -105,15 +105,16 @@ impl Tracker {
     pub fn stream(&self) -> Result<TrackerStream, BeatNetworkError> {
         Ok(match &self.network {
             Some((_, model)) => TrackerStream::Network(BeatStream::new(model.clone())?),
-            None => TrackerStream::Onsets(conductor_models::beats::BeatStream::new()),
+            None => TrackerStream::Onsets(Box::default()),
         })
     }
 }
 
 /// A [`Tracker`]'s stream, frame by frame.
 pub enum TrackerStream {
-    /// The onset function and the causal tracker.
-    Onsets(conductor_models::beats::BeatStream),
+    /// The onset function and the causal tracker (boxed: the onset function's state is most
+    /// of a kilobyte).
+    Onsets(Box<conductor_models::beats::BeatStream>),
     /// The streamed network and the causal tracker.
     Network(BeatStream),
 }
