@@ -104,7 +104,7 @@ impl Tracker {
     /// A stream of the same trackers that has heard nothing.
     pub fn stream(&self) -> Result<TrackerStream, BeatNetworkError> {
         Ok(match &self.network {
-            Some((_, model)) => TrackerStream::Network(BeatStream::new(model.clone())?),
+            Some((_, model)) => TrackerStream::Network(Box::new(BeatStream::new(model.clone())?)),
             None => TrackerStream::Onsets(Box::default()),
         })
     }
@@ -112,11 +112,11 @@ impl Tracker {
 
 /// A [`Tracker`]'s stream, frame by frame.
 pub enum TrackerStream {
-    /// The onset function and the causal tracker (boxed: the onset function's state is most
-    /// of a kilobyte).
+    /// The onset function and the causal tracker.
     Onsets(Box<conductor_models::beats::BeatStream>),
-    /// The streamed network and the causal tracker.
-    Network(BeatStream),
+    /// The streamed network and the causal tracker (both boxed: their states differ in size
+    /// by kilobytes).
+    Network(Box<BeatStream>),
 }
 
 impl TrackerStream {
