@@ -1,18 +1,19 @@
 //! conductor's training kernels (`kernels::flex_ops`) against burn's own `pad` + `conv2d` and
-//! `max_pool2d` on the Flex backend: the convolution's output and three gradients, the pools'
+//! `max_pool2d` on the Flex backend (and `conv1d` modules against their own forward): the
+//! convolution's output and three gradients, the pools'
 //! maxima and input gradient, and a whole M²S-Net training step (four pairings, BCE) from the
 //! same weights.
 #![cfg(feature = "train")]
 
 use burn::module::{Module, Param};
-use burn::nn::conv::Conv2dConfig;
+use burn::nn::conv::{Conv1dConfig, Conv2dConfig};
 use burn::nn::pool::MaxPool2dConfig;
-use burn::nn::{BatchNormConfig, PaddingConfig2d};
+use burn::nn::{BatchNormConfig, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::generator::{Generator, GeneratorShape};
 use conductor_models::kernels::flex_ops::{
-    batch_norm, dilated_conv1d, max_pool2d, reflect_conv3x3, use_own_kernels,
+    batch_norm, conv1d_module, dilated_conv1d, max_pool2d, reflect_conv3x3, use_own_kernels,
 };
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
@@ -142,6 +143,73 @@ fn the_dilated_convolution_and_its_gradients_match_burns() {
                 b,
                 &format!("{what} of {shape:?} → {channels_out}, dilation {dilation}"),
             );
+        }
+    }
+    use_own_kernels(true);
+}
+
+/// A `Conv1d` module's output through [`conv1d_module`] and the gradients of its input, weights
+/// and bias under `Σ y · r`.
+fn module_pass(own: bool, config: &Conv1dConfig, x_shape: [usize; 3]) -> [Vec<f32>; 4] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(21);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let conv = config.init(&device);
+    let x = Tensor::<3>::random(x_shape, normal, &device).require_grad();
+    let y = conv1d_module(&conv, x.clone());
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    let bias = conv.bias.as_ref().expect("a bias").val();
+    [
+        values(y),
+        values(x.grad(&grads).expect("a gradient")),
+        values(conv.weight.val().grad(&grads).expect("a gradient")),
+        values(bias.grad(&grads).expect("a gradient")),
+    ]
+}
+
+#[test]
+fn conv1d_modules_and_their_gradients_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    for (what, config, shape) in [
+        // The critic's spatial branch: 26 → 64, five taps, padded both sides.
+        (
+            "critic",
+            Conv1dConfig::new(26, 64, 5).with_padding(PaddingConfig1d::Explicit(2, 2)),
+            [8, 26, 300],
+        ),
+        // A beat network block: causal, dilation 8; its 1×1 output layer, unpadded.
+        (
+            "causal block",
+            Conv1dConfig::new(32, 32, 5)
+                .with_dilation(8)
+                .with_padding(PaddingConfig1d::Explicit(32, 0)),
+            [8, 32, 1350],
+        ),
+        ("1×1", Conv1dConfig::new(32, 2, 1), [8, 32, 1350]),
+        // The critic's grouped branch keeps burn's convolution.
+        (
+            "grouped",
+            Conv1dConfig::new(26, 104, 5)
+                .with_groups(13)
+                .with_padding(PaddingConfig1d::Explicit(2, 2)),
+            [4, 26, 300],
+        ),
+    ] {
+        let ours = module_pass(true, &config, shape);
+        let burns = module_pass(false, &config, shape);
+        assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
+        for (part, (a, b)) in [
+            "output",
+            "input gradient",
+            "weight gradient",
+            "bias gradient",
+        ]
+        .into_iter()
+        .zip(ours.iter().zip(&burns))
+        {
+            assert_close(a, b, &format!("{what}: {part}"));
         }
     }
     use_own_kernels(true);

@@ -15,11 +15,10 @@ use burn::module::Module;
 use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::{Dropout, DropoutConfig, PaddingConfig1d};
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::ops::PadMode;
 use burn::tensor::{Device, Tensor};
 
 use crate::contract::N_MELS;
-use crate::kernels::flex_ops::dilated_conv1d;
+use crate::kernels::flex_ops::conv1d_module;
 
 /// Channels of every hidden layer.
 pub const CHANNELS: usize = 32;
@@ -56,20 +55,6 @@ fn causal(channels_in: usize, kernel: usize, dilation: usize, device: &Device) -
         .init(device)
 }
 
-/// `conv`'s forward pass, `(N, C_in, T)` → `(N, C_out, T)`, through the training kernels
-/// ([`dilated_conv1d`]: burn's own `conv1d` computes the weights' gradient as a convolution
-/// whose kernel is the whole window): zeros in the past, as `conv`'s padding says.
-fn causal_forward(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
-    let past = (conv.kernel_size - 1) * conv.dilation;
-    let weight = conv.weight.val();
-    let bias = match &conv.bias {
-        Some(bias) => bias.val(),
-        None => Tensor::zeros([weight.dims()[0]], &x.device()),
-    };
-    let padded = x.pad([(past, 0)], PadMode::Constant(0.0));
-    dilated_conv1d(padded, weight, bias, conv.dilation)
-}
-
 impl BeatNetwork {
     /// A freshly initialised network on `device`.
     pub fn new(device: &Device) -> Self {
@@ -85,11 +70,11 @@ impl BeatNetwork {
 
     /// `(N, T, 128)` mel frames → `(N, 2, T)` logits of the beat and the downbeat.
     pub fn logits(&self, mel: Tensor<3>) -> Tensor<3> {
-        let mut h = relu(causal_forward(&self.input, mel.swap_dims(1, 2)));
+        let mut h = relu(conv1d_module(&self.input, mel.swap_dims(1, 2)));
         for block in &self.blocks {
-            h = h.clone() + self.dropout.forward(relu(causal_forward(block, h)));
+            h = h.clone() + self.dropout.forward(relu(conv1d_module(block, h)));
         }
-        causal_forward(&self.output, h)
+        conv1d_module(&self.output, h)
     }
 
     /// `(N, T, 128)` mel frames → `(N, T, 2)` activations in [0, 1]: beat, downbeat.

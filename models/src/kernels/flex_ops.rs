@@ -25,9 +25,9 @@ use burn::backend::{
     Autodiff, AutodiffBackend, Backend, Dispatch, Flex, TensorMetadata, backend_extension,
 };
 use burn::module::RunningState;
-use burn::nn::conv::Conv2d;
+use burn::nn::conv::{Conv1d, Conv2d};
 use burn::nn::pool::MaxPool2d;
-use burn::nn::{BatchNorm, PaddingConfig2d};
+use burn::nn::{BatchNorm, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::module::conv1d;
 use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Device, Tensor, TensorData};
@@ -231,6 +231,33 @@ pub fn dilated_conv1d(
 }
 
 /// Whether `x` is f32 on the Flex backend (with autodiff or not): the kernels' home.
+/// `conv`'s forward pass, `(N, C_in, L)` → `(N, C_out, L′)`, through [`dilated_conv1d`] (the
+/// input padded with zeros as `conv` says) where `conv` has stride 1, one group and explicit
+/// or no padding, else burn's own (burn's `conv1d` computes the weights' gradient as a convolution
+/// whose kernel is the whole input). A grouped convolution stays burn's: one kernel call per
+/// group, sliced and concatenated, made the critic's step slower, not faster.
+pub fn conv1d_module(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
+    let (left, right) = match conv.padding {
+        PaddingConfig1d::Explicit(left, right) => (left, right),
+        PaddingConfig1d::Valid => (0, 0),
+        PaddingConfig1d::Same => return conv.forward(x),
+    };
+    if conv.stride != 1 || conv.groups != 1 || !OWN_KERNELS.load(Ordering::Relaxed) {
+        return conv.forward(x);
+    }
+    let weight = conv.weight.val();
+    let bias = match &conv.bias {
+        Some(bias) => bias.val(),
+        None => Tensor::zeros([weight.dims()[0]], &x.device()),
+    };
+    let x = if left + right > 0 {
+        x.pad([(left, right)], PadMode::Constant(0.0))
+    } else {
+        x
+    };
+    dilated_conv1d(x, weight, bias, conv.dilation)
+}
+
 fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
     x.dtype() == DType::F32 && x.device().inner() == Device::flex()
 }
