@@ -16,7 +16,7 @@ use burn::tensor::{Device, Tensor};
 use firmware_shared::KEYPOINT_COUNT;
 
 use crate::contract::MOTION_VALUES_PER_FRAME;
-use crate::kernels::flex_ops::conv1d_module;
+use crate::kernels::flex_ops::{conv1d_module, max_pool1d};
 
 /// Channels per joint in the joint branch.
 pub const JOINT_CHANNELS: usize = 8;
@@ -56,7 +56,7 @@ impl ConvStages {
 
     fn forward(&self, mut x: Tensor<3>) -> Tensor<3> {
         for (conv, pool) in self.convs.iter().zip(&self.pools) {
-            x = pool.forward(relu(conv1d_module(conv, x)));
+            x = max_pool1d(relu(conv1d_module(conv, x)), pool);
         }
         x
     }

@@ -7,13 +7,14 @@
 
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv1dConfig, Conv2dConfig};
-use burn::nn::pool::MaxPool2dConfig;
+use burn::nn::pool::{MaxPool1dConfig, MaxPool2dConfig};
 use burn::nn::{BatchNormConfig, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::generator::{Generator, GeneratorShape};
 use conductor_models::kernels::flex_ops::{
-    batch_norm, conv1d_module, dilated_conv1d, max_pool2d, reflect_conv3x3, use_own_kernels,
+    batch_norm, conv1d_module, dilated_conv1d, max_pool1d, max_pool2d, reflect_conv3x3,
+    use_own_kernels,
 };
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
@@ -211,6 +212,33 @@ fn conv1d_modules_and_their_gradients_match_burns() {
         {
             assert_close(a, b, &format!("{what}: {part}"));
         }
+    }
+    use_own_kernels(true);
+}
+
+/// The critic's 1-D pools (five frames, steps 3 and 2): maxima and the input's gradient under
+/// `Σ y · r`.
+fn pool1d_pass(own: bool, stride: usize) -> [Vec<f32>; 2] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(23);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let pool = MaxPool1dConfig::new(5).with_stride(stride).init();
+    let x = Tensor::<3>::random([8, 64, 300], normal, &device).require_grad();
+    let y = max_pool1d(x.clone(), &pool);
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    [values(y), values(x.grad(&grads).expect("a gradient"))]
+}
+
+#[test]
+fn the_critics_pools_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    for stride in [3, 2] {
+        let ours = pool1d_pass(true, stride);
+        let burns = pool1d_pass(false, stride);
+        // The same maxima, the gradient routed to the same places.
+        assert_eq!(ours, burns, "stride {stride}");
     }
     use_own_kernels(true);
 }

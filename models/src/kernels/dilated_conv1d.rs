@@ -8,8 +8,8 @@ use super::im2col::{self, Im2col};
 /// Output positions of one tile.
 const TILE_POSITIONS: usize = 4096;
 
-/// One convolution: `(N, C_in, L)` → `(N, C_out, L − (K − 1)·d)`, weights `(C_out, C_in, K)`,
-/// no padding (the caller pads), stride 1.
+/// One convolution: `(N, C_in, L)` → `(N, C_out, L − (K − 1)·d)`, weights
+/// `(C_out, C_in / G, K)`, no padding (the caller pads), stride 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DilatedConv1d {
     /// Samples `N`.
@@ -24,6 +24,9 @@ pub struct DilatedConv1d {
     pub kernel: usize,
     /// Spacing of the taps `d`.
     pub dilation: usize,
+    /// Groups `G` (1: an ordinary convolution): output channel `o` reads input channels
+    /// `g · C_in / G ..` of its group `g = o / (C_out / G)` only.
+    pub groups: usize,
 }
 
 /// A convolution longer than its input, or a buffer of the wrong length.
@@ -38,6 +41,16 @@ pub enum Conv1dShapeError {
         kernel: usize,
         /// Their spacing.
         dilation: usize,
+    },
+    /// The groups do not divide the channels.
+    #[error("{groups} groups do not divide {channels_in} → {channels_out} channels")]
+    Groups {
+        /// Groups.
+        groups: usize,
+        /// Input channels.
+        channels_in: usize,
+        /// Output channels.
+        channels_out: usize,
     },
     /// A buffer of the wrong length.
     #[error("{what} holds {len} values where {expected} are needed")]
@@ -74,15 +87,30 @@ impl DilatedConv1d {
 
     /// Values of the weights.
     pub fn weight_len(&self) -> usize {
-        self.channels_out * self.channels_in * self.kernel
+        self.channels_out * (self.channels_in / self.groups.max(1)) * self.kernel
     }
 
-    /// Whether it fits: at least one tap, spaced at least 1 apart, within the input.
+    /// Whether the groups divide both channel counts.
+    fn grouped(&self) -> bool {
+        self.groups > 0
+            && self.channels_in.is_multiple_of(self.groups)
+            && self.channels_out.is_multiple_of(self.groups)
+    }
+
+    /// Whether it fits: at least one tap, spaced at least 1 apart, within the input, and groups
+    /// that divide the channels.
     pub fn fits(&self) -> bool {
-        self.kernel > 0 && self.dilation > 0 && self.reach() < self.length
+        self.kernel > 0 && self.dilation > 0 && self.reach() < self.length && self.grouped()
     }
 
     fn check(&self, buffers: &[(&'static str, usize, usize)]) -> Result<(), Conv1dShapeError> {
+        if !self.grouped() {
+            return Err(Conv1dShapeError::Groups {
+                groups: self.groups,
+                channels_in: self.channels_in,
+                channels_out: self.channels_out,
+            });
+        }
         if !self.fits() {
             return Err(Conv1dShapeError::TooShort {
                 length: self.length,
@@ -138,7 +166,8 @@ impl DilatedConv1d {
         Ok(())
     }
 
-    /// The weights' gradient `(C_out, C_in, K)` and the bias's `(C_out)`, summed over the batch.
+    /// The weights' gradient `(C_out, C_in / G, K)` and the bias's `(C_out)`, summed over the
+    /// batch.
     pub fn backward_weight(
         &self,
         x: &[f32],
@@ -172,6 +201,10 @@ impl Im2col for DilatedConv1d {
 
     fn depth(&self) -> usize {
         self.channels_in * self.kernel
+    }
+
+    fn groups(&self) -> usize {
+        self.groups
     }
 
     fn tiles(&self) -> Vec<(usize, usize)> {
@@ -209,15 +242,19 @@ mod tests {
 
     fn naive(s: &DilatedConv1d, x: &[f32], w: &[f32]) -> Vec<f64> {
         let out = s.output_length();
+        let (group_in, group_out) = (s.channels_in / s.groups, s.channels_out / s.groups);
         let mut y = vec![0.0; s.output_len()];
         for n in 0..s.batch {
             for o in 0..s.channels_out {
+                let first_in = o / group_out * group_in;
                 for t in 0..out {
                     let mut acc = 0.0f64;
-                    for i in 0..s.channels_in {
+                    for i in 0..group_in {
+                        let ci = first_in + i;
                         for k in 0..s.kernel {
-                            acc += w[(o * s.channels_in + i) * s.kernel + k] as f64
-                                * x[(n * s.channels_in + i) * s.length + t + k * s.dilation] as f64;
+                            acc += w[(o * group_in + i) * s.kernel + k] as f64
+                                * x[(n * s.channels_in + ci) * s.length + t + k * s.dilation]
+                                    as f64;
                         }
                     }
                     y[(n * s.channels_out + o) * out + t] = acc;
@@ -245,10 +282,13 @@ mod tests {
 
     #[test]
     fn forward_and_gradients_match_the_definition() {
-        for (batch, ci, co, length, kernel, dilation) in [
-            (2, 3, 4, 40, 5, 4),
-            (1, 2, 3, 9, 5, 2),
-            (2, 1, 2, 4200, 3, 1),
+        for (batch, ci, co, length, kernel, dilation, groups) in [
+            (2, 3, 4, 40, 5, 4, 1),
+            (1, 2, 3, 9, 5, 2, 1),
+            (2, 1, 2, 4200, 3, 1, 1),
+            // The critic's joint branch in small: two channels a group in, three out.
+            (2, 6, 9, 30, 5, 1, 3),
+            (1, 4, 4, 12, 3, 2, 4),
         ] {
             let s = DilatedConv1d {
                 batch,
@@ -257,6 +297,7 @@ mod tests {
                 length,
                 kernel,
                 dilation,
+                groups,
             };
             let (x, w, dy) = (
                 values(s.input_len(), 1),
@@ -303,7 +344,7 @@ mod tests {
     }
 
     #[test]
-    fn taps_beyond_the_input_are_refused() {
+    fn taps_beyond_the_input_and_uneven_groups_are_refused() {
         let s = DilatedConv1d {
             batch: 1,
             channels_in: 1,
@@ -311,11 +352,24 @@ mod tests {
             length: 8,
             kernel: 5,
             dilation: 2,
+            groups: 1,
         };
         assert!(!s.fits());
         assert!(matches!(
             s.forward(&[0.0; 8], &[0.0; 5], None, &mut []),
             Err(Conv1dShapeError::TooShort { .. })
+        ));
+        let uneven = DilatedConv1d {
+            channels_in: 3,
+            channels_out: 4,
+            groups: 2,
+            length: 20,
+            ..s
+        };
+        assert!(!uneven.fits());
+        assert!(matches!(
+            uneven.forward(&[0.0; 60], &[0.0; 20], None, &mut [0.0; 48]),
+            Err(Conv1dShapeError::Groups { .. })
         ));
     }
 }

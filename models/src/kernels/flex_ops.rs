@@ -26,7 +26,7 @@ use burn::backend::{
 };
 use burn::module::RunningState;
 use burn::nn::conv::{Conv1d, Conv2d};
-use burn::nn::pool::MaxPool2d;
+use burn::nn::pool::{MaxPool1d, MaxPool2d};
 use burn::nn::{BatchNorm, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::module::conv1d;
 use burn::tensor::ops::{ConvOptions, PadMode};
@@ -57,13 +57,15 @@ pub trait TrainingOps: Backend {
         padding: [usize; 2],
     ) -> FloatTensor<Self>;
 
-    /// `conv1d(x, weight) + bias` with the taps `dilation` apart, no padding, stride 1: `x`
-    /// `(N, C_in, L)`, `weight` `(C_out, C_in, K)`, `bias` `(C_out)` → `(N, C_out, L − (K−1)·d)`.
+    /// `conv1d(x, weight) + bias` with the taps `dilation` apart in `groups` groups, no
+    /// padding, stride 1: `x` `(N, C_in, L)`, `weight` `(C_out, C_in / groups, K)`, `bias`
+    /// `(C_out)` → `(N, C_out, L − (K−1)·d)`.
     fn dilated_conv1d(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         dilation: usize,
+        groups: usize,
     ) -> FloatTensor<Self>;
 
     /// Each channel's mean and biased variance over the batch, `(2, C)`, of `x` `(N, C, ...)`;
@@ -153,6 +155,41 @@ pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
     }
 }
 
+/// `pool.forward(x)` for `(N, C, L)`: the 2-D pool of [`max_pool2d`] over `(N, C, L, 1)` where
+/// the pool has symmetric explicit (or no) padding and no dilation (the critic's), elsewhere
+/// burn's own (which pools through a 3-D pool with indices: 11 % of the GAN step).
+pub fn max_pool1d(x: Tensor<3>, pool: &MaxPool1d) -> Tensor<3> {
+    let padding = match pool.padding {
+        PaddingConfig1d::Valid => 0,
+        PaddingConfig1d::Explicit(left, right) if left == right => left,
+        _ => return pool.forward(x),
+    };
+    let [n, c, length] = x.dims();
+    let shape = ArgmaxPool2d {
+        planes: n * c,
+        size: [length, 1],
+        kernel: [pool.kernel_size, 1],
+        stride: [pool.stride, 1],
+        padding: [padding, 0],
+    };
+    if !(OWN_KERNELS.load(Ordering::Relaxed)
+        && pool.dilation == 1
+        && !pool.ceil_mode
+        && shape.fits()
+        && on_flex_f32(&x))
+    {
+        return pool.forward(x);
+    }
+    let [out_length, _] = shape.output_size();
+    let y = Tensor::<4>::from_dispatch(<Dispatch as TrainingOps>::max_pool2d(
+        x.reshape([n, c, length, 1]).into_dispatch(),
+        shape.kernel,
+        shape.stride,
+        shape.padding,
+    ));
+    y.reshape([n, c, out_length])
+}
+
 /// `bn.forward(x)`: in training (an autodiff device, the layer not frozen) on Flex through
 /// [`TrainingOps`], with the running statistics updated as burn updates them; elsewhere
 /// burn's own.
@@ -198,6 +235,18 @@ pub fn dilated_conv1d(
     bias: Tensor<1>,
     dilation: usize,
 ) -> Tensor<3> {
+    grouped_conv1d(x, weight, bias, dilation, 1)
+}
+
+/// [`dilated_conv1d`] in `groups` groups (`weight` `(C_out, C_in / groups, K)`), as burn's
+/// `conv1d` with that many groups.
+pub fn grouped_conv1d(
+    x: Tensor<3>,
+    weight: Tensor<3>,
+    bias: Tensor<1>,
+    dilation: usize,
+    groups: usize,
+) -> Tensor<3> {
     let [batch, channels_in, length] = x.dims();
     let [channels_out, weight_in, kernel] = weight.dims();
     let shape = DilatedConv1d {
@@ -207,11 +256,12 @@ pub fn dilated_conv1d(
         length,
         kernel,
         dilation,
+        groups,
     };
     if OWN_KERNELS.load(Ordering::Relaxed)
-        && weight_in == channels_in
-        && bias.dims() == [channels_out]
         && shape.fits()
+        && weight_in * groups == channels_in
+        && bias.dims() == [channels_out]
         && on_flex_f32(&x)
     {
         Tensor::from_dispatch(<Dispatch as TrainingOps>::dilated_conv1d(
@@ -219,30 +269,30 @@ pub fn dilated_conv1d(
             weight.into_dispatch(),
             bias.into_dispatch(),
             dilation,
+            groups,
         ))
     } else {
         conv1d(
             x,
             weight,
             Some(bias),
-            ConvOptions::new([1], [0], [dilation], 1),
+            ConvOptions::new([1], [0], [dilation], groups.max(1)),
         )
     }
 }
 
 /// Whether `x` is f32 on the Flex backend (with autodiff or not): the kernels' home.
-/// `conv`'s forward pass, `(N, C_in, L)` → `(N, C_out, L′)`, through [`dilated_conv1d`] (the
-/// input padded with zeros as `conv` says) where `conv` has stride 1, one group and explicit
-/// or no padding, else burn's own (burn's `conv1d` computes the weights' gradient as a convolution
-/// whose kernel is the whole input). A grouped convolution stays burn's: one kernel call per
-/// group, sliced and concatenated, made the critic's step slower, not faster.
+/// `conv`'s forward pass, `(N, C_in, L)` → `(N, C_out, L′)`, through [`grouped_conv1d`] (the
+/// input padded with zeros as `conv` says) where `conv` has stride 1 and explicit or no padding,
+/// else burn's own (burn's `conv1d` computes the weights' gradient as a convolution whose kernel
+/// is the whole input, and a grouped one as a 3-D convolution).
 pub fn conv1d_module(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
     let (left, right) = match conv.padding {
         PaddingConfig1d::Explicit(left, right) => (left, right),
         PaddingConfig1d::Valid => (0, 0),
         PaddingConfig1d::Same => return conv.forward(x),
     };
-    if conv.stride != 1 || conv.groups != 1 || !OWN_KERNELS.load(Ordering::Relaxed) {
+    if conv.stride != 1 || !OWN_KERNELS.load(Ordering::Relaxed) {
         return conv.forward(x);
     }
     let weight = conv.weight.val();
@@ -255,7 +305,7 @@ pub fn conv1d_module(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
     } else {
         x
     };
-    dilated_conv1d(x, weight, bias, conv.dilation)
+    grouped_conv1d(x, weight, bias, conv.dilation, conv.groups)
 }
 
 fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
@@ -333,8 +383,9 @@ impl TrainingOps for Flex {
         weight: FlexTensor,
         bias: FlexTensor,
         dilation: usize,
+        groups: usize,
     ) -> FlexTensor {
-        DilatedConv1d::of(&x, &weight, dilation).output(&x, &weight, &bias)
+        DilatedConv1d::of(&x, &weight, (dilation, groups)).output(&x, &weight, &bias)
     }
 
     fn channel_moments(x: FlexTensor) -> FlexTensor {
@@ -422,8 +473,9 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         dilation: usize,
+        groups: usize,
     ) -> FloatTensor<Self> {
-        conv_tracked::<DilatedConv1d, C>(x, weight, bias, dilation)
+        conv_tracked::<DilatedConv1d, C>(x, weight, bias, (dilation, groups))
     }
 
     fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -591,9 +643,10 @@ impl KernelConv for ReflectConv3x3 {
 }
 
 impl KernelConv for DilatedConv1d {
-    type Param = usize;
+    /// The taps' spacing and the groups.
+    type Param = (usize, usize);
 
-    fn of(x: &FlexTensor, weight: &FlexTensor, dilation: usize) -> Self {
+    fn of(x: &FlexTensor, weight: &FlexTensor, (dilation, groups): (usize, usize)) -> Self {
         let [batch, channels_in, length] = x.shape().dims();
         let [channels_out, _, kernel] = weight.shape().dims();
         Self {
@@ -603,6 +656,7 @@ impl KernelConv for DilatedConv1d {
             length,
             kernel,
             dilation,
+            groups,
         }
     }
 

@@ -7,7 +7,8 @@
 //! `Wᵀ · dY` back through the same map (the exact adjoint, so an input read by several taps gets
 //! the gradient of each), and the weights' gradient is `dWᵀ = col · dYᵀ` (its long reduction over
 //! the tile runs along both operands' rows: 1.2–1.4× faster here than `dW = dY · colᵀ`). Samples
-//! run in parallel (rayon); each tile's product on one thread (`gemm`).
+//! run in parallel (rayon); each tile's product on one thread (`gemm`), one product per group for
+//! a grouped convolution.
 
 #![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
 
@@ -24,6 +25,12 @@ pub(crate) trait Im2col: Sync {
     fn positions(&self) -> usize;
     /// Rows of the im2col: input channels × taps.
     fn depth(&self) -> usize;
+    /// Groups: group `g`'s outputs read only its own input channels, so its products take the
+    /// rows `g · depth / groups ..` of the im2col and its weights `(C_out / groups,
+    /// depth / groups)` (a grouped convolution's own layout).
+    fn groups(&self) -> usize {
+        1
+    }
     /// `(first position, positions)` of each tile, in order, covering every output position.
     fn tiles(&self) -> Vec<(usize, usize)>;
     /// One sample's im2col for the tile's positions, `depth × count`.
@@ -42,6 +49,23 @@ pub(crate) trait Im2col: Sync {
     }
 }
 
+/// One group's share of a convolution: its output channels and its im2col rows.
+struct Group {
+    outputs: usize,
+    depth_g: usize,
+}
+
+impl Group {
+    /// The caller has checked that the groups divide the channels.
+    fn of<C: Im2col>(c: &C) -> Self {
+        let groups = c.groups().max(1);
+        Self {
+            outputs: c.channels_out() / groups,
+            depth_g: c.depth() / groups,
+        }
+    }
+}
+
 /// `y = W · col + bias` for every sample. The caller has checked every length.
 pub(crate) fn forward<C: Im2col>(
     c: &C,
@@ -51,37 +75,41 @@ pub(crate) fn forward<C: Im2col>(
     y: &mut [f32],
 ) {
     let (depth, positions) = (c.depth(), c.positions());
+    let Group { outputs, depth_g } = Group::of(c);
     x.par_chunks(c.input_plane())
         .zip(y.par_chunks_mut(c.output_plane()))
         .for_each(|(x, y)| {
             let mut col = vec![0.0; depth * c.largest_tile()];
             for (first, count) in c.tiles() {
                 c.im2col(x, first, count, &mut col[..depth * count]);
-                // SAFETY: `y` is `(C_out, positions)`, of which columns first .. first + count of
-                // every row are written; `weight` is `(C_out, depth)` and `col` `(depth, count)`,
-                // both row-major (lengths checked by the caller, `col` allocated here).
-                unsafe {
-                    gemm::gemm(
-                        c.channels_out(),
-                        count,
-                        depth,
-                        y[first..].as_mut_ptr(),
-                        1,
-                        positions as isize,
-                        false,
-                        weight.as_ptr(),
-                        1,
-                        depth as isize,
-                        col.as_ptr(),
-                        1,
-                        count as isize,
-                        0.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
-                    );
+                for g in 0..c.groups() {
+                    // SAFETY: `y` is `(C_out, positions)`, of which columns first .. first +
+                    // count of group g's rows are written; its weights are `(outputs, depth_g)`
+                    // and its rows of `col` `(depth_g, count)`, both row-major (lengths checked
+                    // by the caller, `col` allocated here).
+                    unsafe {
+                        gemm::gemm(
+                            outputs,
+                            count,
+                            depth_g,
+                            y[g * outputs * positions + first..].as_mut_ptr(),
+                            1,
+                            positions as isize,
+                            false,
+                            weight[g * outputs * depth_g..].as_ptr(),
+                            1,
+                            depth_g as isize,
+                            col[g * depth_g * count..].as_ptr(),
+                            1,
+                            count as isize,
+                            0.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
                 }
             }
             if let Some(bias) = bias {
@@ -96,45 +124,50 @@ pub(crate) fn forward<C: Im2col>(
 /// every length.
 pub(crate) fn backward_input<C: Im2col>(c: &C, weight: &[f32], dy: &[f32], dx: &mut [f32]) {
     let (depth, positions) = (c.depth(), c.positions());
+    let Group { outputs, depth_g } = Group::of(c);
     dy.par_chunks(c.output_plane())
         .zip(dx.par_chunks_mut(c.input_plane()))
         .for_each(|(dy, dx)| {
             dx.fill(0.0);
             let mut col = vec![0.0; depth * c.largest_tile()];
             for (first, count) in c.tiles() {
-                // SAFETY: `col` is `(depth, count)` row-major; `weight` `(C_out, depth)` read
-                // transposed (row stride 1, column stride depth); `dy` `(C_out, positions)`, of
-                // which columns first .. first + count of every row are read (lengths checked by
-                // the caller, `col` allocated here).
-                unsafe {
-                    gemm::gemm(
-                        depth,
-                        count,
-                        c.channels_out(),
-                        col.as_mut_ptr(),
-                        1,
-                        count as isize,
-                        false,
-                        weight.as_ptr(),
-                        depth as isize,
-                        1,
-                        dy[first..].as_ptr(),
-                        1,
-                        positions as isize,
-                        0.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
-                    );
+                for g in 0..c.groups() {
+                    // SAFETY: group g's rows of `col` are `(depth_g, count)` row-major; its
+                    // weights `(outputs, depth_g)` read transposed (row stride 1, column stride
+                    // depth_g); its rows of `dy` `(outputs, positions)`, of which columns first ..
+                    // first + count are read (lengths checked by the caller, `col` allocated
+                    // here).
+                    unsafe {
+                        gemm::gemm(
+                            depth_g,
+                            count,
+                            outputs,
+                            col[g * depth_g * count..].as_mut_ptr(),
+                            1,
+                            count as isize,
+                            false,
+                            weight[g * outputs * depth_g..].as_ptr(),
+                            depth_g as isize,
+                            1,
+                            dy[g * outputs * positions + first..].as_ptr(),
+                            1,
+                            positions as isize,
+                            0.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
                 }
                 c.col2im_add(&col[..depth * count], first, count, dx);
             }
         });
 }
 
-/// The weights' gradient `(C_out, depth)` and the bias's `(C_out)`, summed over the batch; the
+/// The weights' gradient `(C_out, depth / groups)` and the bias's `(C_out)`, summed over the
+/// batch; the
 /// bias's in f64 (a bias that a batch norm follows has a gradient of ~0: tens of thousands of
 /// values that cancel, which an f32 sum leaves at ~1e-6). The caller has checked every length.
 pub(crate) fn backward_weight<C: Im2col>(
@@ -145,41 +178,45 @@ pub(crate) fn backward_weight<C: Im2col>(
     dbias: Option<&mut [f32]>,
 ) {
     let (depth, positions) = (c.depth(), c.positions());
+    let Group { outputs, depth_g } = Group::of(c);
     let per_sample = x
         .par_chunks(c.input_plane())
         .zip(dy.par_chunks(c.output_plane()))
         .map(|(x, dy)| {
-            let mut dw = vec![0.0; c.channels_out() * depth];
+            let mut dw = vec![0.0; c.channels_out() * depth_g];
             let mut col = vec![0.0; depth * c.largest_tile()];
             for (i, (first, count)) in c.tiles().into_iter().enumerate() {
                 c.im2col(x, first, count, &mut col[..depth * count]);
-                // SAFETY: `dw` is `(C_out, depth)` row-major, written transposed (row stride 1,
-                // column stride depth); `col` is `(depth, count)` row-major; `dy`
-                // `(C_out, positions)`, of which columns first .. first + count of every row are
-                // read transposed (row stride 1, column stride positions) (lengths checked by the
-                // caller, `dw` and `col` allocated here).
-                unsafe {
-                    gemm::gemm(
-                        depth,
-                        c.channels_out(),
-                        count,
-                        dw.as_mut_ptr(),
-                        depth as isize,
-                        1,
-                        i > 0,
-                        col.as_ptr(),
-                        1,
-                        count as isize,
-                        dy[first..].as_ptr(),
-                        positions as isize,
-                        1,
-                        1.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
-                    );
+                for g in 0..c.groups() {
+                    // SAFETY: group g's weight gradient is `(outputs, depth_g)` row-major,
+                    // written transposed (row stride 1, column stride depth_g); its rows of
+                    // `col` are `(depth_g, count)` row-major; its rows of `dy`
+                    // `(outputs, positions)`, of which columns first .. first + count are read
+                    // transposed (row stride 1, column stride positions) (lengths checked by the
+                    // caller, `dw` and `col` allocated here).
+                    unsafe {
+                        gemm::gemm(
+                            depth_g,
+                            outputs,
+                            count,
+                            dw[g * outputs * depth_g..].as_mut_ptr(),
+                            depth_g as isize,
+                            1,
+                            i > 0,
+                            col[g * depth_g * count..].as_ptr(),
+                            1,
+                            count as isize,
+                            dy[g * outputs * positions + first..].as_ptr(),
+                            positions as isize,
+                            1,
+                            1.0,
+                            1.0,
+                            false,
+                            false,
+                            false,
+                            gemm::Parallelism::None,
+                        );
+                    }
                 }
             }
             let db: Vec<f64> = dy
