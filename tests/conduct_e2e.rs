@@ -5,7 +5,8 @@
 //! (beat alignment, limit hits, dropped frames, latency) are in the report; the arrays, the
 //! MCAP log (its channels and JSON schemas), the beat plot; and the page, opened in headless
 //! Chromium, draws frames of both views. And the same demo through the live path (played in
-//! real time as a microphone would hear it), its strokes locked live to the predicted beats.
+//! real time as a microphone would hear it), its strokes locked live to the predicted beats, on
+//! the onset tracker and on the streamed beat network.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -462,4 +463,43 @@ fn conduct_live_strikes_on_the_beats_it_predicts_not_after_them() {
     let lead = latency["beat_lead_s"].as_f64().expect("lead");
     assert!((0.15..0.5).contains(&lead), "lead {lead} s");
     assert!(latency["residual_s"].as_f64().expect("residual").abs() < 0.1);
+}
+
+#[test]
+fn conduct_live_on_the_beat_network_keeps_time() {
+    let _turn = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let work = tempfile::tempdir().expect("temp");
+    let dir = work.path().join("live-network");
+    let out = Command::new(conductor_binary())
+        .args(["conduct", "--live", "--tracker", "network", "--record"])
+        .arg(&dir)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let report = read_json(&dir.join("report.json"));
+    assert_eq!(report["config"]["sync"]["tracker"], "network");
+    assert_eq!(
+        report["outcome"]["stop"]["kind"], "end-of-music",
+        "{stderr}"
+    );
+    // The streamed beat network's causal tracker, locking the strokes live: one stroke per
+    // beat at the robot's hand, most of them on the beat (the onset tracker's bound less its
+    // measured margin: the network found 0.87–0.95 of the demo's beats live).
+    let beats = &report["beats"];
+    assert_eq!(report["beats_reference"], "known");
+    let measured = &beats["measured"];
+    let ratio = measured["tempo_ratio"].as_f64().expect("tempo ratio");
+    assert!((0.95..=1.05).contains(&ratio), "{measured}");
+    assert!(
+        measured["f_measure"].as_f64().expect("F") >= 0.8,
+        "{measured}"
+    );
+    assert_eq!(report["tracked_beats"]["mode"], "online");
+    let tracked = report["tracked_beats"]["beats"].as_array().expect("beats");
+    assert!(
+        (35..=55).contains(&tracked.len()),
+        "{} beats",
+        tracked.len()
+    );
 }
