@@ -72,15 +72,6 @@ impl Tracker {
         }
     }
 
-    /// What the trackers follow.
-    pub fn evidence(&self) -> Evidence {
-        if self.network.is_some() {
-            Evidence::Network
-        } else {
-            Evidence::Onsets
-        }
-    }
-
     /// The beats of a whole piece, offline (Viterbi over the whole piece).
     pub fn offline(&self, mel: &MelSpectrogram) -> Result<BeatTrack, BeatNetworkError> {
         match &self.network {
