@@ -82,7 +82,7 @@ fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
         command
             .arg("beats")
             .arg(root.join("bach-bwv101.7.flac"))
-            .arg("--network")
+            .args(["--tracker", "network"])
             .arg("-o")
             .arg(&out);
         if online {

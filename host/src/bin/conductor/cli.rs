@@ -465,10 +465,10 @@ pub struct BeatsArgs {
     /// instead of the offline pass over the whole piece.
     #[arg(long)]
     pub online: bool,
-    /// Beat activations from the bundled beat network (trained; see models/README.md) instead
-    /// of the onset function that `generate` and `conduct` use.
-    #[arg(long)]
-    pub network: bool,
+    /// What the tracker follows: the onset function (what `generate` and `conduct` use by
+    /// default) or the bundled beat network's activations (trained; see models/README.md).
+    #[arg(long, value_enum, default_value = "onsets")]
+    pub tracker: conductor_host::runtime::config::BeatTracker,
     /// Write the beats as JSON (beats, downbeats, beats_in_bar, tempo_curve, confidence).
     #[arg(short, long)]
     pub output: Option<PathBuf>,

@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 
 use conductor_host::audio::{Drained, MicSource, drain};
-use conductor_host::beats::{Tracker, bundled_network};
+use conductor_host::beats::Tracker;
 use conductor_models::beats::BeatTrack;
 use conductor_models::contract::{MEL_FRAME_HZ, SAMPLE_RATE_HZ};
 use conductor_models::{MelSpectrogram, Reference, StreamingMel};
@@ -21,11 +21,7 @@ use crate::cli::BeatsArgs;
 
 /// Tracks the beats, prints a summary and writes the JSON.
 pub fn beats(args: &BeatsArgs) -> Result<()> {
-    let tracker = if args.network {
-        Tracker::network(bundled_network())?
-    } else {
-        Tracker::onsets()
-    };
+    let tracker = Tracker::load(args.tracker.evidence())?;
     let (mel, what) = match (&args.audio, &args.mic) {
         (_, Some(device)) => (
             listen(device.as_deref(), args.duration, &tracker)?,
