@@ -136,22 +136,10 @@ pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
         stride: pool.stride,
         padding,
     });
-    match shape {
-        Some(shape)
-            if OWN_KERNELS.load(Ordering::Relaxed)
-                && pool.dilation == [1, 1]
-                && !pool.ceil_mode
-                && shape.fits()
-                && on_flex_f32(&x) =>
-        {
-            Tensor::from_dispatch(<Dispatch as TrainingOps>::max_pool2d(
-                x.into_dispatch(),
-                shape.kernel,
-                shape.stride,
-                shape.padding,
-            ))
-        }
-        _ => pool.forward(x),
+    let plain = pool.dilation == [1, 1] && !pool.ceil_mode;
+    match kernel_pool(&x, shape, plain) {
+        Some(shape) => argmax_pooled(x, shape),
+        None => pool.forward(x),
     }
 }
 
@@ -159,35 +147,49 @@ pub fn max_pool2d(x: Tensor<4>, pool: &MaxPool2d) -> Tensor<4> {
 /// the pool has symmetric explicit (or no) padding and no dilation (the critic's), elsewhere
 /// burn's own (which pools through a 3-D pool with indices: 11 % of the GAN step).
 pub fn max_pool1d(x: Tensor<3>, pool: &MaxPool1d) -> Tensor<3> {
-    let padding = match pool.padding {
-        PaddingConfig1d::Valid => 0,
-        PaddingConfig1d::Explicit(left, right) if left == right => left,
-        _ => return pool.forward(x),
-    };
     let [n, c, length] = x.dims();
-    let shape = ArgmaxPool2d {
+    let padding = match pool.padding {
+        PaddingConfig1d::Valid => Some(0),
+        PaddingConfig1d::Explicit(left, right) if left == right => Some(left),
+        _ => None,
+    };
+    let shape = padding.map(|padding| ArgmaxPool2d {
         planes: n * c,
         size: [length, 1],
         kernel: [pool.kernel_size, 1],
         stride: [pool.stride, 1],
         padding: [padding, 0],
-    };
-    if !(OWN_KERNELS.load(Ordering::Relaxed)
-        && pool.dilation == 1
-        && !pool.ceil_mode
-        && shape.fits()
-        && on_flex_f32(&x))
-    {
-        return pool.forward(x);
+    });
+    let plain = pool.dilation == 1 && !pool.ceil_mode;
+    match kernel_pool(&x, shape, plain) {
+        Some(shape) => {
+            let [out_length, _] = shape.output_size();
+            argmax_pooled(x.reshape([n, c, length, 1]), shape).reshape([n, c, out_length])
+        }
+        None => pool.forward(x),
     }
-    let [out_length, _] = shape.output_size();
-    let y = Tensor::<4>::from_dispatch(<Dispatch as TrainingOps>::max_pool2d(
-        x.reshape([n, c, length, 1]).into_dispatch(),
-        shape.kernel,
-        shape.stride,
-        shape.padding,
-    ));
-    y.reshape([n, c, out_length])
+}
+
+/// `pool`, when the argmax kernel takes it on `x`: the kernels on, `plain` (no dilation, no
+/// ceiling mode), a pool that fits, Flex f32.
+fn kernel_pool<const D: usize>(
+    x: &Tensor<D>,
+    pool: Option<ArgmaxPool2d>,
+    plain: bool,
+) -> Option<ArgmaxPool2d> {
+    pool.filter(|pool| {
+        OWN_KERNELS.load(Ordering::Relaxed) && plain && pool.fits() && on_flex_f32(x)
+    })
+}
+
+/// `(N, C, T, F)` max-pooled by the argmax kernel through [`TrainingOps`].
+fn argmax_pooled(x: Tensor<4>, pool: ArgmaxPool2d) -> Tensor<4> {
+    Tensor::from_dispatch(<Dispatch as TrainingOps>::max_pool2d(
+        x.into_dispatch(),
+        pool.kernel,
+        pool.stride,
+        pool.padding,
+    ))
 }
 
 /// `bn.forward(x)`: in training (an autodiff device, the layer not frozen) on Flex through
