@@ -11,7 +11,7 @@ use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
 use super::conduct::BenchPiece;
-use conductor_host::beats::{BeatNetwork, BeatNetworkError, BeatStream, track_offline};
+use conductor_host::beats::{BeatNetworkError, Tracker};
 use conductor_host::inference::ModelFile;
 
 /// The trackers conductor brings: the causal tracker on the onset function (the runtime's).
@@ -123,7 +123,7 @@ pub fn run(
     work_dir: &Path,
     beat_network: &ModelFile,
 ) -> Result<BeatsBench, BenchBeatsError> {
-    let network = BeatNetwork::load(beat_network.clone())?;
+    let network = Tracker::network(beat_network.clone())?;
     let mut inputs = Vec::new();
     let mut online_s = 0.0;
     let mut network_s = 0.0;
@@ -140,7 +140,7 @@ pub fn run(
         let online = onset_online(&mel).0.beats;
         online_s += started.elapsed().as_secs_f64();
         // The same on the network's activations, the network streamed.
-        let mut stream = BeatStream::new(beat_network.clone())?;
+        let mut stream = network.stream()?;
         let started = Instant::now();
         let mut network_online = Vec::new();
         for t in 0..mel.frames() {
@@ -153,7 +153,7 @@ pub fn run(
         network_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
         let offline = onset_offline(&mel).beats;
-        let network_offline = track_offline(&network, &mel)?.beats;
+        let network_offline = network.offline(&mel)?.beats;
         let path = work_dir.join(format!("piece-{k}.wav"));
         conductor_models::wav::write_pcm16(&path, &piece.samples, 1, SAMPLE_RATE_HZ).map_err(
             |source| BenchBeatsError::Write {
