@@ -14,8 +14,9 @@ use conductor_models::evaluate::{Judges, evaluate};
 use conductor_models::generator::onnx;
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
-    BEAT_NETWORK_FILE, BEST_BEAT_NETWORK_FILE, BeatConfig, BeatStep, GanConfig, M2SNET_FILE,
-    M2SNetConfig, M2SNetStep, Negatives, RunDir, train_beat_network, train_gan, train_m2snet,
+    BEAT_NETWORK_FILE, BEST_BEAT_NETWORK_FILE, BEST_GENERATOR_FILE, BeatConfig, BeatStep,
+    GanConfig, M2SNET_FILE, M2SNetConfig, M2SNetStep, Negatives, RunDir, train_beat_network,
+    train_gan, train_m2snet,
 };
 
 /// burn's random draws are seeded per process: tests that check seeded runs take turns.
@@ -47,7 +48,7 @@ fn tiny_dataset(root: &Path) -> Option<()> {
 
 fn m2snet_config(data: &Path, steps: usize) -> M2SNetConfig {
     M2SNetConfig {
-        data: data.to_path_buf(),
+        data: vec![data.to_path_buf()],
         split: "train".into(),
         steps,
         batch: 2,
@@ -57,6 +58,7 @@ fn m2snet_config(data: &Path, steps: usize) -> M2SNetConfig {
         negatives: Negatives::Hard,
         seed: 9,
         checkpoint_every: 1,
+        augment: true,
     }
 }
 
@@ -108,7 +110,7 @@ fn both_stages_train_resume_export_and_evaluate() {
 
     // M²S-GAN on the trained encoders.
     let gan = GanConfig {
-        data: data.clone(),
+        data: vec![data.clone()],
         split: "train".into(),
         m2snet: root.path().join("whole").join(M2SNET_FILE),
         steps: 2,
@@ -123,6 +125,10 @@ fn both_stages_train_resume_export_and_evaluate() {
         seed: 2,
         checkpoint_every: 10,
         lookahead_frames: None,
+        augment: true,
+        eval_split: "test".into(),
+        eval_every: 2,
+        eval_window_s: 10,
     };
     let (run, _) = RunDir::open(&root.path().join("gan"), &gan, false).unwrap();
     let mut records = Vec::new();
@@ -141,6 +147,16 @@ fn both_stages_train_resume_export_and_evaluate() {
         assert!(r.sd_real > 0.005 && r.sd_generated > 0.0, "{r:?}");
     }
     assert!(run.file("generator.bpk").is_file() && run.file("critic.bpk").is_file());
+    // Held out at step 2 only: the test piece conducted whole, its beat F a fraction, and the
+    // best generator kept.
+    assert!(records[0].held_out.is_none());
+    let held_out = records[1].held_out.expect("evaluated at step 2");
+    assert_eq!(held_out.pieces, 1);
+    assert!(
+        (0.0..=1.0).contains(&held_out.beat_f) && held_out.sdp > 0.0,
+        "{held_out:?}"
+    );
+    assert!(run.file(BEST_GENERATOR_FILE).is_file());
     // One step, then the second resumed from the checkpoint, equals two at once.
     let one = GanConfig {
         steps: 1,

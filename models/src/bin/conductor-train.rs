@@ -137,9 +137,10 @@ struct BenchArgs {
 /// `conductor-train train-gan`.
 #[derive(Debug, clap::Args)]
 struct TrainGanArgs {
-    /// The dataset.
-    #[arg(long)]
-    data: PathBuf,
+    /// Datasets (ConductorMotion100 layout, e.g. from `synth-dataset`); their splits of the
+    /// same name are trained on together.
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
     /// The trained M²S-Net (m2snet.bpk of a train-m2snet run).
     #[arg(long)]
     m2snet: PathBuf,
@@ -186,6 +187,20 @@ struct TrainGanArgs {
     /// ahead (zero padding, mostly in the past), for live conducting with a bounded latency.
     #[arg(long)]
     lookahead_frames: Option<usize>,
+    /// Make each window's music sound like another room and microphone (reverberation,
+    /// colour, noise, gain).
+    #[arg(long)]
+    augment: bool,
+    /// The held-out split conducted every --eval-every steps (its beat F picks
+    /// generator.best.bpk).
+    #[arg(long, default_value = "val")]
+    eval_split: String,
+    /// Steps between held-out evaluations (0: none).
+    #[arg(long, default_value_t = 0)]
+    eval_every: usize,
+    /// The held-out pieces are conducted in windows of this many seconds.
+    #[arg(long, default_value_t = 30)]
+    eval_window_s: usize,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -267,9 +282,10 @@ struct TrainBeatsArgs {
 /// `conductor-train train-m2snet`.
 #[derive(Debug, clap::Args)]
 struct TrainM2snetArgs {
-    /// The dataset (ConductorMotion100 layout, e.g. from `synth-dataset`).
-    #[arg(long)]
-    data: PathBuf,
+    /// Datasets (ConductorMotion100 layout, e.g. from `synth-dataset`); their splits of the
+    /// same name are trained on together.
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
     /// The run's folder: config, log.jsonl, checkpoints.
     #[arg(short, long)]
     output: PathBuf,
@@ -300,6 +316,10 @@ struct TrainM2snetArgs {
     /// Steps between checkpoints.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: usize,
+    /// Make each window's music sound like another room and microphone (reverberation,
+    /// colour, noise, gain).
+    #[arg(long)]
+    augment: bool,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -514,15 +534,29 @@ fn train_gan_command(args: &TrainGanArgs) -> Result<()> {
         seed: args.seed,
         checkpoint_every: args.checkpoint_every,
         lookahead_frames: args.lookahead_frames,
+        augment: args.augment,
+        eval_split: args.eval_split.clone(),
+        eval_every: args.eval_every,
+        eval_window_s: args.eval_window_s,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);
     let bar = step_bar(config.steps, done);
     let started = std::time::Instant::now();
+    let mut held_out = String::new();
     train_gan(&config, &run, Some(done), &mut |s| {
         bar.set_position(s.step as u64);
+        if let Some(h) = s.held_out {
+            held_out = format!(
+                ", held out beat F {:.3}, tempo ratio {}, SDP {:.0} %",
+                h.beat_f,
+                h.tempo_ratio.map_or("-".into(), |r| format!("{r:.2}")),
+                h.sdp
+            );
+            bar.println(format!("step {}{held_out}", s.step));
+        }
         bar.set_message(format!(
-            "W {:.4} GP {:.4} sync {:.4} SD {:.4}/{:.4} {:.1} s/step",
+            "W {:.4} GP {:.4} sync {:.4} SD {:.4}/{:.4} {:.1} s/step{held_out}",
             s.losses.w_distance,
             s.losses.penalty,
             s.losses.sync,
@@ -639,6 +673,7 @@ fn train_m2snet_command(args: &TrainM2snetArgs) -> Result<()> {
         negatives: args.negatives.into(),
         seed: args.seed,
         checkpoint_every: args.checkpoint_every,
+        augment: args.augment,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);

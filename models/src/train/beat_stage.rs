@@ -21,9 +21,9 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use super::augment::{self, FEATURE_RANGE_DB};
 use super::run::{RunDir, read_json, write_json};
 use super::{TrainError, load_trained, save_trained, step_seed};
 use crate::beat_network::BeatNetwork;
@@ -40,8 +40,6 @@ pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
 const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
 /// The held-out scores of the best checkpoint.
 const BEST_FILE: &str = "best.json";
-/// The features span this many dB below their reference (a value of 0).
-const FEATURE_RANGE_DB: f32 = 80.0;
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
 
@@ -338,7 +336,7 @@ impl Window {
                 db[j * N_MELS + b] = FEATURE_RANGE_DB * (v - 1.0);
             }
         }
-        augment(&mut db, frames, rng);
+        augment::room(&mut db, frames, rng);
         let mel = db
             .iter()
             .map(|d| (d / FEATURE_RANGE_DB + 1.0).clamp(0.0, 1.0))
@@ -349,60 +347,6 @@ impl Window {
             beat: targets(&piece.beats, start_s, stretch, frames),
             downbeat: targets(&piece.downbeats, start_s, stretch, frames),
         }
-    }
-}
-
-/// Makes `db` (`frames` × 128 levels in dB, highest band first) sound like another room,
-/// microphone and gain, each with probability ½.
-fn augment(db: &mut [f32], frames: usize, rng: &mut ChaCha8Rng) {
-    let fps = MEL_FRAME_HZ as f32;
-    let power = |d: f32| 10f32.powf(d / 10.0);
-    let level = |p: f32| 10.0 * p.max(1e-12).log10();
-    if rng.random_bool(0.5) {
-        // Reverberation: a tail of 0.3–2 s (60 dB) added to each band's power.
-        let rt60 = rng.random_range(0.3f32..2.0);
-        let keep = (-6.9 / (rt60 * fps)).exp();
-        let wet = rng.random_range(0.2f32..1.5);
-        for b in 0..N_MELS {
-            let mut tail = 0.0;
-            for t in 0..frames {
-                let p = power(db[t * N_MELS + b]);
-                tail = keep * tail + (1.0 - keep) * p;
-                db[t * N_MELS + b] = level(p + wet * tail);
-            }
-        }
-    }
-    if rng.random_bool(0.5) {
-        // Colour: a tilt of ±12 dB across the bands and a bump of ±9 dB somewhere.
-        let tilt = rng.random_range(-12.0f32..12.0);
-        let bump = rng.random_range(-9.0f32..9.0);
-        let centre = rng.random_range(0.0f32..N_MELS as f32);
-        let width = rng.random_range(5.0f32..30.0);
-        for t in 0..frames {
-            for b in 0..N_MELS {
-                let x = b as f32 / (N_MELS - 1) as f32 - 0.5;
-                let z = (b as f32 - centre) / width;
-                db[t * N_MELS + b] += tilt * x + bump * (-0.5 * z * z).exp();
-            }
-        }
-    }
-    if rng.random_bool(0.5) {
-        // Background noise 30–70 dB under the reference, fluctuating by ±30 % per frame.
-        let floor = power(rng.random_range(-70.0f32..-30.0));
-        let slope = rng.random_range(-10.0f32..10.0);
-        let jitter = Normal::new(1.0f32, 0.3).unwrap_or_else(|_| unreachable!());
-        for t in 0..frames {
-            for b in 0..N_MELS {
-                let x = b as f32 / (N_MELS - 1) as f32 - 0.5;
-                let noise = floor * power(slope * x) * jitter.sample(rng).max(0.0);
-                let slot = &mut db[t * N_MELS + b];
-                *slot = level(power(*slot) + noise);
-            }
-        }
-    }
-    if rng.random_bool(0.5) {
-        let gain = rng.random_range(-6.0f32..6.0);
-        db.iter_mut().for_each(|d| *d += gain);
     }
 }
 

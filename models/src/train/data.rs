@@ -1,7 +1,11 @@
 //! A split held in memory and cut into training windows and batches.
 
+use std::path::PathBuf;
+
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
+
+use super::augment;
 
 use crate::contract::{
     MEL_FRAMES_PER_MOTION_FRAME, MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, N_MELS,
@@ -33,12 +37,36 @@ impl Pieces {
             mels: Vec::new(),
             motions: Vec::new(),
         };
-        for i in 0..split.pieces.len() {
-            let piece = split.piece(i)?;
-            pieces.mels.push(piece.mel.as_flat().to_vec());
-            pieces.motions.push(piece.motion.as_flat().to_vec());
+        pieces.add(split)?;
+        Ok(pieces)
+    }
+
+    /// Reads every piece of the split named `split` in each of `roots` (a root without that
+    /// split adds none; none with it is the error of the first root's).
+    pub fn load_all(roots: &[PathBuf], split: &str) -> Result<Self, DatasetError> {
+        let mut pieces = Self {
+            mels: Vec::new(),
+            motions: Vec::new(),
+        };
+        let with_split: Vec<&PathBuf> = roots.iter().filter(|r| r.join(split).is_dir()).collect();
+        if with_split.is_empty()
+            && let Some(first) = roots.first()
+        {
+            Split::open(first, split)?;
+        }
+        for root in with_split {
+            pieces.add(&Split::open(root, split)?)?;
         }
         Ok(pieces)
+    }
+
+    fn add(&mut self, split: &Split) -> Result<(), DatasetError> {
+        for i in 0..split.pieces.len() {
+            let piece = split.piece(i)?;
+            self.mels.push(piece.mel.as_flat().to_vec());
+            self.motions.push(piece.motion.as_flat().to_vec());
+        }
+        Ok(())
     }
 
     /// 30 Hz frames of piece `i`.
@@ -63,13 +91,15 @@ impl Pieces {
         )
     }
 
-    /// `n` windows of `seconds`, each from a random piece long enough at a random 30 Hz frame.
+    /// `n` windows of `seconds`, each from a random piece long enough at a random 30 Hz frame,
+    /// made to sound like another room and microphone ([`augment::features`]) when `augmented`.
     /// `None` when no piece is long enough.
     pub fn random_batch(
         &self,
         rng: &mut impl Rng,
         n: usize,
         seconds: usize,
+        augmented: bool,
         device: &Device,
     ) -> Option<Batch> {
         let candidates = self.long_enough(seconds);
@@ -83,17 +113,29 @@ impl Pieces {
                 (i, rng.random_range(0..=self.frames(i) - frames))
             })
             .collect();
-        Some(self.batch(&picks, frames, device))
+        let room = augmented.then_some(rng);
+        Some(self.batch(&picks, frames, room, device))
     }
 
-    /// The windows `(piece, start frame)` of `frames` frames as one batch.
-    pub fn batch(&self, picks: &[(usize, usize)], frames: usize, device: &Device) -> Batch {
-        let mut mel =
-            Vec::with_capacity(picks.len() * frames * MEL_FRAMES_PER_MOTION_FRAME * N_MELS);
+    /// The windows `(piece, start frame)` of `frames` frames as one batch, each window's
+    /// features in another room drawn from `room` when given.
+    pub fn batch<R: Rng>(
+        &self,
+        picks: &[(usize, usize)],
+        frames: usize,
+        mut room: Option<&mut R>,
+        device: &Device,
+    ) -> Batch {
+        let window_values = frames * MEL_FRAMES_PER_MOTION_FRAME * N_MELS;
+        let mut mel = Vec::with_capacity(picks.len() * window_values);
         let mut motion = Vec::with_capacity(picks.len() * frames * MOTION_VALUES_PER_FRAME);
         for &(i, start) in picks {
             let (m, y) = self.window(i, start, frames);
             mel.extend_from_slice(m);
+            if let Some(rng) = room.as_deref_mut() {
+                let at = mel.len() - window_values;
+                augment::features(&mut mel[at..], frames * MEL_FRAMES_PER_MOTION_FRAME, rng);
+            }
             motion.extend_from_slice(y);
         }
         let n = picks.len();

@@ -1,36 +1,41 @@
 //! The generative stage: the generator learns to satisfy the critic (Wasserstein loss with the
 //! gradient penalty) and the frozen motion encoder (sync loss), paper eq. 2–3.
 //!
-//! The music encoder comes from the trained M²S-Net and stays frozen in evaluation mode, so its
-//! codes of every training window are computed once, as are the motion encoder's codes of the
-//! real motion. Each step updates the critic `critic_iterations` times on one generated batch,
-//! then the generator once; both with RMSprop as PyTorch defines it (no momentum, ε = 1e-8; burn's
-//! defaults are momentum 0.9 and ε = 1e-5).
+//! The music encoder comes from the trained M²S-Net and stays frozen in evaluation mode; each
+//! step encodes its batch's windows (the music, optionally made to sound like another room, and
+//! the real motion) with the frozen encoders, so that hours of music need no precomputed codes.
+//! Each step updates the critic `critic_iterations` times on one generated batch, then the
+//! generator once; both with RMSprop as PyTorch defines it (no momentum, ε = 1e-8; burn's
+//! defaults are momentum 0.9 and ε = 1e-5). Every `eval_every` steps the generator conducts the
+//! held-out pieces whole; their beat F (± 70 ms) picks the best checkpoint
+//! (`generator.best.bpk`).
 
 use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer, RmsPropConfig};
-use burn::tensor::{Device, Distribution, Tensor, TensorData};
+use burn::tensor::{Device, Distribution, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::Pieces;
 use super::gradient_penalty::gradient_penalty;
-use super::run::{RunDir, write_json};
+use super::run::{RunDir, read_json, write_json};
 use super::{TrainError, load_trained, save_trained, step_seed};
-use crate::contract::{MOTION_FRAME_HZ, MOTION_VALUES_PER_FRAME, NOISE_DIM};
-use crate::dataset::{Split, windows};
+use crate::contract::{MOTION_FRAME_HZ, NOISE_DIM};
+use crate::dataset::{Split, Window, windows};
 use crate::discriminator::Discriminator;
+use crate::evaluate::{EvaluationError, Judges, evaluate};
 use crate::generator::{Generator, GeneratorShape, MIN_SECONDS};
-use crate::m2snet::{M2SNet, MOTION_CODES, MotionEncoder};
+use crate::m2snet::{M2SNet, MotionEncoder};
 
 /// What a GAN run is asked to do.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GanConfig {
-    /// The dataset.
-    pub data: PathBuf,
+    /// The datasets; their splits of the same name train together.
+    #[serde(deserialize_with = "super::run::one_or_more_paths")]
+    pub data: Vec<PathBuf>,
     /// The split trained on.
     pub split: String,
     /// The trained M²S-Net (`m2snet.bpk` of a `train-m2snet` run).
@@ -61,6 +66,28 @@ pub struct GanConfig {
     /// ahead; `None`: the official generator.
     #[serde(default)]
     pub lookahead_frames: Option<usize>,
+    /// Make each window's music sound like another room and microphone (reverberation, colour,
+    /// noise, gain; the beat network's augmentation).
+    #[serde(default)]
+    pub augment: bool,
+    /// The held-out split the generator conducts every `eval_every` steps.
+    #[serde(default = "default_eval_split")]
+    pub eval_split: String,
+    /// Steps between held-out evaluations (0: none).
+    #[serde(default)]
+    pub eval_every: usize,
+    /// The held-out pieces are conducted in windows of this many seconds (as
+    /// `conductor-train eval --window-s`).
+    #[serde(default = "default_eval_window_s")]
+    pub eval_window_s: usize,
+}
+
+fn default_eval_split() -> String {
+    "val".into()
+}
+
+fn default_eval_window_s() -> usize {
+    30
 }
 
 /// What one step did.
@@ -75,6 +102,23 @@ pub struct GanStep {
     pub losses: GanLosses,
     /// Seconds this step took.
     pub seconds: f64,
+    /// How the generator conducts the held-out pieces, on evaluation steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<GanHeldOut>,
+}
+
+/// How the generator conducts the held-out pieces: its right hand's strokes against their
+/// beats, whole pieces window by window (as `conductor-train eval` measures them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GanHeldOut {
+    /// Mean F-measure (± 70 ms) of the ictus against the beats.
+    pub beat_f: f64,
+    /// Median tempo ratio (1: one stroke per beat).
+    pub tempo_ratio: Option<f64>,
+    /// SD of the generated motion against the real one's, %.
+    pub sdp: f64,
+    /// Pieces conducted.
+    pub pieces: usize,
 }
 
 /// The generator's checkpoint in a run folder.
@@ -83,64 +127,76 @@ pub const GENERATOR_FILE: &str = "generator.bpk";
 pub const CRITIC_FILE: &str = "critic.bpk";
 /// The generator's shape ([`GeneratorShape`]) beside its checkpoint.
 pub const SHAPE_FILE: &str = "generator.json";
+/// The best generator so far by held-out beat F.
+pub const BEST_GENERATOR_FILE: &str = "generator.best.bpk";
+/// The held-out scores of the best checkpoint.
+const BEST_FILE: &str = "best.json";
 const GENERATOR_OPTIMIZER: &str = "generator.optim.bpk";
 const CRITIC_OPTIMIZER: &str = "critic.optim.bpk";
 
-/// The training windows with the frozen encoders' codes.
-struct EncodedWindows {
-    /// `(T, 64)` music codes per window.
-    music: Vec<Vec<f32>>,
-    /// `(T, 64)` motion codes of the real motion per window.
-    moves: Vec<Vec<f32>>,
-    /// `(T, 13, 2)` real motion per window.
-    motion: Vec<Vec<f32>>,
-    /// 30 Hz frames per window.
+/// One batch's windows encoded by the frozen encoders, as the generator's step takes them.
+fn encode_batch(
+    pieces: &Pieces,
+    picks: &[&Window],
     frames: usize,
+    room: Option<&mut ChaCha8Rng>,
+    net: &M2SNet,
+    device: &Device,
+    on: &Device,
+) -> (Tensor<3>, Tensor<3>, Tensor<4>) {
+    let starts: Vec<(usize, usize)> = picks
+        .iter()
+        .map(|w| (w.piece, w.motion_frames().start))
+        .collect();
+    let batch = pieces.batch(&starts, frames, room, device);
+    let music = net.music_encoder.forward(batch.mel).into_data();
+    let moves = net.motion_encoder.forward(batch.motion.clone()).into_data();
+    (
+        Tensor::from_data(music, on),
+        Tensor::from_data(moves, on),
+        Tensor::from_data(batch.motion.into_data(), on),
+    )
 }
 
-fn encode_windows(
-    pieces: &Pieces,
-    net: &M2SNet,
-    window_s: usize,
-    stride_s: usize,
+/// Conducts every held-out piece of the run's evaluation split and scores it.
+fn evaluate_held_out(
+    generator: &Generator,
+    config: &GanConfig,
     device: &Device,
-) -> EncodedWindows {
-    let lengths: Vec<usize> = (0..pieces.motions.len())
-        .map(|i| pieces.frames(i))
-        .collect();
-    let all = windows(&lengths, window_s, stride_s);
-    let frames = window_s * MOTION_FRAME_HZ as usize;
-    let mut encoded = EncodedWindows {
-        music: Vec::new(),
-        moves: Vec::new(),
-        motion: Vec::new(),
-        frames,
+) -> Result<Option<GanHeldOut>, TrainError> {
+    let (mut f, mut sd, mut sd_truth, mut pieces) = (0.0, 0.0, 0.0, 0usize);
+    let mut tempo = Vec::new();
+    let judges = Judges {
+        sync: None,
+        critic: None,
     };
-    for chunk in all.chunks(8) {
-        let picks: Vec<(usize, usize)> = chunk
-            .iter()
-            .map(|w| (w.piece, w.motion_frames().start))
-            .collect();
-        let batch = pieces.batch(&picks, frames, device);
-        let music: Vec<f32> = to_vec(net.music_encoder.forward(batch.mel));
-        let moves: Vec<f32> = to_vec(net.motion_encoder.forward(batch.motion.clone()));
-        let motion: Vec<f32> = to_vec(batch.motion);
-        let per = frames * MOTION_CODES;
-        for k in 0..chunk.len() {
-            encoded.music.push(music[k * per..(k + 1) * per].to_vec());
-            encoded.moves.push(moves[k * per..(k + 1) * per].to_vec());
-            let m = frames * MOTION_VALUES_PER_FRAME;
-            encoded.motion.push(motion[k * m..(k + 1) * m].to_vec());
+    let name = &config.eval_split;
+    for root in config.data.iter().filter(|r| r.join(name).is_dir()) {
+        let split = Split::open(root, name)?;
+        let window_s = config.eval_window_s;
+        let report = match evaluate(generator, &split, window_s, config.seed, &judges, device) {
+            Ok(report) => report,
+            Err(EvaluationError::NoWindow { .. }) => continue,
+            Err(e) => return Err(TrainError::Config(format!("held-out evaluation: {e}"))),
+        };
+        sd += report.metrics.sd * report.windows as f64;
+        sd_truth += report.metrics.sd_truth * report.windows as f64;
+        if let Some(beats) = report.beat_alignment {
+            f += beats.f_measure * beats.pieces as f64;
+            pieces += beats.pieces;
+            tempo.extend(beats.tempo_ratio);
         }
     }
-    encoded
-}
-
-fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .unwrap_or_default()
+    if pieces == 0 {
+        return Ok(None);
+    }
+    tempo.sort_by(f64::total_cmp);
+    Ok(Some(GanHeldOut {
+        beat_f: f / pieces as f64,
+        tempo_ratio: tempo.get(tempo.len() / 2).copied(),
+        sdp: 100.0 * sd / sd_truth.max(f64::MIN_POSITIVE),
+        pieces,
+    }))
 }
 
 /// The paper's SD of a `(N, T, 13, 2)` batch: standard deviation over time, averaged.
@@ -170,9 +226,17 @@ pub fn train_gan(
             "batch and critic iterations must be at least 1".into(),
         ));
     }
-    let split = Split::open(&config.data, &config.split)?;
-    let pieces = Pieces::load(&split)?;
-
+    let pieces = Pieces::load_all(&config.data, &config.split)?;
+    let lengths: Vec<usize> = (0..pieces.motions.len())
+        .map(|i| pieces.frames(i))
+        .collect();
+    let all = windows(&lengths, config.window_s, config.stride_s.max(1));
+    if all.is_empty() {
+        return Err(TrainError::Config(format!(
+            "no piece of split {} is {} s long",
+            config.split, config.window_s
+        )));
+    }
     let plain = Device::default();
     let load = |device: &Device| {
         M2SNet::new(device)
@@ -180,20 +244,6 @@ pub fn train_gan(
             .map_err(|e| TrainError::checkpoint(&config.m2snet, e))
     };
     let frozen = load(&plain)?.valid();
-    let encoded = encode_windows(
-        &pieces,
-        &frozen,
-        config.window_s,
-        config.stride_s.max(1),
-        &plain,
-    );
-    if encoded.music.is_empty() {
-        return Err(TrainError::Config(format!(
-            "no piece of {} is {} s long",
-            split.dir.display(),
-            config.window_s
-        )));
-    }
 
     let device = Device::default().autodiff();
     device.seed(config.seed);
@@ -208,30 +258,24 @@ pub fn train_gan(
         trainer.load(run)?;
     }
 
-    let frames = encoded.frames;
-    let tensor3 = |rows: Vec<f32>, n: usize, width: usize| {
-        Tensor::<3>::from_data(TensorData::new(rows, [n, frames, width]), &device)
-    };
+    let mut best: Option<GanHeldOut> = read_json(&run.file(BEST_FILE)).ok();
+    let frames = config.window_s * MOTION_FRAME_HZ as usize;
     for step in start..config.steps {
         let began = std::time::Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
         device.seed(step_seed(config.seed ^ 1, step));
-        let picks: Vec<usize> = (0..config.batch)
-            .map(|_| rng.random_range(0..encoded.music.len()))
+        let picks: Vec<&Window> = (0..config.batch)
+            .map(|_| &all[rng.random_range(0..all.len())])
             .collect();
-        let gather = |all: &[Vec<f32>]| -> Vec<f32> {
-            picks.iter().flat_map(|&i| all[i].iter().copied()).collect()
-        };
-        let n = picks.len();
+        let room = config.augment.then_some(&mut rng);
+        let (music, real_moves, real) =
+            encode_batch(&pieces, &picks, frames, room, &frozen, &plain, &device);
         let batch = GanBatch {
-            music: tensor3(gather(&encoded.music), n, MOTION_CODES),
-            real_moves: tensor3(gather(&encoded.moves), n, MOTION_CODES),
-            real: Tensor::<4>::from_data(
-                TensorData::new(gather(&encoded.motion), [n, frames, 13, 2]),
-                &device,
-            ),
+            music,
+            real_moves,
+            real,
             noise: Tensor::<3>::random(
-                [n, config.window_s, NOISE_DIM],
+                [picks.len(), config.window_s, NOISE_DIM],
                 Distribution::Normal(0.0, 1.0),
                 &device,
             ),
@@ -243,17 +287,39 @@ pub fn train_gan(
                 what,
                 value,
             })?;
+        let done = step + 1;
+        let held_out = if config.eval_every > 0
+            && (done.is_multiple_of(config.eval_every) || done == config.steps)
+        {
+            let generator = trainer.generator.valid();
+            evaluate_held_out(&generator, config, &plain)?
+        } else {
+            None
+        };
         let record = GanStep {
-            step: step + 1,
+            step: done,
             steps: config.steps,
             losses,
             seconds: began.elapsed().as_secs_f64(),
+            held_out,
         };
         run.log(&record)?;
         report(&record);
-        if (step + 1) % config.checkpoint_every.max(1) == 0 || step + 1 == config.steps {
+        if let Some(scores) = held_out
+            && best.is_none_or(|b| scores.beat_f > b.beat_f)
+        {
+            best = Some(scores);
+            let path = run.file(BEST_GENERATOR_FILE);
+            trainer
+                .generator
+                .valid()
+                .save_file(&path)
+                .map_err(|e| TrainError::checkpoint(&path, e))?;
+            write_json(&run.file(BEST_FILE), &scores)?;
+        }
+        if done % config.checkpoint_every.max(1) == 0 || done == config.steps {
             trainer.save(run)?;
-            run.save_state(step + 1)?;
+            run.save_state(done)?;
         }
     }
     Ok((trainer.generator.valid(), trainer.critic.valid()))

@@ -23,8 +23,9 @@ use crate::m2snet::M2SNet;
 /// What an M²S-Net run is asked to do.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct M2SNetConfig {
-    /// The dataset (ConductorMotion100 layout).
-    pub data: PathBuf,
+    /// The datasets (ConductorMotion100 layout); their splits of the same name train together.
+    #[serde(deserialize_with = "super::run::one_or_more_paths")]
+    pub data: Vec<PathBuf>,
     /// The split trained on (`train`; `test` for the sync-error network).
     pub split: String,
     /// Training steps.
@@ -43,6 +44,10 @@ pub struct M2SNetConfig {
     pub seed: u64,
     /// Steps between checkpoints.
     pub checkpoint_every: usize,
+    /// Make each window sound like another room and microphone (reverberation, colour, noise,
+    /// gain; the beat network's augmentation).
+    #[serde(default)]
+    pub augment: bool,
 }
 
 /// What one step did.
@@ -94,13 +99,11 @@ pub fn train_m2snet(
             config.batch
         )));
     }
-    let split = crate::dataset::Split::open(&config.data, &config.split)?;
-    let pieces = Pieces::load(&split)?;
+    let pieces = Pieces::load_all(&config.data, &config.split)?;
     if pieces.long_enough(config.window_s).is_empty() {
         return Err(TrainError::Config(format!(
-            "no piece of {} is {} s long",
-            split.dir.display(),
-            config.window_s
+            "no piece of split {} is {} s long",
+            config.split, config.window_s
         )));
     }
 
@@ -122,7 +125,13 @@ pub fn train_m2snet(
             config.negatives
         };
         let batch = pieces
-            .random_batch(&mut rng, config.batch, config.window_s, &device)
+            .random_batch(
+                &mut rng,
+                config.batch,
+                config.window_s,
+                config.augment,
+                &device,
+            )
             .ok_or_else(|| TrainError::Config("no window long enough".into()))?;
         let pairs = build_pairs(&batch, negatives, config.window_s, config.clip_s, &mut rng);
         let losses = trainer.step(pairs).map_err(|value| TrainError::Diverged {

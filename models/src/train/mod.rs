@@ -2,6 +2,7 @@
 //! M²S-Net, the generative stage trains the generator against the critic with the frozen
 //! encoders. Runs are seeded, checkpointed and resumable, with a JSON-lines log.
 
+mod augment;
 mod beat_stage;
 mod data;
 mod gan_stage;
@@ -16,8 +17,8 @@ pub use beat_stage::{
 };
 pub use data::{Batch, Pieces};
 pub use gan_stage::{
-    CRITIC_FILE, GENERATOR_FILE, GanBatch, GanConfig, GanLosses, GanStep, GanTrainer, GanWeights,
-    SHAPE_FILE, train_gan,
+    BEST_GENERATOR_FILE, CRITIC_FILE, GENERATOR_FILE, GanBatch, GanConfig, GanHeldOut, GanLosses,
+    GanStep, GanTrainer, GanWeights, SHAPE_FILE, train_gan,
 };
 pub use gradient_penalty::{
     PENALTY_STEP, directional_slope, directional_slope_with_step, gradient_penalty,

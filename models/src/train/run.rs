@@ -152,6 +152,23 @@ impl RunDir {
     }
 }
 
+/// Reads a run configuration's datasets: a list, or one path as runs before several datasets
+/// wrote it.
+pub(super) fn one_or_more_paths<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Vec<PathBuf>, D::Error> {
+    #[derive(serde::Deserialize)]
+    #[serde(untagged)]
+    enum Paths {
+        One(PathBuf),
+        More(Vec<PathBuf>),
+    }
+    Ok(match serde::Deserialize::deserialize(deserializer)? {
+        Paths::One(path) => vec![path],
+        Paths::More(paths) => paths,
+    })
+}
+
 /// Reads a JSON file.
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, RunError> {
     let text = std::fs::read_to_string(path).map_err(|source| RunError::Io {
@@ -187,6 +204,20 @@ mod tests {
     struct Config {
         steps: usize,
         rate: f64,
+    }
+
+    #[test]
+    fn a_configuration_names_one_dataset_or_several() {
+        #[derive(serde::Deserialize)]
+        struct Data {
+            #[serde(deserialize_with = "one_or_more_paths")]
+            data: Vec<PathBuf>,
+        }
+        let one: Data = serde_json::from_str(r#"{"data": "synth"}"#).unwrap();
+        assert_eq!(one.data, [PathBuf::from("synth")]);
+        let more: Data = serde_json::from_str(r#"{"data": ["a", "b"]}"#).unwrap();
+        assert_eq!(more.data, [PathBuf::from("a"), PathBuf::from("b")]);
+        assert!(serde_json::from_str::<Data>(r#"{"data": 3}"#).is_err());
     }
 
     #[test]
