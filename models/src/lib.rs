@@ -7,6 +7,7 @@
 //! - [`dataset`]: datasets in the ConductorMotion100 layout;
 //! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
 //!   code (librosa + OpenCV), which is the network's input contract;
+//! - [`figure`]: what the PNG figures share (the bundled font, the PNG writer);
 //! - [`kernels`]: CPU kernels for the music encoder's residual layers and pools, which the
 //!   runtime runs inside tract's plan;
 //! - [`motion`]: keypoint sequences, the network's output;
@@ -30,6 +31,7 @@ pub mod beats;
 pub mod contract;
 pub mod dataset;
 pub mod features;
+pub mod figure;
 pub mod kernels;
 pub mod metrics;
 pub mod motion;

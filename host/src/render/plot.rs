@@ -4,8 +4,8 @@
 //! beat line. Heights are drawn upwards, so an ictus is a trough.
 
 use std::path::Path;
-use std::sync::OnceLock;
 
+use conductor_models::figure::{self, FONT, register_font};
 use conductor_models::metrics::ictus_times_in;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -17,7 +17,6 @@ use super::recording::{RecordingData, RenderError};
 /// The plot's height, px; its width follows the music at [`PX_PER_S`].
 pub const HEIGHT_PX: u32 = 480;
 const PX_PER_S: f64 = 60.0;
-const FONT: &str = "sans-serif";
 const BEAT: RGBColor = RGBColor(175, 175, 175);
 /// The ictus dots' colour (tests look for it).
 pub const ICTUS: RGBColor = RGBColor(192, 57, 43);
@@ -167,34 +166,13 @@ fn draw_panel<DB: DrawingBackend>(
         .draw()
 }
 
-/// Gives plotters the bundled DejaVu Sans (`host/assets/fonts`, its licence beside it): the
-/// plot draws the same on every machine and needs no system fonts.
-fn register_font() -> Result<(), String> {
-    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
-    REGISTERED
-        .get_or_init(|| {
-            const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-            plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU_SANS)
-                .map_err(|_| "the bundled DejaVu Sans is not a font".to_string())
-        })
-        .clone()
-}
-
 fn write_png(image: &Image, path: &Path) -> Result<(), RenderError> {
-    let file = std::fs::File::create(path).map_err(|source| RenderError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), image.width, image.height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    let io = |e: png::EncodingError| RenderError::Io {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(e.to_string()),
-    };
-    let mut writer = encoder.write_header().map_err(io)?;
-    writer.write_image_data(&image.rgb).map_err(io)?;
-    writer.finish().map_err(io)
+    figure::write_png(path, image.width, image.height, &image.rgb).map_err(|source| {
+        RenderError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    })
 }
 
 #[cfg(test)]

@@ -106,6 +106,15 @@ enum Command {
     /// Time one training step of each stage against the same networks and step in PyTorch on
     /// CPU (models/bench/train_reference.py), with the same batch; prints windows/s and ratios.
     Bench(BenchArgs),
+    /// A run's learning curves as PNG (every logged quantity, the held-out scores) and its
+    /// held-out table; works on a run in progress.
+    Report {
+        /// The run's folder (of train-m2snet, train-gan or train-beats).
+        run: PathBuf,
+        /// The PNG to write; default RUN/curves.png.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
 }
 
 /// `conductor-train bench`.
@@ -389,7 +398,54 @@ fn run(cli: Cli) -> Result<()> {
         Command::Export { generator, output } => export(&generator, &output),
         Command::Eval(args) => eval(&args),
         Command::Bench(args) => bench(&args),
+        Command::Report { run, output } => report(&run, output),
     }
+}
+
+fn report(run: &std::path::Path, output: Option<PathBuf>) -> Result<()> {
+    let log = conductor_models::train::read_log(run)?;
+    let png = output.unwrap_or_else(|| run.join("curves.png"));
+    conductor_models::train::draw_curves(&log.curves, &png).map_err(anyhow::Error::msg)?;
+    println!(
+        "{}: {} steps, {:.0} s of steps ({:.2} s a step){}",
+        run.display(),
+        log.steps,
+        log.seconds,
+        log.seconds / log.steps as f64,
+        if log.unreadable_lines > 0 {
+            format!(", {} unreadable log lines skipped", log.unreadable_lines)
+        } else {
+            String::new()
+        }
+    );
+    println!("learning curves: {}", png.display());
+    if let Some((_, first)) = log.held_out.first() {
+        let names: Vec<&String> = first.keys().collect();
+        println!();
+        println!(
+            "| step | {} |",
+            names
+                .iter()
+                .map(|n| n.as_str())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        println!("|---|{}", "---|".repeat(names.len()));
+        for (step, scores) in &log.held_out {
+            let cells: Vec<String> = names
+                .iter()
+                .map(|n| scores.get(*n).map_or("-".into(), |v| format!("{v:.3}")))
+                .collect();
+            println!("| {step} | {} |", cells.join(" | "));
+        }
+    }
+    let best = run.join("best.json");
+    if best.is_file() {
+        let text = std::fs::read_to_string(&best)
+            .with_context(|| format!("reading {}", best.display()))?;
+        println!("\nbest checkpoint (best.json): {}", text.trim());
+    }
+    Ok(())
 }
 
 fn import_official(path: &std::path::Path, output: &std::path::Path) -> Result<()> {

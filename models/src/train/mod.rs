@@ -9,6 +9,7 @@ mod gan_stage;
 mod gradient_penalty;
 mod m2snet_stage;
 mod pairs;
+mod report;
 mod run;
 
 pub use beat_stage::{
@@ -30,6 +31,7 @@ pub use m2snet_stage::{
 pub use pairs::{
     HARD_GAP_S, Negatives, Pairs, SUPER_HARD_SHIFT_S, build_pairs, window_seconds_needed,
 };
+pub use report::{Curve, RunLog, draw_curves, read_log};
 pub use run::{RunDir, RunError, RunState, read_json, write_json};
 
 use std::path::{Path, PathBuf};
