@@ -1,5 +1,9 @@
 //! Evaluating a generator on a held-out split: the paper's metrics on windows (as the official
 //! evaluator computes them) and the beat alignment of whole pieces against their known beats.
+//! The generator is burn's module or an exported ONNX file run by tract, as the runtime runs it
+//! ([`MotionSource`]), so that a shipped model is measured as it ships.
+
+use std::path::{Path, PathBuf};
 
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use serde::Serialize;
@@ -16,6 +20,101 @@ use crate::metrics::{
     BeatAlignment, MetricsError, MotionMetrics, beat_alignment, motion_metrics, sync_error,
     wasserstein_distance,
 };
+
+/// What makes motion of music, one window at a time.
+pub trait MotionSource {
+    /// `(1, 30·S, 13, 2)` motion of `(1, 90·S, 128)` features and `(1, S, 8)` noise.
+    fn motion(&self, mel: Tensor<3>, noise: Tensor<3>) -> Result<Tensor<4>, EvaluationError>;
+}
+
+impl MotionSource for Generator {
+    fn motion(&self, mel: Tensor<3>, noise: Tensor<3>) -> Result<Tensor<4>, EvaluationError> {
+        Ok(self.forward(mel, noise))
+    }
+}
+
+/// An exported generator (ONNX, as `conductor-train export` writes it and the runtime loads
+/// it) run by tract for windows of one length.
+pub struct OnnxGenerator {
+    path: PathBuf,
+    seconds: usize,
+    plan: std::sync::Arc<tract_onnx::prelude::TypedRunnableModel>,
+}
+
+impl OnnxGenerator {
+    /// Loads `path` and plans it for windows of `seconds`.
+    pub fn open(path: &Path, seconds: usize) -> Result<Self, EvaluationError> {
+        use tract_onnx::prelude::{
+            DatumExt, Framework, InferenceModelExt, IntoRunnable, TractError,
+        };
+        let onnx = |e: TractError| EvaluationError::Onnx {
+            path: path.to_path_buf(),
+            reason: format!("{e:#}"),
+        };
+        let mel_frames = seconds * MOTION_FRAME_HZ as usize * MEL_FRAMES_PER_MOTION_FRAME;
+        let plan = tract_onnx::onnx()
+            .model_for_path(path)
+            .and_then(|m| {
+                m.with_input_fact(0, f32::fact([1, mel_frames, N_MELS]).into())?
+                    .with_input_fact(1, f32::fact([1, seconds, NOISE_DIM]).into())?
+                    .into_optimized()?
+                    .into_runnable()
+            })
+            .map_err(onnx)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            seconds,
+            plan,
+        })
+    }
+}
+
+impl MotionSource for OnnxGenerator {
+    fn motion(&self, mel: Tensor<3>, noise: Tensor<3>) -> Result<Tensor<4>, EvaluationError> {
+        use tract_onnx::prelude::{IntoTValue, TractError, tvec};
+        let onnx = |e: TractError| EvaluationError::Onnx {
+            path: self.path.clone(),
+            reason: format!("{e:#}"),
+        };
+        let device = mel.device();
+        let [_, frames, _] = mel.dims();
+        if frames != self.seconds * MOTION_FRAME_HZ as usize * MEL_FRAMES_PER_MOTION_FRAME {
+            return Err(EvaluationError::Onnx {
+                path: self.path.clone(),
+                reason: format!(
+                    "planned for {} s windows, given {frames} frames",
+                    self.seconds
+                ),
+            });
+        }
+        let input = |t: Tensor<3>| {
+            let dims = t.dims();
+            tract_onnx::prelude::Tensor::from_shape(&dims, &values(t)).map(|t| t.into_tvalue())
+        };
+        let outputs = self
+            .plan
+            .run(tvec![
+                input(mel).map_err(onnx)?,
+                input(noise).map_err(onnx)?
+            ])
+            .map_err(onnx)?;
+        let motion = outputs[0]
+            .try_as_plain_ram()
+            .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
+            .map_err(onnx)?;
+        let frames = frames / MEL_FRAMES_PER_MOTION_FRAME;
+        if motion.len() != frames * MOTION_VALUES_PER_FRAME {
+            return Err(EvaluationError::Onnx {
+                path: self.path.clone(),
+                reason: format!("{} motion values for {frames} frames", motion.len()),
+            });
+        }
+        Ok(Tensor::from_data(
+            TensorData::new(motion, [1, frames, 13, 2]),
+            &device,
+        ))
+    }
+}
 
 /// The networks that measure SE and W-dis, when available.
 pub struct Judges<'a> {
@@ -99,6 +198,14 @@ pub enum EvaluationError {
         /// Why.
         source: MetricsError,
     },
+    /// An ONNX generator cannot be loaded or run.
+    #[error("{path}: {reason}")]
+    Onnx {
+        /// The file.
+        path: PathBuf,
+        /// tract's message.
+        reason: String,
+    },
     /// No piece is long enough for one window.
     #[error("no piece of {split} is {window_s} s long")]
     NoWindow {
@@ -112,7 +219,7 @@ pub enum EvaluationError {
 /// Generates every piece of `split` window by window (`window_s` each, noise drawn from
 /// `seed`) and compares it with the truth.
 pub fn evaluate(
-    generator: &Generator,
+    generator: &dyn MotionSource,
     split: &Split,
     window_s: usize,
     seed: u64,
@@ -141,7 +248,7 @@ pub fn evaluate(
                 Distribution::Normal(0.0, 1.0),
                 device,
             );
-            let fake = generator.forward(mel, noise);
+            let fake = generator.motion(mel, noise)?;
             let truth_values = piece.motion.as_flat()
                 [w * frames * MOTION_VALUES_PER_FRAME..(w + 1) * frames * MOTION_VALUES_PER_FRAME]
                 .to_vec();

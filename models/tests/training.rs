@@ -10,7 +10,7 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::MelExtractor;
 use conductor_models::dataset::Split;
-use conductor_models::evaluate::{Judges, evaluate};
+use conductor_models::evaluate::{Judges, OnnxGenerator, evaluate};
 use conductor_models::generator::onnx;
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
@@ -208,6 +208,33 @@ fn both_stages_train_resume_export_and_evaluate() {
         truth.f_measure > 0.9,
         "the dataset's own conductor: {truth:?}"
     );
+    // The exported file, run by tract, measures as the module does (same noise seed).
+    let exported = OnnxGenerator::open(&onnx_path, 10).unwrap();
+    let again = evaluate(&exported, &split, 10, 1, &judges, &device).unwrap();
+    assert_eq!(again.windows, report.windows);
+    let (a, b) = (again.metrics, report.metrics);
+    assert!(
+        (a.mse - b.mse).abs() <= 1e-4 * b.mse && (a.sd - b.sd).abs() <= 1e-4 * b.sd,
+        "tract {a:?} vs burn {b:?}"
+    );
+    // Keypoints within float rounding find the same strokes (one stroke more or less on the
+    // 20 s piece's ~30 beats would move F by ~0.03).
+    let f = |r: &conductor_models::evaluate::EvaluationReport| {
+        r.beat_alignment.as_ref().map_or(-1.0, |x| x.f_measure)
+    };
+    assert!(
+        (f(&again) - f(&report)).abs() < 0.02,
+        "{} vs {}",
+        f(&again),
+        f(&report)
+    );
+    let wrong = OnnxGenerator::open(&onnx_path, 30).unwrap();
+    let error = evaluate(&wrong, &split, 10, 1, &judges, &device).unwrap_err();
+    assert!(error.to_string().contains("30 s windows"), "{error}");
+    let error = OnnxGenerator::open(&root.path().join("none.onnx"), 10)
+        .err()
+        .unwrap();
+    assert!(error.to_string().contains("none.onnx"), "{error}");
 }
 
 fn beat_config(data: &Path, steps: usize) -> BeatConfig {

@@ -224,7 +224,9 @@ struct EvalArgs {
     /// The split.
     #[arg(long, default_value = "test")]
     split: String,
-    /// The generator: generator.bpk of a train-gan run, or the official .pt checkpoint.
+    /// The generator: generator.bpk of a train-gan run, the official .pt checkpoint, or an
+    /// exported .onnx (such as the bundled models/bundled/*.onnx), run by tract as the runtime
+    /// runs it.
     #[arg(long)]
     generator: PathBuf,
     /// An M²S-Net trained on the test split, for the sync error (.bpk, or the official
@@ -534,7 +536,15 @@ fn load_m2snet(path: &std::path::Path, device: &Device) -> Result<m2snet::M2SNet
 fn eval(args: &EvalArgs) -> Result<()> {
     use burn::module::Module as _;
     let device = Device::default();
-    let generator = load_generator(&args.generator, &device)?.valid();
+    let generator: Box<dyn conductor_models::evaluate::MotionSource> =
+        if args.generator.extension().is_some_and(|e| e == "onnx") {
+            Box::new(conductor_models::evaluate::OnnxGenerator::open(
+                &args.generator,
+                args.window_s,
+            )?)
+        } else {
+            Box::new(load_generator(&args.generator, &device)?.valid())
+        };
     let sync = args
         .sync_net
         .as_deref()
@@ -555,7 +565,7 @@ fn eval(args: &EvalArgs) -> Result<()> {
         critic: critic.as_ref(),
     };
     let report = conductor_models::evaluate::evaluate(
-        &generator,
+        generator.as_ref(),
         &split,
         args.window_s,
         args.seed,
