@@ -203,7 +203,7 @@ fn both_stages_train_resume_export_and_evaluate() {
     let m = report.metrics;
     assert!(m.mse.is_finite() && m.rde.is_finite() && m.sce.is_finite());
     assert!(report.w_dis.is_some_and(f64::is_finite) && report.se.is_none());
-    let truth = report.truth_beat_alignment.unwrap();
+    let truth = report.truth_beat_alignment.as_ref().unwrap();
     assert!(
         truth.f_measure > 0.9,
         "the dataset's own conductor: {truth:?}"

@@ -31,16 +31,6 @@ pub struct Batch {
 }
 
 impl Pieces {
-    /// Reads every piece of `split`.
-    pub fn load(split: &Split) -> Result<Self, DatasetError> {
-        let mut pieces = Self {
-            mels: Vec::new(),
-            motions: Vec::new(),
-        };
-        pieces.add(split)?;
-        Ok(pieces)
-    }
-
     /// Reads every piece of the split named `split` in each of `roots` (a root without that
     /// split adds none; none with it is the error of the first root's).
     pub fn load_all(roots: &[PathBuf], split: &str) -> Result<Self, DatasetError> {
@@ -55,18 +45,14 @@ impl Pieces {
             Split::open(first, split)?;
         }
         for root in with_split {
-            pieces.add(&Split::open(root, split)?)?;
+            let split = Split::open(root, split)?;
+            for i in 0..split.pieces.len() {
+                let piece = split.piece(i)?;
+                pieces.mels.push(piece.mel.as_flat().to_vec());
+                pieces.motions.push(piece.motion.as_flat().to_vec());
+            }
         }
         Ok(pieces)
-    }
-
-    fn add(&mut self, split: &Split) -> Result<(), DatasetError> {
-        for i in 0..split.pieces.len() {
-            let piece = split.piece(i)?;
-            self.mels.push(piece.mel.as_flat().to_vec());
-            self.motions.push(piece.motion.as_flat().to_vec());
-        }
-        Ok(())
     }
 
     /// 30 Hz frames of piece `i`.
