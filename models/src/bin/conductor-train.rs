@@ -436,7 +436,12 @@ fn report(run: &std::path::Path, output: Option<PathBuf>) -> Result<()> {
         for (step, scores) in &log.held_out {
             let cells: Vec<String> = names
                 .iter()
-                .map(|n| scores.get(*n).map_or("-".into(), |v| format!("{v:.3}")))
+                .map(|n| match scores.get(*n) {
+                    // Counts (pieces) are whole; scores get three decimals.
+                    Some(v) if v.fract() == 0.0 => format!("{v}"),
+                    Some(v) => format!("{v:.3}"),
+                    None => "-".into(),
+                })
                 .collect();
             println!("| {step} | {} |", cells.join(" | "));
         }
