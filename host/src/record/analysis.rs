@@ -116,9 +116,10 @@ pub fn tracking(control: &[ControlSample]) -> Option<Tracking> {
 pub struct Beats {
     /// The network's keypoints (the right wrist's lowest points).
     pub keypoints: BeatAlignment,
-    /// The robot's right hand as retargeted, before the safety limiter.
+    /// The robot's right hand as retargeted, before the safety limiter, scored where its
+    /// strokes are due to land (the commands' lead added).
     pub targets: Option<BeatAlignment>,
-    /// The robot's right hand as commanded.
+    /// The robot's right hand as commanded, scored likewise.
     pub commanded: Option<BeatAlignment>,
     /// The robot's right hand as measured: the beat the audience sees.
     pub measured: Option<BeatAlignment>,
@@ -245,25 +246,33 @@ pub fn image_units_per_m(retargeter: &Retargeter) -> Option<f64> {
     (shoulders > 1e-6).then(|| 0.2 / shoulders)
 }
 
-/// Beat alignment of the keypoints and of the robot's hand against `beats_s`.
+/// Beat alignment of the keypoints and of the robot's hand against `beats_s`. The loop sends
+/// each command `command_lead_s` (the servo lag it compensates) before the motion it asks for
+/// is due, so the targets' and the commands' ictus are scored that much later: when the
+/// strokes they ask for land, as the keypoints' and the measured hand's are.
 pub fn beats(
     keypoints: &[KeypointSample],
     control: &[ControlSample],
     beats_s: &[f64],
+    command_lead_s: f64,
     retargeter: &mut Retargeter,
     hinge_of_servo: &[usize],
 ) -> Option<Beats> {
     let motion = accepted_motion(keypoints)?;
-    let mut robot = |angles| {
+    let mut robot = |angles, lead_s: f64| {
         let (rate, y) = hand_height(control, angles, retargeter, hinge_of_servo)?;
         let span = y.len() as f64 / rate;
-        Some(align_ictus(&ictus_times_in(&y, rate), span, beats_s))
+        let ictus: Vec<f64> = ictus_times_in(&y, rate)
+            .into_iter()
+            .map(|t| t + lead_s)
+            .collect();
+        Some(align_ictus(&ictus, span, beats_s))
     };
     Some(Beats {
         keypoints: beat_alignment(&motion, beats_s),
-        targets: robot(Angles::Targets),
-        commanded: robot(Angles::Commanded),
-        measured: robot(Angles::Measured),
+        targets: robot(Angles::Targets, command_lead_s),
+        commanded: robot(Angles::Commanded, command_lead_s),
+        measured: robot(Angles::Measured, 0.0),
     })
 }
 
@@ -366,8 +375,10 @@ mod tests {
         assert!((grid[2] - 3.0).abs() < 1e-9);
     }
 
-    #[test]
-    fn a_servo_that_misses_reads_does_not_move_the_measured_hand() {
+    /// The bundled robot's retargeter, its servos' hinges, and 4 s of control cycles at 100 Hz
+    /// in which every joint swings at 1.5 Hz about its rest angle, the same in the targets, the
+    /// commands and the readings.
+    fn swinging_arms() -> (Retargeter, Vec<usize>, Vec<ControlSample>) {
         let robot = crate::robot::find("conductor").expect("bundled");
         let map = robot.servos.clone().expect("a servo map");
         let hinge_of_servo: Vec<usize> = map
@@ -381,10 +392,9 @@ mod tests {
             })
             .collect();
         let method = conductor_kinematics::retarget::Method::BoneDirection;
-        let mut retargeter = Retargeter::new(robot.model.clone(), method).expect("retargets");
+        let retargeter = Retargeter::new(robot.model.clone(), method).expect("retargets");
         let rest = retargeter.rest().to_vec();
         let n = hinge_of_servo.len();
-        // Every joint swinging at 1.5 Hz about its rest angle, read at 100 Hz for 4 s.
         let sample = |k: usize| {
             let t = k as f64 / 100.0;
             let mut s = ControlSample {
@@ -402,16 +412,26 @@ mod tests {
             };
             for (j, &h) in hinge_of_servo.iter().enumerate() {
                 let swing = 0.3 * (2.0 * std::f64::consts::PI * 1.5 * t).sin();
-                s.measured_rad[j] = (rest[h] + swing) as f32;
+                let angle = (rest[h] + swing) as f32;
+                s.targets_rad[j] = angle;
+                s.commanded_rad[j] = angle;
+                s.measured_rad[j] = angle;
             }
             s
         };
-        let whole: Vec<ControlSample> = (0..400).map(sample).collect();
+        let control = (0..400).map(sample).collect();
+        (retargeter, hinge_of_servo, control)
+    }
+
+    #[test]
+    fn a_servo_that_misses_reads_does_not_move_the_measured_hand() {
+        let (mut retargeter, hinge_of_servo, whole) = swinging_arms();
+        let n = hinge_of_servo.len();
         // Some servo misses its read in 19 cycles of 20 (a cycle that threw those away would
         // keep one in twenty), and one cycle in twenty hears no servo at all.
         let lossy: Vec<ControlSample> = (0..400)
             .map(|k| {
-                let mut s = sample(k);
+                let mut s = whole[k];
                 if k % 20 == 10 {
                     s.measured_rad[..n].fill(f32::NAN);
                 } else if k % 20 != 0 {
@@ -442,6 +462,42 @@ mod tests {
             ictus_times_in(&clean, rate).len(),
             ictus_times_in(&held, rate).len()
         );
+    }
+
+    #[test]
+    fn commands_are_scored_when_the_strokes_they_ask_for_land() {
+        let (mut retargeter, hinge_of_servo, control) = swinging_arms();
+        let (rate, y) = hand_height(&control, Angles::Measured, &mut retargeter, &hinge_of_servo)
+            .expect("a hand height");
+        // The beats where the measured hand strikes: the commands, the same angles sent 50 ms
+        // ahead of the motion they ask for, strike 50 ms before them.
+        let beats_s = ictus_times_in(&y, rate);
+        assert!(beats_s.len() >= 5, "{beats_s:?}");
+        let still = KeypointSample {
+            index: 0,
+            time_s: 0.0,
+            values: [0.5; MOTION_VALUES_PER_FRAME],
+            rejected: None,
+            arrived_s: 0.0,
+        };
+        let lead_s = 0.05;
+        let scored = beats(
+            &[still],
+            &control,
+            &beats_s,
+            lead_s,
+            &mut retargeter,
+            &hinge_of_servo,
+        )
+        .expect("beat alignment");
+        let offset = |a: &Option<BeatAlignment>| {
+            let a = a.as_ref().expect("an alignment");
+            a.median_offset_s.expect("an offset")
+        };
+        assert!(offset(&scored.measured).abs() < 1e-6, "{scored:?}");
+        for stage in [&scored.targets, &scored.commanded] {
+            assert!((offset(stage) - lead_s).abs() < 1e-6, "{scored:?}");
+        }
     }
 
     #[test]

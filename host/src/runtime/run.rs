@@ -493,6 +493,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
             &collected.keypoints,
             &collected.control,
             beats,
+            config.sync.servo_lag_s,
             &mut retargeter,
             &hinge_of_servo,
         )

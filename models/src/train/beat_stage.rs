@@ -24,8 +24,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::augment::{self, FEATURE_RANGE_DB};
-use super::run::{RunDir, read_json, write_json};
-use super::{TrainError, load_trained, save_trained, step_seed};
+use super::run::{RunDir, read_json};
+use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
 use crate::beat_network::BeatNetwork;
 use crate::beats::{self, Activation, Evidence};
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
@@ -39,7 +39,6 @@ pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
 /// Its optimiser's state.
 const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
 /// The held-out scores of the best checkpoint.
-const BEST_FILE: &str = "best.json";
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
 
@@ -217,13 +216,7 @@ pub fn train_beat_network(
             && best.is_none_or(|b| scores.score() > b.score())
         {
             best = Some(scores);
-            let path = run.file(BEST_BEAT_NETWORK_FILE);
-            trainer
-                .net
-                .valid()
-                .save_file(&path)
-                .map_err(|e| TrainError::checkpoint(&path, e))?;
-            write_json(&run.file(BEST_FILE), &scores)?;
+            save_best(run, trainer.net.valid(), BEST_BEAT_NETWORK_FILE, &scores)?;
         }
         if done % config.checkpoint_every.max(1) == 0 || done == config.steps {
             trainer.save(run)?;

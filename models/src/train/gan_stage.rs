@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::data::Pieces;
 use super::gradient_penalty::gradient_penalty;
 use super::run::{RunDir, read_json, write_json};
-use super::{TrainError, load_trained, save_trained, step_seed};
+use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
 use crate::contract::{MOTION_FRAME_HZ, NOISE_DIM};
 use crate::dataset::{Split, Window, windows};
 use crate::discriminator::Discriminator;
@@ -130,7 +130,6 @@ pub const SHAPE_FILE: &str = "generator.json";
 /// The best generator so far by held-out beat F.
 pub const BEST_GENERATOR_FILE: &str = "generator.best.bpk";
 /// The held-out scores of the best checkpoint.
-const BEST_FILE: &str = "best.json";
 const GENERATOR_OPTIMIZER: &str = "generator.optim.bpk";
 const CRITIC_OPTIMIZER: &str = "critic.optim.bpk";
 
@@ -309,13 +308,7 @@ pub fn train_gan(
             && best.is_none_or(|b| scores.beat_f > b.beat_f)
         {
             best = Some(scores);
-            let path = run.file(BEST_GENERATOR_FILE);
-            trainer
-                .generator
-                .valid()
-                .save_file(&path)
-                .map_err(|e| TrainError::checkpoint(&path, e))?;
-            write_json(&run.file(BEST_FILE), &scores)?;
+            save_best(run, trainer.generator.valid(), BEST_GENERATOR_FILE, &scores)?;
         }
         if done % config.checkpoint_every.max(1) == 0 || done == config.steps {
             trainer.save(run)?;

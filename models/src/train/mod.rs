@@ -99,6 +99,24 @@ fn save_trained<M: burn::module::Module + Clone>(
         .map_err(|e| TrainError::checkpoint(&path, e))
 }
 
+/// The file of a run's held-out scores at its best checkpoint.
+const BEST_FILE: &str = "best.json";
+
+/// Writes the run's best network so far to `net_file` and its held-out scores to
+/// [`BEST_FILE`].
+fn save_best<M: burn::module::Module>(
+    run: &RunDir,
+    net: M,
+    net_file: &str,
+    scores: &impl serde::Serialize,
+) -> Result<(), TrainError> {
+    let path = run.file(net_file);
+    net.save_file(&path)
+        .map_err(|e| TrainError::checkpoint(&path, e))?;
+    write_json(&run.file(BEST_FILE), scores)?;
+    Ok(())
+}
+
 /// Reads back what [`save_trained`] wrote; `fresh` holds the optimiser's place while it loads.
 fn load_trained<M: burn::module::Module + Clone>(
     run: &RunDir,

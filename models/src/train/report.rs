@@ -41,6 +41,8 @@ pub struct RunLog {
 
 /// Fields that say where a record is, not how the run goes.
 const NOT_CURVES: [&str; 3] = ["step", "steps", "seconds"];
+/// Held-out fields that count what was scored (the table's columns, not curves to plot).
+const HELD_OUT_COUNTS: [&str; 1] = ["pieces"];
 
 /// Reads `log.jsonl` of the run in `dir`.
 pub fn read_log(dir: &Path) -> Result<RunLog, RunError> {
@@ -85,7 +87,10 @@ pub fn read_log(dir: &Path) -> Result<RunLog, RunError> {
                 .iter()
                 .filter_map(|(name, v)| Some((name.clone(), v.as_f64()?)))
                 .collect();
-            for (name, v) in &scores {
+            for (name, v) in scores
+                .iter()
+                .filter(|(name, _)| !HELD_OUT_COUNTS.contains(&name.as_str()))
+            {
                 held_out_curves
                     .entry(format!("held_out.{name}"))
                     .or_default()
@@ -226,7 +231,7 @@ mod tests {
             r#"{"step":1,"steps":3,"loss":4.0,"seconds":1.0}"#,
             r#"{"step":2,"steps":3,"loss":3.0,"seconds":1.0,"held_out":{"beat_f":0.2}}"#,
             // Killed after step 2's checkpoint at 1: resumed, step 2 again, then 3.
-            r#"{"step":2,"steps":3,"loss":2.5,"seconds":1.5,"held_out":{"beat_f":0.3}}"#,
+            r#"{"step":2,"steps":3,"loss":2.5,"seconds":1.5,"held_out":{"beat_f":0.3,"pieces":4}}"#,
             r#"{"step":3,"steps":3,"loss":2.0,"seconds":1.0,"held_out":{"beat_f":0.4}}"#,
             r#"{"step":4,"steps":"#,
         ]);
@@ -239,6 +244,8 @@ mod tests {
         assert_eq!(log.held_out.len(), 2);
         assert_eq!(log.held_out[0].0, 2);
         assert_eq!(log.held_out[0].1["beat_f"], 0.3);
+        // A count is the table's, not a curve.
+        assert_eq!(log.held_out[0].1["pieces"], 4.0);
 
         let png = dir.path().join("curves.png");
         draw_curves(&log.curves, &png).unwrap();

@@ -524,6 +524,10 @@ pub struct BenchArgs {
     /// alignment beside the file path's.
     #[arg(long, requires = "conduct")]
     pub live: bool,
+    /// With --conduct: the configuration (TOML, as `conductor conduct --config`; its model,
+    /// robot, sync and safety settings) instead of the defaults, to compare settings or models.
+    #[arg(long, requires = "conduct")]
+    pub config: Option<PathBuf>,
     /// With --conduct or --beats: a folder of pieces (NAME.wav + NAME.beats.json, or folders
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
     #[arg(long, requires = "piece_benches")]

@@ -106,11 +106,12 @@ pub fn pieces_in(dir: &Path) -> Result<Vec<BenchPiece>, BenchConductError> {
     Ok(pieces)
 }
 
-/// Conducts each piece on `config` (with `faults` injected by the simulator; `live`: played in
-/// real time through the live path); returns each run's report.
+/// Conducts each piece on `config` (read from `config_origin`; with `faults` injected by the
+/// simulator; `live`: played in real time through the live path); returns each run's report.
 pub fn run(
     pieces: &[BenchPiece],
     config: &ConductConfig,
+    config_origin: &Path,
     faults: Option<&Scenario>,
     live: bool,
     mut progress: impl FnMut(&str),
@@ -120,7 +121,7 @@ pub fn run(
         progress(&piece.name);
         let report = conduct(ConductRun {
             config,
-            config_origin: Path::new("the defaults"),
+            config_origin,
             input: ConductInput::File {
                 samples: piece.samples.clone(),
                 label: piece.name.clone(),
@@ -225,7 +226,7 @@ fn ms(v: Option<f64>) -> String {
 /// The figures as text: one row a piece, then the latency budget of the first.
 pub fn report(results: &[(String, ConductReport)]) -> String {
     let mut s = String::new();
-    s += "piece                          servo lag  beat F (keypoints / robot)  robot tempo ratio  median ictus − beat, ms (keypoints / commanded / robot)\n";
+    s += "piece                          servo lag  beat F (keypoints / robot)  robot tempo ratio  median ictus − beat, ms (keypoints / commanded, when due / robot)\n";
     let mut robot_offsets = Vec::new();
     for (name, r) in results {
         let b = r.beats.as_ref();

@@ -47,24 +47,28 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Some(dir) => bench::conduct::pieces_in(dir)?,
             None => vec![bench::conduct::demo_piece()?],
         };
-        let config = ConductConfig::default();
+        let (config, origin) = match &args.config {
+            Some(path) => (ConductConfig::load(path)?, path.clone()),
+            None => (ConductConfig::default(), PathBuf::from("the defaults")),
+        };
         let faults = args
             .faults
             .as_deref()
             .map(super::sim::read_checked_scenario)
             .transpose()?;
-        let results = bench::conduct::run(&pieces, &config, None, false, |name| {
+        let results = bench::conduct::run(&pieces, &config, &origin, None, false, |name| {
             eprintln!("conducting {name} …");
         })?;
         say_raw!("{}", bench::conduct::report(&results));
         if let Some(scenario) = faults {
-            let faulted = bench::conduct::run(&pieces, &config, Some(&scenario), false, |name| {
-                eprintln!("conducting {name} with the faults …");
-            })?;
+            let faulted =
+                bench::conduct::run(&pieces, &config, &origin, Some(&scenario), false, |name| {
+                    eprintln!("conducting {name} with the faults …");
+                })?;
             say_raw!("\n{}", bench::conduct::faults_report(&results, &faulted));
         }
         if args.live {
-            let live = bench::conduct::run(&pieces, &config, None, true, |name| {
+            let live = bench::conduct::run(&pieces, &config, &origin, None, true, |name| {
                 eprintln!("conducting {name} through the live path …");
             })?;
             say_raw!("\n{}", bench::conduct::live_report(&results, &live));
