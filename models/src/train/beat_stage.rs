@@ -38,7 +38,6 @@ pub const BEAT_NETWORK_FILE: &str = "beat_network.bpk";
 pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
 /// Its optimiser's state.
 const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
-/// The held-out scores of the best checkpoint.
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
 

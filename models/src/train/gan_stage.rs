@@ -129,7 +129,6 @@ pub const CRITIC_FILE: &str = "critic.bpk";
 pub const SHAPE_FILE: &str = "generator.json";
 /// The best generator so far by held-out beat F.
 pub const BEST_GENERATOR_FILE: &str = "generator.best.bpk";
-/// The held-out scores of the best checkpoint.
 const GENERATOR_OPTIMIZER: &str = "generator.optim.bpk";
 const CRITIC_OPTIMIZER: &str = "critic.optim.bpk";
 
