@@ -288,8 +288,9 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     );
 
     // Beat alignment of the keypoints and of the robot's measured hand, against the demo's
-    // known beats: the strokes are locked to the tracked beats, one per beat (the network
-    // alone struck about twice per beat here, F 0.5), and every stage keeps the ictus.
+    // known beats: the strokes are locked to the tracked beats, one per beat (the streaming
+    // network bundled before December 24 struck about twice per beat here alone, F 0.5), and
+    // every stage keeps the ictus.
     let beats = &report["beats"];
     assert_eq!(beats["keypoints"]["beats"], 48);
     let f = |stage: &str| beats[stage]["f_measure"].as_f64().expect("F");
