@@ -11,8 +11,8 @@ use conductor_models::MelExtractor;
 use conductor_models::generator::{self, onnx};
 use conductor_models::synthetic::{Renderer, SyntheticPlan, write_synthetic_piece};
 use conductor_models::train::{
-    BeatConfig, GanConfig, M2SNetConfig, Negatives, RunDir, train_beat_network, train_gan,
-    train_m2snet,
+    BEST_FILE, BeatConfig, GanConfig, HELD_OUT_COUNTS, M2SNetConfig, Negatives, RunDir,
+    train_beat_network, train_gan, train_m2snet,
 };
 use conductor_models::{beat_network, checkpoint, m2snet};
 
@@ -437,8 +437,7 @@ fn report(run: &std::path::Path, output: Option<PathBuf>) -> Result<()> {
             let cells: Vec<String> = names
                 .iter()
                 .map(|n| match scores.get(*n) {
-                    // Counts (pieces) are whole; scores get three decimals.
-                    Some(v) if v.fract() == 0.0 => format!("{v}"),
+                    Some(v) if HELD_OUT_COUNTS.contains(&n.as_str()) => format!("{v}"),
                     Some(v) => format!("{v:.3}"),
                     None => "-".into(),
                 })
@@ -446,7 +445,7 @@ fn report(run: &std::path::Path, output: Option<PathBuf>) -> Result<()> {
             println!("| {step} | {} |", cells.join(" | "));
         }
     }
-    let best = run.join("best.json");
+    let best = run.join(BEST_FILE);
     if best.is_file() {
         let text = std::fs::read_to_string(&best)
             .with_context(|| format!("reading {}", best.display()))?;

@@ -31,7 +31,7 @@ pub use m2snet_stage::{
 pub use pairs::{
     HARD_GAP_S, Negatives, Pairs, SUPER_HARD_SHIFT_S, build_pairs, window_seconds_needed,
 };
-pub use report::{Curve, RunLog, draw_curves, read_log};
+pub use report::{Curve, HELD_OUT_COUNTS, RunLog, draw_curves, read_log};
 pub use run::{RunDir, RunError, RunState, read_json, write_json};
 
 use std::path::{Path, PathBuf};
@@ -100,7 +100,7 @@ fn save_trained<M: burn::module::Module + Clone>(
 }
 
 /// The file of a run's held-out scores at its best checkpoint.
-const BEST_FILE: &str = "best.json";
+pub const BEST_FILE: &str = "best.json";
 
 /// Writes the run's best network so far to `net_file` and its held-out scores to
 /// [`BEST_FILE`].

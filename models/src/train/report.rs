@@ -42,7 +42,7 @@ pub struct RunLog {
 /// Fields that say where a record is, not how the run goes.
 const NOT_CURVES: [&str; 3] = ["step", "steps", "seconds"];
 /// Held-out fields that count what was scored (the table's columns, not curves to plot).
-const HELD_OUT_COUNTS: [&str; 1] = ["pieces"];
+pub const HELD_OUT_COUNTS: [&str; 1] = ["pieces"];
 
 /// Reads `log.jsonl` of the run in `dir`.
 pub fn read_log(dir: &Path) -> Result<RunLog, RunError> {
