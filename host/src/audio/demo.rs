@@ -23,6 +23,11 @@ pub fn demo() -> Result<(Vec<f32>, Vec<f64>), AudioError> {
     Ok((samples, beats))
 }
 
+/// The demo's downbeats, s (the first beat of every bar).
+pub fn demo_downbeats() -> Vec<f64> {
+    serde_json::from_str::<BeatTimes>(BEATS).map_or_else(|_| Vec::new(), |b| b.downbeats)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -20,6 +20,8 @@ pub const SILENCE_LEVEL: f32 = 0.25;
 /// The lowest bands (the features put the highest band first) whose flux is the accent that
 /// tells downbeats: bass notes and chord changes.
 const ACCENT_BANDS: usize = 32;
+/// Bands of [`Activation::harmony`]: the lowest 64 mel bands pooled in pairs.
+pub const HARMONY_BANDS: usize = 32;
 /// Time constant of the peak the flux is divided by, s.
 const PEAK_DECAY_S: f32 = 5.0;
 /// The least peak the flux is divided by: a tenth of a typical note onset's flux (a 10 dB rise
@@ -45,18 +47,34 @@ pub struct Activation {
     pub accent: f32,
     /// Whether the frame is silent ([`SILENCE_LEVEL`]).
     pub silent: bool,
+    /// The compressed amplitudes of the frame's lowest 64 bands, pooled in pairs (lowest
+    /// last, as the features order them): the spectrum the metre compares across beats to
+    /// hear the harmony change.
+    pub harmony: [f32; HARMONY_BANDS],
 }
 
 impl Activation {
     /// A beat network's activations of a frame (`beat`, `downbeat` in [0, 1]; the downbeat is
-    /// the accent), with the frame's `bands` for silence. Non-finite values count as 0.
+    /// the accent), with the frame's `bands` for silence and the harmony. Non-finite values
+    /// count as 0.
     pub fn from_network(beat: f32, downbeat: f32, bands: &[f32]) -> Self {
+        let mut levels = [0.0; N_MELS];
+        for (l, b) in levels.iter_mut().zip(bands) {
+            *l = level(unit(*b));
+        }
         Self {
             beat: unit(beat),
             accent: unit(downbeat),
             silent: is_silent(bands),
+            harmony: harmony(&levels),
         }
     }
+}
+
+/// The lowest 64 of a frame's band levels, pooled in pairs.
+fn harmony(levels: &[f32; N_MELS]) -> [f32; HARMONY_BANDS] {
+    let low = &levels[N_MELS - 2 * HARMONY_BANDS..];
+    std::array::from_fn(|k| 0.5 * (low[2 * k] + low[2 * k + 1]))
 }
 
 /// `v` clamped to [0, 1], non-finite as 0: how activations and bands are read.
@@ -108,11 +126,13 @@ impl OnsetActivation {
         let bands = bands.map(unit);
         let silent = is_silent(&bands);
         let bands = bands.map(level);
+        let harmony = harmony(&bands);
         let Some(previous) = self.previous.replace(bands) else {
             return Activation {
                 beat: 0.0,
                 accent: 0.0,
                 silent,
+                harmony,
             };
         };
         let mut flux = 0.0f32;
@@ -137,6 +157,7 @@ impl OnsetActivation {
                 beat: 0.0,
                 accent: 0.0,
                 silent,
+                harmony,
             };
         }
         self.peak = (self.peak * self.decay).max(flux).max(PEAK_FLOOR);
@@ -147,6 +168,7 @@ impl OnsetActivation {
             beat,
             accent,
             silent,
+            harmony,
         }
     }
 }

@@ -8,7 +8,8 @@
 //!   position in the beat as one hidden state — filtered forward frame by frame (causal: the
 //!   tempo, the next beat predicted ahead and a confidence at every frame; "no beat" when not
 //!   confident or silent), or decoded whole by Viterbi for files;
-//! - [`metre`]: which beat of the bar each beat is, from the accents.
+//! - [`metre`]: which beat of the bar each beat is, from the beats' bass accents, harmony
+//!   changes and levels.
 //!
 //! On them, the lock of the network's strokes onto the beats: [`lock`] for a file (the whole
 //! piece known) and [`live`] for a stream (the network's latest strokes onto the predicted
@@ -68,7 +69,6 @@ impl BeatTrack {
     fn from_beats(
         beats: Vec<f64>,
         confidence: Vec<f64>,
-        accents: &[f64],
         mode: &str,
         in_bar: Option<(Vec<usize>, usize)>,
     ) -> Self {
@@ -79,7 +79,6 @@ impl BeatTrack {
         if let (Some(&last), Some(&(_, bpm))) = (beats.last(), tempo_curve.last()) {
             tempo_curve.push((last, bpm));
         }
-        let in_bar = in_bar.or_else(|| metre::beats_in_bar(accents));
         let (beats_in_bar, beats_per_bar) = match in_bar {
             Some((in_bar, n)) => (in_bar, Some(n)),
             None => (Vec::new(), None),
@@ -179,7 +178,6 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
     let mut beats = Vec::new();
     let mut confidence = Vec::new();
     let mut in_bar = Vec::new();
-    let mut accents = Vec::new();
     let mut bar_length = None;
     let mut last_next_in_bar = None;
     for &activation in activations {
@@ -187,7 +185,6 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
         if estimate.beat {
             beats.push(estimate.time_s);
             confidence.push(estimate.confidence);
-            accents.push(f64::from(activation.accent));
             // The bar as predicted before this beat.
             if let Some((k, n)) = last_next_in_bar {
                 in_bar.push(k);
@@ -213,13 +210,13 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
         }
         _ => None,
     };
-    let track = BeatTrack::from_beats(beats, confidence, &accents, "online", bar);
+    let track = BeatTrack::from_beats(beats, confidence, "online", bar);
     (track, estimates)
 }
 
 /// Tracks a whole piece offline: the Viterbi path of the bar pointer, kept where the causal
 /// tracker is confident (its median confidence over [`CONFIDENCE_LOOKAHEAD_S`] after each beat)
-/// and the music is not silent, and the bar from the accents of the whole piece.
+/// and the music is not silent, and the bar from the cues of the whole piece's beats.
 pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
     track_offline_activations(&activations(mel), Evidence::Onsets)
 }
@@ -232,9 +229,8 @@ pub fn track_offline_activations(activations: &[Activation], evidence: Evidence)
     let beat_activations: Vec<f32> = activations.iter().map(|a| a.beat).collect();
     let fps = f64::from(MEL_FRAME_HZ);
     let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;
-    let mut beats = Vec::new();
+    let mut frames = Vec::new();
     let mut confidence = Vec::new();
-    let mut accents = Vec::new();
     for (frame, _) in offline::viterbi_beats(&space, &beat_activations) {
         let mut reach: Vec<f64> = estimates[frame..(frame + lookahead).min(estimates.len())]
             .iter()
@@ -246,17 +242,14 @@ pub fn track_offline_activations(activations: &[Activation], evidence: Evidence)
             .iter()
             .all(|a| a.silent);
         if sure >= online::CONFIDENT && !silent {
-            beats.push(frame as f64 / fps);
+            frames.push(frame);
             confidence.push(sure);
-            let from = frame.saturating_sub(2);
-            let to = (frame + 3).min(activations.len());
-            accents.push(
-                activations[from..to]
-                    .iter()
-                    .map(|a| f64::from(a.accent))
-                    .fold(0.0, f64::max),
-            );
         }
     }
-    BeatTrack::from_beats(beats, confidence, &accents, "offline", None)
+    let bar = metre::beats_in_bar(
+        &metre::beat_cues(activations, &frames),
+        &metre::beat_counts(&frames),
+    );
+    let beats = frames.iter().map(|&f| f as f64 / fps).collect();
+    BeatTrack::from_beats(beats, confidence, "offline", bar)
 }

@@ -212,7 +212,7 @@ impl OnlineTracker {
         if beat {
             self.last_beat_frame = Some(t);
         }
-        self.metre.push(activation.accent, beat);
+        self.metre.push(&activation, beat, tau);
         let next = if countdown == 0 { tau } else { countdown };
         BeatEstimate {
             time_s: t as f64 / fps,

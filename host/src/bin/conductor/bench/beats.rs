@@ -1,12 +1,15 @@
 //! `conductor bench --beats`: conductor's beat tracker, causal and offline, beside aubio's causal
 //! tracker and librosa's offline one on the same pieces with known beats, every tracker scored
-//! by mir_eval (`host/bench/beats_reference.py`); and the causal tracker's CPU time.
+//! by mir_eval (`host/bench/beats_reference.py`); the bars conductor's trackers name, against
+//! the scores' downbeats; and the causal tracker's CPU time.
 
 use std::path::Path;
 use std::time::Instant;
 
 use conductor_models::MelExtractor;
-use conductor_models::beats::{track_offline as onset_offline, track_online as onset_online};
+use conductor_models::beats::{
+    BeatTrack, track_offline as onset_offline, track_online as onset_online,
+};
 use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
@@ -36,6 +39,27 @@ pub struct TrackerScore {
     pub estimated: Vec<f64>,
 }
 
+/// The bar one of conductor's trackers names for a piece.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BarScore {
+    /// Beats per bar, when the tracker names a bar.
+    pub beats_per_bar: Option<usize>,
+    /// F-measure within ±70 ms of its downbeats against the score's (when it names a bar and
+    /// the score has downbeats).
+    pub downbeat_f: Option<f64>,
+}
+
+impl BarScore {
+    fn of(track: &BeatTrack, piece: &BenchPiece) -> Self {
+        let span = piece.beats.last().copied().unwrap_or(0.0) + 1.0;
+        Self {
+            beats_per_bar: track.beats_per_bar,
+            downbeat_f: (track.beats_per_bar.is_some() && !piece.downbeats.is_empty())
+                .then(|| align_ictus(&track.downbeats, span, &piece.downbeats).f_measure),
+        }
+    }
+}
+
 /// One piece's scores, by tracker, in the order of [`trackers`].
 #[derive(Clone, Debug)]
 pub struct PieceScores {
@@ -43,8 +67,26 @@ pub struct PieceScores {
     pub name: String,
     /// Its beats.
     pub reference: Vec<f64>,
+    /// Its score's beats per bar (from its second bar), when its downbeats are known.
+    pub reference_bar: Option<usize>,
     /// `(tracker, score)`.
     pub scores: Vec<(String, TrackerScore)>,
+    /// `(tracker, bar)` for conductor's trackers, in the order of [`CONDUCTOR_TRACKERS`].
+    pub bars: Vec<(&'static str, BarScore)>,
+}
+
+/// Conductor's trackers, which also name the bar.
+pub const CONDUCTOR_TRACKERS: [&str; 4] = [ONLINE, NETWORK_ONLINE, OFFLINE, NETWORK_OFFLINE];
+
+/// The beats per bar of a score: how many beats lie from its second downbeat to its third
+/// (the first bar may be a pickup).
+fn score_bar(beats: &[f64], downbeats: &[f64]) -> Option<usize> {
+    let (from, to) = (*downbeats.get(1)?, *downbeats.get(2)?);
+    let n = beats
+        .iter()
+        .filter(|b| **b >= from - 1e-3 && **b < to - 1e-3)
+        .count();
+    (n > 0).then_some(n)
 }
 
 /// The whole benchmark.
@@ -125,6 +167,7 @@ pub fn run(
 ) -> Result<BeatsBench, BenchBeatsError> {
     let network = Tracker::network(beat_network.clone())?;
     let mut inputs = Vec::new();
+    let mut bars = Vec::new();
     let mut online_s = 0.0;
     let mut network_s = 0.0;
     let mut audio_s = 0.0;
@@ -137,7 +180,7 @@ pub fn run(
             })?;
         // The causal tracker frame by frame, as the live path runs it.
         let started = Instant::now();
-        let online = onset_online(&mel).0.beats;
+        let online = onset_online(&mel).0;
         online_s += started.elapsed().as_secs_f64();
         // The same on the network's activations, the network streamed.
         let mut stream = network.stream()?;
@@ -152,8 +195,16 @@ pub fn run(
         }
         network_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
-        let offline = onset_offline(&mel).beats;
-        let network_offline = network.offline(&mel)?.beats;
+        let offline = onset_offline(&mel);
+        let network_offline = network.offline(&mel)?;
+        // The bar of the streamed network's tracker, from its causal twin (equal, tested).
+        let network_online_bar = BarScore::of(&network.online(&mel)?.0, piece);
+        bars.push(vec![
+            (ONLINE, BarScore::of(&online, piece)),
+            (NETWORK_ONLINE, network_online_bar),
+            (OFFLINE, BarScore::of(&offline, piece)),
+            (NETWORK_OFFLINE, BarScore::of(&network_offline, piece)),
+        ]);
         let path = work_dir.join(format!("piece-{k}.wav"));
         conductor_models::wav::write_pcm16(&path, &piece.samples, 1, SAMPLE_RATE_HZ).map_err(
             |source| BenchBeatsError::Write {
@@ -166,10 +217,10 @@ pub fn run(
             "audio": path,
             "reference": piece.beats,
             "estimates": {
-                ONLINE: online,
-                OFFLINE: offline,
+                ONLINE: online.beats,
+                OFFLINE: offline.beats,
                 NETWORK_ONLINE: network_online,
-                NETWORK_OFFLINE: network_offline,
+                NETWORK_OFFLINE: network_offline.beats,
             },
         }));
     }
@@ -201,13 +252,16 @@ pub fn run(
         .pieces
         .into_iter()
         .zip(pieces)
-        .map(|(mut scored, piece)| PieceScores {
+        .zip(bars)
+        .map(|((mut scored, piece), bars)| PieceScores {
             name: scored.name,
             reference: piece.beats.clone(),
+            reference_bar: score_bar(&piece.beats, &piece.downbeats),
             scores: trackers()
                 .iter()
                 .filter_map(|t| Some((t.to_string(), scored.scores.remove(*t)?)))
                 .collect(),
+            bars,
         })
         .collect();
     Ok(BeatsBench {
@@ -282,9 +336,68 @@ pub fn report(bench: &BeatsBench) -> String {
             rows.len()
         ));
     }
+    out.push_str(&bars_report(bench));
     out.push_str(&format!(
         "\ncausal tracker (activations + filtering), ms of CPU per 10 ms of audio (goal ≤ 1): onsets {:.3}, network streamed {:.3}\n",
         bench.online_ms_per_10ms, bench.network_ms_per_10ms
     ));
+    out
+}
+
+/// The bars conductor's trackers name (aubio's and librosa's trackers name none): per piece
+/// the beats per bar and the downbeats' F (±70 ms) against the score's, "–" where no bar is
+/// named; then, per tracker, how many bars it named, how many of them have the score's length,
+/// and the median downbeat F over the pieces it named one for.
+fn bars_report(bench: &BeatsBench) -> String {
+    let mut out = String::from("\n| piece | score's bar |");
+    for t in CONDUCTOR_TRACKERS {
+        out.push_str(&format!(" {t}: bar · downbeat F |"));
+    }
+    out.push_str(&format!(
+        "\n|---|---|{}\n",
+        "---|".repeat(CONDUCTOR_TRACKERS.len())
+    ));
+    for piece in &bench.pieces {
+        out.push_str(&format!(
+            "| {} | {} |",
+            piece.name,
+            piece.reference_bar.map_or("–".into(), |n| n.to_string())
+        ));
+        for (_, bar) in &piece.bars {
+            out.push_str(&match (bar.beats_per_bar, bar.downbeat_f) {
+                (Some(n), Some(f)) => format!(" {n} · {f:.2} |"),
+                (Some(n), None) => format!(" {n} |"),
+                _ => " – |".into(),
+            });
+        }
+        out.push('\n');
+    }
+    out.push_str(
+        "\n| tracker | bars named | of the score's length | median downbeat F where named |\n|---|---|---|---|\n",
+    );
+    for (k, tracker) in CONDUCTOR_TRACKERS.iter().enumerate() {
+        let named: Vec<(&PieceScores, &BarScore)> = bench
+            .pieces
+            .iter()
+            .filter_map(|p| Some((p, &p.bars.get(k)?.1)))
+            .filter(|(_, b)| b.beats_per_bar.is_some())
+            .collect();
+        let right = named
+            .iter()
+            .filter(|(p, b)| p.reference_bar.is_some() && b.beats_per_bar == p.reference_bar)
+            .count();
+        let mut f: Vec<f64> = named.iter().filter_map(|(_, b)| b.downbeat_f).collect();
+        f.sort_by(f64::total_cmp);
+        let median = match f.len() {
+            0 => "–".to_string(),
+            n if n % 2 == 1 => format!("{:.2}", f[n / 2]),
+            n => format!("{:.2}", 0.5 * (f[n / 2 - 1] + f[n / 2])),
+        };
+        out.push_str(&format!(
+            "| {tracker} | {} of {} | {right} | {median} |\n",
+            named.len(),
+            bench.pieces.len()
+        ));
+    }
     out
 }

@@ -25,6 +25,8 @@ pub struct BenchPiece {
     pub samples: Arc<Vec<f32>>,
     /// Its beats, s.
     pub beats: Vec<f64>,
+    /// Its downbeats, s (empty when its beats file has none).
+    pub downbeats: Vec<f64>,
 }
 
 /// Why a piece could not be loaded or run.
@@ -56,6 +58,7 @@ pub fn demo_piece() -> Result<BenchPiece, BenchConductError> {
         name: "bach-bwv101.7 (demo)".into(),
         samples: Arc::new(samples),
         beats,
+        downbeats: demo::demo_downbeats(),
     })
 }
 
@@ -89,15 +92,15 @@ pub fn pieces_in(dir: &Path) -> Result<Vec<BenchPiece>, BenchConductError> {
         }
         let samples = load_for_features(&audio)
             .map_err(|e| unreadable(&audio, conductor_host::error_chain(&e)))?;
-        let beats = BeatTimes::read(&beats)
-            .map_err(|e| unreadable(&beats, conductor_host::error_chain(&e)))?
-            .beats;
+        let times = BeatTimes::read(&beats)
+            .map_err(|e| unreadable(&beats, conductor_host::error_chain(&e)))?;
         pieces.push(BenchPiece {
             name: entry
                 .file_name()
                 .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
             samples: Arc::new(samples),
-            beats,
+            beats: times.beats,
+            downbeats: times.downbeats,
         });
     }
     if pieces.is_empty() {
