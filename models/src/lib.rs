@@ -8,6 +8,7 @@
 //! - [`features`]: the official M²S-GAN mel features, bit-for-bit the pipeline of the official
 //!   code (librosa + OpenCV), which is the network's input contract;
 //! - [`figure`]: what the PNG figures share (the bundled font, the PNG writer);
+//! - [`heap`]: keeping large tensors' memory in the process between uses (glibc);
 //! - [`kernels`]: CPU kernels for the music encoder's residual layers and pools, which the
 //!   runtime runs inside tract's plan;
 //! - [`motion`]: keypoint sequences, the network's output;
@@ -32,6 +33,7 @@ pub mod contract;
 pub mod dataset;
 pub mod features;
 pub mod figure;
+pub mod heap;
 pub mod kernels;
 pub mod metrics;
 pub mod motion;

@@ -27,7 +27,6 @@
 
 pub mod bounded;
 pub mod fused_layers;
-pub mod heap;
 pub mod listener;
 pub mod model_file;
 pub mod offline;

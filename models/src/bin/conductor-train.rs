@@ -357,6 +357,8 @@ impl From<NegativesArg> for Negatives {
 const CHECK_SECONDS: usize = 5;
 
 fn main() -> std::process::ExitCode {
+    // Only speed depends on it: where the allocator refuses, tensors are page-faulted afresh.
+    conductor_models::heap::keep_large_allocations();
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -27,7 +27,7 @@ use cli::{Cli, Command};
 
 fn main() -> std::process::ExitCode {
     // Only speed depends on it: where the allocator refuses, tensors are page-faulted afresh.
-    conductor_host::inference::heap::keep_large_allocations();
+    conductor_models::heap::keep_large_allocations();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Conduct(args) => commands::conduct::conduct_command(&args),

@@ -1,10 +1,12 @@
-//! Keeps the generator's large intermediate tensors in the process's heap between uses.
+//! Keeps large tensors in the process's heap between uses (the runtime's generation and
+//! `conductor-train`'s steps).
 //!
 //! glibc hands every allocation above its mmap threshold (32 MB at most, by default) straight
 //! back to the kernel when it is freed, so each of the music encoder's 22–44 MB tensors of a
 //! minute of music is fresh memory on every run, faulted in 4 kB at a time: a fifth of the
-//! generation's time. Raising the threshold (and the heap's trim threshold with it) lets freed
-//! tensors be reused, as onnxruntime's arena does.
+//! generation's time. A training step allocates and frees such tensors too, every step.
+//! Raising the threshold (and the heap's trim threshold with it) lets freed tensors be reused,
+//! as onnxruntime's arena and PyTorch's CPU allocator cache do.
 
 /// The largest allocation kept in the heap, and the free memory its top may hold, in bytes.
 const KEEP_BYTES: i32 = 1 << 30;
