@@ -182,8 +182,9 @@ impl BarStatistics {
     /// The bar length and the count (modulo it) of its downbeats, and the t of its grouping.
     /// Beats are grouped first in twos or threes, whichever phase's downbeats stand out most
     /// (t); twos pair into bars of four when the first of each pair stands out from the second
-    /// ([`FOUR_MIN_T`]): a four-beat bar's third beat is stronger than its second and fourth,
-    /// so against those alone a bar of two would always win. `None` before any beat.
+    /// ([`FOUR_MIN_T`]). A four-beat bar's third beat is nearly as strong as its first, so the
+    /// bar of two, which counts both as downbeats, stands out more than the bar of four would:
+    /// whether the twos pair up is a question of its own. `None` before any beat.
     fn best(&self) -> Option<(usize, usize, f64)> {
         let mut best: Option<(usize, usize, f64)> = None;
         for (k, &n) in BAR_LENGTHS.iter().enumerate().take(2) {
@@ -199,6 +200,7 @@ impl BarStatistics {
         }
         match best {
             Some((2, phase, t)) => {
+                // BAR_LENGTHS[2] is the bar of four.
                 let fours = &self.positions[2];
                 let (first, second) = (fours[phase], fours[phase + 2]);
                 let pairs = t_statistic(first, second);

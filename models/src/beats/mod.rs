@@ -110,16 +110,19 @@ impl BeatTrack {
         Some(bpm[bpm.len() / 2])
     }
 
-    /// One line for people: `"156 beats at 120 BPM, 4 to the bar"` (tempo and bar when known).
+    /// One line for people: `"156 beats at 120 BPM, 4 to the bar"` (the tempo when known; "no
+    /// clear bar" where the metre names none).
     pub fn summary(&self) -> String {
         let tempo = self
             .median_bpm()
             .map(|bpm| format!(" at {bpm:.0} BPM"))
             .unwrap_or_default();
-        let bar = self
-            .beats_per_bar
-            .map(|n| format!(", {n} to the bar"))
-            .unwrap_or_default();
+        let bar = match self.beats_per_bar {
+            Some(n) => format!(", {n} to the bar"),
+            // The metre names a bar only where its downbeats stand out.
+            None if !self.beats.is_empty() => ", no clear bar".into(),
+            None => String::new(),
+        };
         format!("{} beats{tempo}{bar}", self.beats.len())
     }
 }
