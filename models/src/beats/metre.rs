@@ -19,11 +19,11 @@ pub const BAR_LENGTHS: [usize; 3] = [2, 3, 4];
 /// The least t (downbeats against the other beats, on the summed cues) for a bar to be
 /// reported from a whole piece. Chosen on the beat network's 81 held-out pieces (composed
 /// pieces and folk tunes, none of the bench's composers): with the offline tracker's beats on
-/// the onset function, the bar is reported for 25 of them, with downbeat F ≥ 0.8 on 14 and
+/// the onset function, the bar is reported for 25 of them, with downbeat F ≥ 0.8 on 15 and
 /// below 0.4 on 5 (the earlier rule, which always named a bar: 80, 10 and 51).
 pub const BAR_MIN_T: f64 = 3.0;
 /// The same for the live tracker, which tests its bar again at every beat and so would meet
-/// a chance contrast sooner or later: on the same pieces 21 bars, F ≥ 0.8 on 6, below 0.4 on 9
+/// a chance contrast sooner or later: on the same pieces 21 bars, F ≥ 0.8 on 6, below 0.4 on 8
 /// (some of them named late in the piece; the earlier rule: 81, 3 and 66).
 pub const LIVE_BAR_MIN_T: f64 = 4.0;
 /// The least t of a pair's first beats against its second for two-beat groups to pair into
@@ -441,6 +441,30 @@ fn median_interval(beat_frames: &[usize]) -> f64 {
         .map_or(1.0, |&i| i.max(1) as f64)
 }
 
+/// A beat's place in the bar while the bar is not known.
+pub const UNKNOWN_PLACE: usize = usize::MAX;
+
+/// Gives the beats whose place in the bar was not known (before the bar stood out, or while it
+/// did not: [`UNKNOWN_PLACE`]) the place that follows, by their counts ([`beat_counts`]), from
+/// the nearest known beat before them (from the first known, for the beats before it), in bars
+/// of `n`. False when no place is known.
+pub fn fill_places(places: &mut [usize], counts: &[usize], n: usize) -> bool {
+    let Some(first) = places.iter().position(|&p| p != UNKNOWN_PLACE) else {
+        return false;
+    };
+    let n = n.max(1) as i64;
+    let mut anchor = first;
+    for j in 0..places.len().min(counts.len()) {
+        if places[j] != UNKNOWN_PLACE {
+            anchor = j;
+            continue;
+        }
+        let offset = counts[j] as i64 - counts[anchor] as i64;
+        places[j] = (places[anchor] as i64 + offset).rem_euclid(n) as usize;
+    }
+    true
+}
+
 /// Each beat's cues from the whole piece's activations (offline): the spans either side of a
 /// beat reach to its neighbours, or a median interval where the tracker left beats out.
 pub fn beat_cues(activations: &[Activation], beat_frames: &[usize]) -> Vec<BeatCues> {
@@ -570,6 +594,17 @@ mod tests {
         // The beat after the gap (count 14) is the bar's third.
         assert_eq!(in_bar[13], 2);
         assert!(in_bar.iter().zip(&counts).all(|(k, c)| *k == c % 3));
+    }
+
+    #[test]
+    fn unknown_places_follow_the_known_ones_by_count() {
+        let u = UNKNOWN_PLACE;
+        // Known from the third beat; lost after the fifth; a beat left out at count 7.
+        let mut places = vec![u, u, 0, 1, 2, u, u, u];
+        let counts = [0, 1, 2, 3, 4, 5, 7, 8];
+        assert!(fill_places(&mut places, &counts, 3));
+        assert_eq!(places, [1, 2, 0, 1, 2, 0, 2, 0]);
+        assert!(!fill_places(&mut [u, u], &[0, 1], 3));
     }
 
     #[test]

@@ -193,7 +193,7 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
                 in_bar.push(k);
                 bar_length = Some(n);
             } else {
-                in_bar.push(usize::MAX);
+                in_bar.push(metre::UNKNOWN_PLACE);
             }
         }
         if estimate.next_beat_s.is_some() {
@@ -201,18 +201,15 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
         }
         estimates.push(estimate);
     }
-    // Beats before the bar was known take their places counting back from the first known.
-    let known = in_bar.iter().position(|&k| k != usize::MAX);
-    let bar = match (known, bar_length) {
-        (Some(first), Some(n)) => {
-            let start = in_bar[first];
-            for (j, place) in in_bar.iter_mut().enumerate().take(first) {
-                *place = (start + n * (first + 1) - (first - j)) % n;
-            }
-            Some((in_bar, n))
-        }
-        _ => None,
-    };
+    let frames: Vec<usize> = estimates
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.beat)
+        .map(|(t, _)| t)
+        .collect();
+    let bar = bar_length.and_then(|n| {
+        metre::fill_places(&mut in_bar, &metre::beat_counts(&frames), n).then_some((in_bar, n))
+    });
     let track = BeatTrack::from_beats(beats, confidence, "online", bar);
     (track, estimates)
 }
