@@ -447,14 +447,17 @@ pub const UNKNOWN_PLACE: usize = usize::MAX;
 /// Gives the beats whose place in the bar was not known (before the bar stood out, or while it
 /// did not: [`UNKNOWN_PLACE`]) the place that follows, by their counts ([`beat_counts`]), from
 /// the nearest known beat before them (from the first known, for the beats before it), in bars
-/// of `n`. False when no place is known.
+/// of `n`. False when no place is known (or `counts` is shorter than `places`).
 pub fn fill_places(places: &mut [usize], counts: &[usize], n: usize) -> bool {
     let Some(first) = places.iter().position(|&p| p != UNKNOWN_PLACE) else {
         return false;
     };
+    if counts.len() < places.len() {
+        return false;
+    }
     let n = n.max(1) as i64;
     let mut anchor = first;
-    for j in 0..places.len().min(counts.len()) {
+    for j in 0..places.len() {
         if places[j] != UNKNOWN_PLACE {
             anchor = j;
             continue;
@@ -605,6 +608,7 @@ mod tests {
         assert!(fill_places(&mut places, &counts, 3));
         assert_eq!(places, [1, 2, 0, 1, 2, 0, 2, 0]);
         assert!(!fill_places(&mut [u, u], &[0, 1], 3));
+        assert!(!fill_places(&mut [0, u], &[0], 3));
     }
 
     #[test]
