@@ -58,22 +58,23 @@ impl Activation {
     /// the accent), with the frame's `bands` for silence and the harmony. Non-finite values
     /// count as 0.
     pub fn from_network(beat: f32, downbeat: f32, bands: &[f32]) -> Self {
-        let mut levels = [0.0; N_MELS];
-        for (l, b) in levels.iter_mut().zip(bands) {
-            *l = level(unit(*b));
-        }
+        // Only the lowest bands' levels are needed (a band missing from `bands` counts as 0).
+        let low: [f32; 2 * HARMONY_BANDS] = std::array::from_fn(|k| {
+            bands
+                .get(N_MELS - 2 * HARMONY_BANDS + k)
+                .map_or(0.0, |b| level(unit(*b)))
+        });
         Self {
             beat: unit(beat),
             accent: unit(downbeat),
             silent: is_silent(bands),
-            harmony: harmony(&levels),
+            harmony: harmony(&low),
         }
     }
 }
 
-/// The lowest 64 of a frame's band levels, pooled in pairs.
-fn harmony(levels: &[f32; N_MELS]) -> [f32; HARMONY_BANDS] {
-    let low = &levels[N_MELS - 2 * HARMONY_BANDS..];
+/// The levels of a frame's lowest 64 bands, pooled in pairs.
+fn harmony(low: &[f32; 2 * HARMONY_BANDS]) -> [f32; HARMONY_BANDS] {
     std::array::from_fn(|k| 0.5 * (low[2 * k] + low[2 * k + 1]))
 }
 
@@ -126,7 +127,9 @@ impl OnsetActivation {
         let bands = bands.map(unit);
         let silent = is_silent(&bands);
         let bands = bands.map(level);
-        let harmony = harmony(&bands);
+        let harmony = harmony(&std::array::from_fn(|k| {
+            bands[N_MELS - 2 * HARMONY_BANDS + k]
+        }));
         let Some(previous) = self.previous.replace(bands) else {
             return Activation {
                 beat: 0.0,

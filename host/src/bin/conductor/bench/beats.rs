@@ -318,16 +318,7 @@ pub fn report(bench: &BeatsBench) -> String {
         let Some(rows) = by_tracker.get(tracker) else {
             continue;
         };
-        let median = |k: usize| {
-            let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();
-            v.sort_by(f64::total_cmp);
-            let n = v.len();
-            if n % 2 == 1 {
-                v[n / 2]
-            } else {
-                0.5 * (v[n / 2 - 1] + v[n / 2])
-            }
-        };
+        let median = |k: usize| median(rows.iter().map(|r| r[k]).collect()).unwrap_or(0.0);
         out.push_str(&format!(
             "| {tracker} | {:.2} | {:.2} | {:.2} | {} |\n",
             median(0),
@@ -342,6 +333,17 @@ pub fn report(bench: &BeatsBench) -> String {
         bench.online_ms_per_10ms, bench.network_ms_per_10ms
     ));
     out
+}
+
+/// The median (of the middle two for an even count); `None` when empty.
+fn median(mut values: Vec<f64>) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(values[n / 2]),
+        _ => Some(0.5 * (values[n / 2 - 1] + values[n / 2])),
+    }
 }
 
 /// The bars conductor's trackers name (aubio's and librosa's trackers name none): per piece
@@ -386,13 +388,8 @@ fn bars_report(bench: &BeatsBench) -> String {
             .iter()
             .filter(|(p, b)| p.reference_bar.is_some() && b.beats_per_bar == p.reference_bar)
             .count();
-        let mut f: Vec<f64> = named.iter().filter_map(|(_, b)| b.downbeat_f).collect();
-        f.sort_by(f64::total_cmp);
-        let median = match f.len() {
-            0 => "–".to_string(),
-            n if n % 2 == 1 => format!("{:.2}", f[n / 2]),
-            n => format!("{:.2}", 0.5 * (f[n / 2 - 1] + f[n / 2])),
-        };
+        let median = median(named.iter().filter_map(|(_, b)| b.downbeat_f).collect())
+            .map_or("–".to_string(), |f| format!("{f:.2}"));
         out.push_str(&format!(
             "| {tracker} | {} of {} | {right} | {median} |\n",
             named.len(),
