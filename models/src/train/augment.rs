@@ -1,6 +1,7 @@
-//! Making rendered music sound like other rooms, microphones and gains, on the features
-//! themselves (levels in dB below the reference), so that one rendered piece serves many
-//! conditions. The beat network and the generator's stages train on it.
+//! Making rendered music sound like other rooms, microphones and gains (and, for the beat
+//! network, like slower instruments), on the features themselves (levels in dB below the
+//! reference), so that one rendered piece serves many conditions. The beat network and the
+//! generator's stages train on it.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -72,5 +73,69 @@ pub(super) fn room(db: &mut [f32], frames: usize, rng: &mut impl Rng) {
     if rng.random_bool(0.5) {
         let gain = rng.random_range(-6.0f32..6.0);
         db.iter_mut().for_each(|d| *d += gain);
+    }
+}
+
+/// With probability ½, makes every note of `db` (`frames` × 128 levels in dB) speak as slowly
+/// as a bowed string or a pad: each band's power rises towards the music's with a time constant
+/// of 20–150 ms, and falls with it at once. The beats stay where the notes begin, so a network
+/// learns that a slow swell's beat is at its start, not where its flux peaks (FluidR3's strings
+/// made the onset trackers 0.2 s late).
+pub(super) fn slow_attacks(db: &mut [f32], frames: usize, rng: &mut impl Rng) {
+    if !rng.random_bool(0.5) {
+        return;
+    }
+    let rise_s = rng.random_range(0.02f32..0.15);
+    let follow = 1.0 - (-1.0 / (rise_s * MEL_FRAME_HZ as f32)).exp();
+    for b in 0..N_MELS {
+        // The window starts where the music already sounds.
+        let mut heard = db.get(b).copied().unwrap_or(0.0);
+        for t in 0..frames {
+            let slot = &mut db[t * N_MELS + b];
+            heard = if *slot > heard {
+                // The swell follows the power, then back to dB.
+                let (p, h) = (10f32.powf(*slot / 10.0), 10f32.powf(heard / 10.0));
+                10.0 * (h + follow * (p - h)).max(1e-12).log10()
+            } else {
+                *slot
+            };
+            *slot = heard;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn slow_attacks_delay_each_rise_and_keep_each_fall() {
+        // Every band: silence, a note 20 dB under the reference for 0.5 s, then silence.
+        let frames = 135;
+        let level = |t: usize| {
+            if (45..90).contains(&t) {
+                -20.0f32
+            } else {
+                -80.0
+            }
+        };
+        let clean: Vec<f32> = (0..frames * N_MELS).map(|i| level(i / N_MELS)).collect();
+        let slowed = (0..64u64)
+            .find_map(|seed| {
+                let mut db = clean.clone();
+                slow_attacks(&mut db, frames, &mut ChaCha8Rng::seed_from_u64(seed));
+                (db != clean).then_some(db)
+            })
+            .expect("half the windows are slowed");
+        let at = |t: usize| slowed[t * N_MELS + 7];
+        // Before the note and after it, nothing moves; the note starts lower and swells.
+        assert_eq!(at(44), -80.0);
+        assert_eq!(at(90), -80.0);
+        assert!(at(45) < -21.0, "the first frame is already {}", at(45));
+        assert!((45..89).all(|t| at(t + 1) >= at(t)));
+        // The slowest rise (150 ms) has come within 0.5 dB of the note 0.4 s into it.
+        assert!(at(81) > -20.5, "{}", at(81));
     }
 }

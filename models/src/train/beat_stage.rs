@@ -4,9 +4,9 @@
 //!
 //! Augmentation works on the features themselves (levels in dB below the reference), so that
 //! one rendered piece serves many conditions: a tempo stretch (the frames resampled, the beats
-//! moved alike), reverberation (each band's power smeared by an exponential tail), a
-//! microphone's and a room's colour (a tilt and a bump across the bands), background noise and
-//! a gain. The targets are Böck's: 1 on a beat's frame, ½ on the frames either side; the loss is
+//! moved alike), slower attacks (each band's rise smoothed, its fall kept), reverberation (each
+//! band's power smeared by an exponential tail), a microphone's and a room's colour (a tilt and
+//! a bump across the bands), background noise and a gain. The targets are Böck's: 1 on a beat's frame, ½ on the frames either side; the loss is
 //! the binary cross-entropy of the beat and (half weighted) the downbeat. Adam.
 //!
 //! Every `eval_every` steps the network runs over each held-out piece whole and the causal and
@@ -328,6 +328,7 @@ impl Window {
                 db[j * N_MELS + b] = FEATURE_RANGE_DB * (v - 1.0);
             }
         }
+        augment::slow_attacks(&mut db, frames, rng);
         augment::room(&mut db, frames, rng);
         let mel = db
             .iter()
