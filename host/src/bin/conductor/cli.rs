@@ -86,7 +86,8 @@ pub struct ConfigOverrides {
     #[arg(long, value_enum)]
     pub sync: Option<conductor_host::runtime::config::SyncMode>,
     /// What the beat trackers follow: `onsets` (the onset function, the default) or `network`
-    /// (the bundled beat network).
+    /// (the bundled beat network: better on ensemble music and strings, but it beats plain
+    /// music with audible half-beats at slow tempi twice as fast; README "Keeping time").
     #[arg(long, value_enum)]
     pub tracker: Option<conductor_host::runtime::config::BeatTracker>,
     /// The generator's noise seed.
