@@ -1,6 +1,6 @@
 //! The bundled beat network run with tract: streamed frame by frame it gives what the whole
-//! piece run at once gives (the network is causal), and on the demo piece the trackers on its
-//! activations find the known beats.
+//! piece run at once gives (the network is causal), and on the demo piece and on chords that
+//! swell like bowed strings the trackers on its activations find the known beats.
 
 use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
 use conductor_models::contract::N_MELS;
@@ -95,5 +95,62 @@ fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
         assert_eq!(track.mode, if online { "online" } else { "offline" });
         let found = align_ictus(&track.beats, 32.0, &known);
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
+    }
+}
+
+/// Chords that swell like bowed strings: on each of `beats_s` a chord whose amplitude rises
+/// linearly over `attack_s` and is held to the next beat (a 20 ms release), the bass on every
+/// fourth.
+fn swelling_chords(beats_s: &[f64], attack_s: f64, seconds: f64) -> Vec<f32> {
+    let rate = f64::from(conductor_models::contract::SAMPLE_RATE_HZ);
+    let mut audio = vec![0.0f32; (seconds * rate) as usize];
+    let chords = [
+        [261.6, 329.6, 392.0],
+        [293.7, 349.2, 440.0],
+        [246.9, 293.7, 392.0],
+        [261.6, 329.6, 392.0],
+    ];
+    for (j, b) in beats_s.iter().enumerate() {
+        let mut tones = chords[j % chords.len()].to_vec();
+        if j % 4 == 0 {
+            tones.push(98.0);
+        }
+        let start = (b * rate) as usize;
+        let end = beats_s.get(j + 1).copied().unwrap_or(seconds);
+        let stop = ((end * rate) as usize).min(audio.len());
+        for (k, sample) in audio[start..stop].iter_mut().enumerate() {
+            let t = k as f64 / rate;
+            let left = (stop - start - k) as f64 / rate;
+            let envelope = 0.15 * (t / attack_s).min(1.0) * (left / 0.02).min(1.0);
+            let tone: f64 = tones
+                .iter()
+                .flat_map(|hz| {
+                    (1..=4).map(move |h| {
+                        (2.0 * std::f64::consts::PI * hz * f64::from(h) * t).sin() / f64::from(h)
+                    })
+                })
+                .sum();
+            *sample += (envelope * tone) as f32;
+        }
+    }
+    audio
+}
+
+#[test]
+fn the_network_puts_the_beat_where_a_slow_swell_begins() {
+    // Swells of 0.3 s at 100 BPM: the beat is where each begins (where a string player's bow
+    // starts), not where it is loudest or rises fastest.
+    let beats: Vec<f64> = (0..32).map(|k| 0.5 + f64::from(k) * 0.6).collect();
+    let mel = MelExtractor::new()
+        .extract(&swelling_chords(&beats, 0.3, 20.0))
+        .expect("features");
+    let network = BeatNetwork::load(bundled_network()).expect("network");
+    let offline = beats::track_offline(&network, &mel).expect("offline");
+    let (online, _) = beats::track_online(&network, &mel).expect("online");
+    for (mode, found) in [("offline", offline.beats), ("online", online.beats)] {
+        let aligned = align_ictus(&found, 20.0, &beats);
+        assert!(aligned.f_measure >= 0.9, "{mode}: {aligned:?}");
+        let offset = aligned.median_offset_s.expect("matched beats");
+        assert!(offset.abs() <= 0.045, "{mode}: median offset {offset} s");
     }
 }
