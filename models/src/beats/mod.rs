@@ -180,12 +180,14 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
     let mut estimates = Vec::with_capacity(activations.len());
     let mut beats = Vec::new();
     let mut confidence = Vec::new();
+    let mut frames = Vec::new();
     let mut in_bar = Vec::new();
     let mut bar_length = None;
     let mut last_next_in_bar = None;
-    for &activation in activations {
+    for (t, &activation) in activations.iter().enumerate() {
         let estimate = tracker.push(activation);
         if estimate.beat {
+            frames.push(t);
             beats.push(estimate.time_s);
             confidence.push(estimate.confidence);
             // The bar as predicted before this beat.
@@ -201,12 +203,6 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
         }
         estimates.push(estimate);
     }
-    let frames: Vec<usize> = estimates
-        .iter()
-        .enumerate()
-        .filter(|(_, e)| e.beat)
-        .map(|(t, _)| t)
-        .collect();
     let bar = bar_length.and_then(|n| {
         metre::fill_places(&mut in_bar, &metre::beat_counts(&frames), n).then_some((in_bar, n))
     });

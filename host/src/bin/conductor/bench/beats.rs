@@ -8,13 +8,14 @@ use std::time::Instant;
 
 use conductor_models::MelExtractor;
 use conductor_models::beats::{
-    BeatTrack, track_offline as onset_offline, track_online as onset_online,
+    BeatTrack, Evidence, track_offline as onset_offline, track_offline_activations,
+    track_online as onset_online, track_online_activations,
 };
 use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
 use super::conduct::BenchPiece;
-use conductor_host::beats::{BeatNetworkError, Tracker};
+use conductor_host::beats::{BeatNetwork, BeatNetworkError, BeatStream};
 use conductor_host::inference::ModelFile;
 
 /// The trackers conductor brings: the causal tracker on the onset function (the runtime's).
@@ -165,7 +166,7 @@ pub fn run(
     work_dir: &Path,
     beat_network: &ModelFile,
 ) -> Result<BeatsBench, BenchBeatsError> {
-    let network = Tracker::network(beat_network.clone())?;
+    let network = BeatNetwork::load(beat_network.clone())?;
     let mut inputs = Vec::new();
     let mut bars = Vec::new();
     let mut online_s = 0.0;
@@ -183,7 +184,7 @@ pub fn run(
         let online = onset_online(&mel).0;
         online_s += started.elapsed().as_secs_f64();
         // The same on the network's activations, the network streamed.
-        let mut stream = network.stream()?;
+        let mut stream = BeatStream::new(beat_network.clone())?;
         let started = Instant::now();
         let mut network_online = Vec::new();
         for t in 0..mel.frames() {
@@ -196,9 +197,14 @@ pub fn run(
         network_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
         let offline = onset_offline(&mel);
-        let network_offline = network.offline(&mel)?;
-        // The bar of the streamed network's tracker, from its causal twin (equal, tested).
-        let network_online_bar = BarScore::of(&network.online(&mel)?.0, piece);
+        // The network run once over the whole piece for the offline pass and for the bar of the
+        // streamed tracker, which its causal twin on these activations gives (equal, tested).
+        let activations = network.activations(&mel)?;
+        let network_offline = track_offline_activations(&activations, Evidence::Network);
+        let network_online_bar = BarScore::of(
+            &track_online_activations(&activations, Evidence::Network).0,
+            piece,
+        );
         bars.push(vec![
             (ONLINE, BarScore::of(&online, piece)),
             (NETWORK_ONLINE, network_online_bar),
