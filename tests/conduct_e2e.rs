@@ -6,7 +6,7 @@
 //! MCAP log (its channels and JSON schemas), the beat plot; and the page, opened in headless
 //! Chromium, draws frames of both views. And the same demo through the live path (played in
 //! real time as a microphone would hear it), its strokes locked live to the predicted beats, on
-//! the onset tracker and on the streamed beat network.
+//! the streamed beat network (the default) and on the onset tracker.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -467,26 +467,26 @@ fn conduct_live_strikes_on_the_beats_it_predicts_not_after_them() {
 }
 
 #[test]
-fn conduct_live_on_the_beat_network_keeps_time() {
+fn conduct_live_on_the_onset_tracker_keeps_time() {
     let _turn = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let work = tempfile::tempdir().expect("temp");
-    let dir = work.path().join("live-network");
+    let dir = work.path().join("live-onsets");
     let out = Command::new(conductor_binary())
-        .args(["conduct", "--live", "--tracker", "network", "--record"])
+        .args(["conduct", "--live", "--tracker", "onsets", "--record"])
         .arg(&dir)
         .output()
         .expect("runs");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     let report = read_json(&dir.join("report.json"));
-    assert_eq!(report["config"]["sync"]["tracker"], "network");
+    assert_eq!(report["config"]["sync"]["tracker"], "onsets");
     assert_eq!(
         report["outcome"]["stop"]["kind"], "end-of-music",
         "{stderr}"
     );
-    // The streamed beat network's causal tracker, locking the strokes live: one stroke per
-    // beat at the robot's hand, most of them on the beat (the onset tracker's bound less its
-    // measured margin: the network found 0.87–0.95 of the demo's beats live).
+    // The causal tracker on the onset function (the default until the beat network), locking
+    // the strokes live: one stroke per beat at the robot's hand, most of them on the beat (it
+    // found 0.92–0.95 of the demo's beats live).
     let beats = &report["beats"];
     assert_eq!(report["beats_reference"], "known");
     let measured = &beats["measured"];

@@ -72,8 +72,14 @@ fn a_file_that_is_not_a_beat_network_is_refused_naming_it() {
 }
 
 #[test]
-fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
-    let (_, known) = demo();
+fn beats_on_the_command_line_follows_the_network_by_default() {
+    let (mel, known) = demo();
+    let network = BeatNetwork::load(bundled_network()).expect("network");
+    let offline = beats::track_offline(&network, &mel).expect("offline");
+    let (online_track, _) = beats::track_online(&network, &mel).expect("online");
+    // The onset tracker's beats differ, so the comparison below tells which tracker ran.
+    let onsets = conductor_models::beats::track_offline(&mel);
+    assert_ne!(onsets.beats, offline.beats);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/demo");
     let dir = tempfile::tempdir().expect("temp dir");
     for online in [false, true] {
@@ -82,7 +88,6 @@ fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
         command
             .arg("beats")
             .arg(root.join("bach-bwv101.7.flac"))
-            .args(["--tracker", "network"])
             .arg("-o")
             .arg(&out);
         if online {
@@ -93,6 +98,14 @@ fn beats_network_on_the_command_line_writes_what_the_trackers_find() {
         assert!(run.status.success(), "{stderr}");
         let track: conductor_models::beats::BeatTrack = conductor_tests::read_json_as(&out);
         assert_eq!(track.mode, if online { "online" } else { "offline" });
+        let expected = if online { &online_track } else { &offline };
+        assert_eq!(track.beats.len(), expected.beats.len(), "online {online}");
+        for (got, want) in track.beats.iter().zip(&expected.beats) {
+            assert!(
+                (got - want).abs() < 1e-6,
+                "online {online}: {got} against {want}"
+            );
+        }
         let found = align_ictus(&track.beats, 32.0, &known);
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
     }

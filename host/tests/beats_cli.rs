@@ -36,8 +36,14 @@ fn beats_are_found_offline_and_online_and_junk_is_a_clear_error() {
     let truth = write_piece(&wav);
     for online in [false, true] {
         let out = dir.path().join(format!("beats-{online}.json"));
+        // The onset tracker: the network takes this piece's soft half-beats for beats online
+        // (README "Keeping time"); the default, the network, is tested in beat_network.rs.
         let mut command = conductor();
-        command.arg("beats").arg(&wav).arg("-o").arg(&out);
+        command
+            .arg("beats")
+            .arg(&wav)
+            .args(["--tracker", "onsets", "-o"])
+            .arg(&out);
         if online {
             command.arg("--online");
         }

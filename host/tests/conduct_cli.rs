@@ -23,7 +23,7 @@ fn config_show_prints_the_defaults_then_the_file_then_the_flags() {
     assert_eq!(shown["robot"].as_str(), Some("conductor"));
     assert_eq!(shown["bus"].as_str(), Some("sim"));
     assert_eq!(shown["rates"]["control_hz"].as_float(), Some(100.0));
-    assert_eq!(shown["sync"]["tracker"].as_str(), Some("onsets"));
+    assert_eq!(shown["sync"]["tracker"].as_str(), Some("network"));
 
     let dir = tempfile::tempdir().expect("temp");
     let file = dir.path().join("conductor.toml");
@@ -41,13 +41,13 @@ fn config_show_prints_the_defaults_then_the_file_then_the_flags() {
         "--control-hz",
         "200",
         "--tracker",
-        "network",
+        "onsets",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let shown: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).expect("TOML");
     assert_eq!(shown["robot"].as_str(), Some("conductor-3dof"));
     assert_eq!(shown["rates"]["control_hz"].as_float(), Some(200.0));
-    assert_eq!(shown["sync"]["tracker"].as_str(), Some("network"));
+    assert_eq!(shown["sync"]["tracker"].as_str(), Some("onsets"));
     assert_eq!(shown["limits"]["velocity_scale"].as_float(), Some(0.5));
 }
 

@@ -14,7 +14,7 @@
 //!
 //! [sync]
 //! mode = "beats"             # strokes locked to the tracked beats, or "none"
-//! tracker = "onsets"         # the trackers follow the onset function, or "network" (the beat network)
+//! tracker = "network"        # the trackers follow the beat network, or "onsets" (the onset function)
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -160,9 +160,9 @@ pub enum SyncMode {
 #[serde(rename_all = "kebab-case")]
 pub enum BeatTracker {
     /// The onset function of the generator's own mel frames (spectral flux).
-    #[default]
     Onsets,
     /// The bundled beat network's activations (tract; streamed on the live path).
+    #[default]
     Network,
 }
 

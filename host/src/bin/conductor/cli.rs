@@ -85,9 +85,9 @@ pub struct ConfigOverrides {
     /// live predicted by the causal tracker (the default); `none`: the network's own timing.
     #[arg(long, value_enum)]
     pub sync: Option<conductor_host::runtime::config::SyncMode>,
-    /// What the beat trackers follow: `onsets` (the onset function, the default) or `network`
-    /// (the bundled beat network: better on ensemble music and strings, but it beats plain
-    /// music with audible half-beats at slow tempi twice as fast; README "Keeping time").
+    /// What the beat trackers follow: `network` (the bundled beat network, the default) or
+    /// `onsets` (the onset function: better on plain music with audible half-beats at slow
+    /// tempi, which the network beats twice as fast; README "Keeping time").
     #[arg(long, value_enum)]
     pub tracker: Option<conductor_host::runtime::config::BeatTracker>,
     /// The generator's noise seed.
@@ -441,8 +441,8 @@ pub struct GenerateArgs {
     /// piece from its features; `none`: the network's own timing.
     #[arg(long, value_enum, default_value = "beats")]
     pub sync: conductor_host::runtime::config::SyncMode,
-    /// What the beat tracker follows: the onset function or the bundled beat network.
-    #[arg(long, value_enum, default_value = "onsets")]
+    /// What the beat tracker follows: the bundled beat network or the onset function.
+    #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
     /// Output .npy file.
     #[arg(short, long)]
@@ -466,9 +466,9 @@ pub struct BeatsArgs {
     /// instead of the offline pass over the whole piece.
     #[arg(long)]
     pub online: bool,
-    /// What the tracker follows: the onset function (what `generate` and `conduct` use by
-    /// default) or the bundled beat network's activations (trained; see models/README.md).
-    #[arg(long, value_enum, default_value = "onsets")]
+    /// What the tracker follows: the bundled beat network's activations (what `generate` and
+    /// `conduct` use by default; trained, see models/README.md) or the onset function.
+    #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
     /// Write the beats as JSON (beats, downbeats, beats_in_bar, tempo_curve, confidence).
     #[arg(short, long)]
