@@ -225,6 +225,8 @@ fn conduct_with_no_arguments_conducts_the_demo_and_writes_a_recording_and_a_page
     assert!(stderr.contains("view.html"), "{stderr}");
 
     let report = read_json(&dir.join("report.json"));
+    // The default trackers follow the beat network.
+    assert_eq!(report["config"]["sync"]["tracker"], "network");
     let outcome = &report["outcome"];
     assert_eq!(outcome["stop"]["kind"], "end-of-music", "{stderr}");
     assert_eq!(outcome["soft_stopped"], true);
