@@ -1,6 +1,7 @@
 //! The bundled beat network run with tract: streamed frame by frame it gives what the whole
 //! piece run at once gives (the network is causal), and on the demo piece and on chords that
-//! swell like bowed strings the trackers on its activations find the known beats.
+//! swell like bowed strings the trackers on its activations find the known beats; in silence,
+//! noise, a held chord and clicks at 30 and 400 BPM they invent none.
 
 use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
 use conductor_models::contract::N_MELS;
@@ -165,5 +166,98 @@ fn the_network_puts_the_beat_where_a_slow_swell_begins() {
         assert!(aligned.f_measure >= 0.9, "{mode}: {aligned:?}");
         let offset = aligned.median_offset_s.expect("matched beats");
         assert!(offset.abs() <= 0.045, "{mode}: median offset {offset} s");
+    }
+}
+
+/// Clicks (5 ms of a 2 kHz tone) every `interval_s` for `seconds`.
+fn clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
+    let rate = f64::from(conductor_models::contract::SAMPLE_RATE_HZ);
+    let mut audio = vec![0.0f32; (seconds * rate) as usize];
+    let mut t = 0.25;
+    while t < seconds {
+        let start = (t * rate) as usize;
+        for (k, s) in audio
+            .iter_mut()
+            .skip(start)
+            .take((0.005 * rate) as usize)
+            .enumerate()
+        {
+            *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
+        }
+        t += interval_s;
+    }
+    audio
+}
+
+#[test]
+fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_track() {
+    let network = BeatNetwork::load(bundled_network()).expect("network");
+    let track = |audio: &[f32]| {
+        let mel = MelExtractor::new().extract(audio).expect("features");
+        let offline = beats::track_offline(&network, &mel).expect("offline");
+        let (online, _) = beats::track_online(&network, &mel).expect("online");
+        [offline, online]
+    };
+    let rate = conductor_models::contract::SAMPLE_RATE_HZ as usize;
+    for track in track(&vec![0.0f32; 10 * rate]) {
+        assert!(
+            track.beats.is_empty(),
+            "silence, {}: {:?}",
+            track.mode,
+            track.beats
+        );
+    }
+    // White noise (a fixed linear congruential sequence) and a held chord.
+    let mut state = 12345u32;
+    let noise: Vec<f32> = (0..10 * rate)
+        .map(|_| {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        })
+        .collect();
+    let chord: Vec<f32> = (0..10 * rate)
+        .map(|k| {
+            let t = k as f32 / rate as f32;
+            0.2 * ((2.0 * std::f32::consts::PI * 220.0 * t).sin()
+                + (2.0 * std::f32::consts::PI * 277.2 * t).sin())
+        })
+        .collect();
+    for (name, audio) in [("noise", &noise), ("chord", &chord)] {
+        for track in track(audio) {
+            assert!(
+                track.beats.len() <= 2,
+                "{name}, {}: {:?}",
+                track.mode,
+                track.beats
+            );
+        }
+    }
+    // 400 BPM: too fast to conduct. No steady beat: at most the causal tracker's two guesses as
+    // the clicks begin (0.24 and 0.74 s: its confidence builds from the first frames), and
+    // none faster than the network's fastest tempo.
+    for track in track(&clicks(0.15, 12.0)) {
+        assert!(track.beats.len() <= 2, "{}: {:?}", track.mode, track.beats);
+        for w in track.beats.windows(2) {
+            let gap = w[1] - w[0];
+            assert!(
+                gap >= 60.0 / conductor_models::beats::state_space::NETWORK_MAX_BPM - 0.02,
+                "{}: beats {gap} s apart",
+                track.mode
+            );
+        }
+    }
+    // 30 BPM: two seconds of silence between clicks, slower than any beat tracked. The network
+    // hears each click after the silence as a beat, so both trackers may report one on a click
+    // (unlike the onset tracker, which reports none), but never one between them.
+    for track in track(&clicks(2.0, 16.0)) {
+        for beat in &track.beats {
+            let click = 0.25 + 2.0 * ((beat - 0.25) / 2.0).round();
+            assert!(
+                (beat - click).abs() < 0.05,
+                "30 BPM, {}: {:?}",
+                track.mode,
+                track.beats
+            );
+        }
     }
 }
