@@ -232,8 +232,7 @@ fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_tr
             );
         }
     }
-    // 400 BPM: too fast to conduct. No steady beat: at most the causal tracker's two guesses as
-    // the clicks begin (0.24 and 0.74 s: its confidence builds from the first frames), and
+    // 400 BPM: too fast to conduct. No steady beat (there is none today; at most two), and
     // none faster than the network's fastest tempo.
     for track in track(&clicks(0.15, 12.0)) {
         assert!(track.beats.len() <= 2, "{}: {:?}", track.mode, track.beats);
@@ -247,17 +246,14 @@ fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_tr
         }
     }
     // 30 BPM: two seconds of silence between clicks, slower than any beat tracked. The network
-    // hears each click after the silence as a beat, so both trackers may report one on a click
-    // (unlike the onset tracker, which reports none), but never one between them.
+    // hears each click after the silence as a beat, but a tracker that has not heard a whole
+    // beat's worth of sound since it last started is not yet sure of anything.
     for track in track(&clicks(2.0, 16.0)) {
-        for beat in &track.beats {
-            let click = 0.25 + 2.0 * ((beat - 0.25) / 2.0).round();
-            assert!(
-                (beat - click).abs() < 0.05,
-                "30 BPM, {}: {:?}",
-                track.mode,
-                track.beats
-            );
-        }
+        assert!(
+            track.beats.is_empty(),
+            "30 BPM, {}: {:?}",
+            track.mode,
+            track.beats
+        );
     }
 }

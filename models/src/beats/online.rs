@@ -33,7 +33,8 @@ pub struct BeatEstimate {
     pub next_beat_s: Option<f64>,
     /// The likeliest tempo, beats per minute.
     pub tempo_bpm: f64,
-    /// How sure the tracker is that the music has this beat, in [0, 1].
+    /// How sure the tracker is that the music has this beat, in [0, 1] (0 until it has heard a
+    /// whole beat of the likeliest tempo with sound since it last started).
     pub confidence: f64,
     /// Which beat of the bar the next beat is (0 = the downbeat), and the beats per bar.
     pub next_beat_in_bar: Option<(usize, usize)>,
@@ -51,6 +52,8 @@ pub struct OnlineTracker {
     wrapping: Vec<f64>,
     frame: usize,
     silent_frames: usize,
+    /// Frames with sound since the tracker last started afresh.
+    heard_frames: usize,
     llr_average: f64,
     previous_countdown: Option<usize>,
     last_beat_frame: Option<usize>,
@@ -80,6 +83,7 @@ impl OnlineTracker {
             wrapping: vec![0.0; space.intervals.len()],
             frame: 0,
             silent_frames: 0,
+            heard_frames: 0,
             llr_average: 0.0,
             previous_countdown: None,
             last_beat_frame: None,
@@ -99,6 +103,7 @@ impl OnlineTracker {
             self.alpha[start..start + tau].fill(p);
         }
         self.llr_average = 0.0;
+        self.heard_frames = 0;
         self.previous_countdown = None;
     }
 
@@ -120,6 +125,7 @@ impl OnlineTracker {
         self.silent_frames = if activation.silent {
             self.silent_frames + 1
         } else {
+            self.heard_frames += 1;
             0
         };
         let reset_after = (SILENCE_RESET_S * fps).ceil() as usize;
@@ -194,7 +200,13 @@ impl OnlineTracker {
         let tempo_bpm = self.space.bpm(tempo_index);
         let countdown = argmax(&self.countdown);
         let nats_per_beat = self.llr_average * tau as f64;
-        let confidence = 1.0 / (1.0 + (-(nats_per_beat - CONFIDENCE_HALF_NATS_PER_BEAT)).exp());
+        // No confidence before a whole beat of sound has been heard: one strong onset after
+        // silence (a click) is not yet a tempo.
+        let confidence = if self.heard_frames < tau {
+            0.0
+        } else {
+            1.0 / (1.0 + (-(nats_per_beat - CONFIDENCE_HALF_NATS_PER_BEAT)).exp())
+        };
         let confident =
             confidence >= CONFIDENT && (self.silent_frames as f64) < SILENCE_HOLD_S * fps;
 
