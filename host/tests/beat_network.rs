@@ -4,6 +4,7 @@
 //! noise, a held chord and clicks at 30 and 400 BPM they invent none.
 
 use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
+use conductor_models::beats::{render_clicks, render_held_chord, render_noise};
 use conductor_models::contract::N_MELS;
 use conductor_models::dataset::BeatTimes;
 use conductor_models::metrics::align_ictus;
@@ -169,26 +170,6 @@ fn the_network_puts_the_beat_where_a_slow_swell_begins() {
     }
 }
 
-/// Clicks (5 ms of a 2 kHz tone) every `interval_s` for `seconds`.
-fn clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
-    let rate = f64::from(conductor_models::contract::SAMPLE_RATE_HZ);
-    let mut audio = vec![0.0f32; (seconds * rate) as usize];
-    let mut t = 0.25;
-    while t < seconds {
-        let start = (t * rate) as usize;
-        for (k, s) in audio
-            .iter_mut()
-            .skip(start)
-            .take((0.005 * rate) as usize)
-            .enumerate()
-        {
-            *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
-        }
-        t += interval_s;
-    }
-    audio
-}
-
 #[test]
 fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_track() {
     let network = BeatNetwork::load(bundled_network()).expect("network");
@@ -207,23 +188,11 @@ fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_tr
             track.beats
         );
     }
-    // White noise (a fixed linear congruential sequence) and a held chord.
-    let mut state = 12345u32;
-    let noise: Vec<f32> = (0..10 * rate)
-        .map(|_| {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        })
-        .collect();
-    let chord: Vec<f32> = (0..10 * rate)
-        .map(|k| {
-            let t = k as f32 / rate as f32;
-            0.2 * ((2.0 * std::f32::consts::PI * 220.0 * t).sin()
-                + (2.0 * std::f32::consts::PI * 277.2 * t).sin())
-        })
-        .collect();
-    for (name, audio) in [("noise", &noise), ("chord", &chord)] {
-        for track in track(audio) {
+    for (name, audio) in [
+        ("noise", render_noise(10.0)),
+        ("chord", render_held_chord(10.0)),
+    ] {
+        for track in track(&audio) {
             assert!(
                 track.beats.len() <= 2,
                 "{name}, {}: {:?}",
@@ -234,7 +203,7 @@ fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_tr
     }
     // 400 BPM: too fast to conduct. No steady beat (there is none today; at most two), and
     // none faster than the network's fastest tempo.
-    for track in track(&clicks(0.15, 12.0)) {
+    for track in track(&render_clicks(0.15, 12.0)) {
         assert!(track.beats.len() <= 2, "{}: {:?}", track.mode, track.beats);
         for w in track.beats.windows(2) {
             let gap = w[1] - w[0];
@@ -248,7 +217,7 @@ fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_tr
     // 30 BPM: two seconds of silence between clicks, slower than any beat tracked. The network
     // hears each click after the silence as a beat, but a tracker that has not heard a whole
     // beat's worth of sound since it last started is not yet sure of anything.
-    for track in track(&clicks(2.0, 16.0)) {
+    for track in track(&render_clicks(2.0, 16.0)) {
         assert!(
             track.beats.is_empty(),
             "30 BPM, {}: {:?}",

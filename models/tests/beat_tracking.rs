@@ -1,7 +1,10 @@
 //! The beat tracker on rendered audio with known beats (`beats::render_beats`: a chord and a
 //! melody note on every beat, softer notes between, the bass on each downbeat, a held chord).
 
-use conductor_models::beats::{BeatStream, render_beats as render, track_offline, track_online};
+use conductor_models::beats::{
+    BeatStream, render_beats as render, render_clicks as clicks, render_held_chord, render_noise,
+    track_offline, track_online,
+};
 use conductor_models::contract::SAMPLE_RATE_HZ;
 use conductor_models::metrics::align_ictus;
 use conductor_models::{MelExtractor, Reference, StreamingMel};
@@ -96,25 +99,12 @@ fn silence_noise_and_a_held_chord_have_no_beat_and_music_after_silence_is_found_
     assert!(track_offline(&mel(&silence)).beats.is_empty());
     assert!(track_online(&mel(&silence)).0.beats.is_empty());
 
-    // White noise (a fixed linear congruential sequence).
-    let mut state = 12345u32;
-    let noise: Vec<f32> = (0..10 * rate)
-        .map(|_| {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        })
-        .collect();
+    let noise = render_noise(10.0);
     let (online, _) = track_online(&mel(&noise));
     assert!(online.beats.len() <= 2, "noise: {:?}", online.beats);
     assert!(track_offline(&mel(&noise)).beats.len() <= 2);
 
-    let chord: Vec<f32> = (0..10 * rate)
-        .map(|k| {
-            let t = k as f32 / rate as f32;
-            0.2 * ((2.0 * std::f32::consts::PI * 220.0 * t).sin()
-                + (2.0 * std::f32::consts::PI * 277.2 * t).sin())
-        })
-        .collect();
+    let chord = render_held_chord(10.0);
     assert!(track_online(&mel(&chord)).0.beats.len() <= 1);
 
     // Music, 4 s of silence, music again at another tempo: nothing in the silence, and the new
@@ -192,26 +182,6 @@ fn streaming_equals_the_offline_causal_run() {
 fn offline_peak(audio: &[f32]) -> f32 {
     let power = MelExtractor::new().power_spectrogram(audio);
     power.iter().copied().fold(0.0, f32::max)
-}
-
-/// Clicks (5 ms of a 2 kHz tone) every `interval_s` for `seconds`.
-fn clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
-    let rate = f64::from(SAMPLE_RATE_HZ);
-    let mut audio = vec![0.0f32; (seconds * rate) as usize];
-    let mut t = 0.25;
-    while t < seconds {
-        let start = (t * rate) as usize;
-        for (k, s) in audio
-            .iter_mut()
-            .skip(start)
-            .take((0.005 * rate) as usize)
-            .enumerate()
-        {
-            *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
-        }
-        t += interval_s;
-    }
-    audio
 }
 
 #[test]

@@ -38,7 +38,7 @@ pub use activation::{Activation, OnsetActivation};
 pub use live::LiveLock;
 pub use lock::{LOCK_HORIZON_S, lock_to_beats};
 pub use online::{BeatEstimate, OnlineTracker};
-pub use rendered::render_beats;
+pub use rendered::{render_beats, render_clicks, render_held_chord, render_noise};
 pub use state_space::{Evidence, StateSpace};
 
 /// How far past a beat the online confidence is looked at by the offline pass, s: the causal

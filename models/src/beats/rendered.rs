@@ -50,3 +50,50 @@ pub fn render_beats(beats_s: &[f64], beats_per_bar: usize, seconds: f64) -> Vec<
     }
     audio
 }
+
+/// Clicks (5 ms of a 2 kHz tone) every `interval_s` from 0.25 s, `seconds` long, mono at
+/// [`SAMPLE_RATE_HZ`]: a beat too fast or too slow to conduct, for the trackers' bad-input
+/// checks.
+pub fn render_clicks(interval_s: f64, seconds: f64) -> Vec<f32> {
+    let rate = f64::from(SAMPLE_RATE_HZ);
+    let mut audio = vec![0.0f32; (seconds * rate) as usize];
+    let mut t = 0.25;
+    while t < seconds && interval_s > 0.0 {
+        let start = (t * rate) as usize;
+        for (k, s) in audio
+            .iter_mut()
+            .skip(start)
+            .take((0.005 * rate) as usize)
+            .enumerate()
+        {
+            *s = (0.8 * (2.0 * std::f64::consts::PI * 2000.0 * k as f64 / rate).sin()) as f32;
+        }
+        t += interval_s;
+    }
+    audio
+}
+
+/// White noise in ±0.5, `seconds` long at [`SAMPLE_RATE_HZ`] (a fixed linear congruential
+/// sequence, so every run hears the same): music without a beat.
+pub fn render_noise(seconds: f64) -> Vec<f32> {
+    let mut state = 12345u32;
+    (0..(seconds * f64::from(SAMPLE_RATE_HZ)) as usize)
+        .map(|_| {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        })
+        .collect()
+}
+
+/// Two sine tones (220 and 277.2 Hz, 0.2 each) held for `seconds` at [`SAMPLE_RATE_HZ`]: a
+/// chord with no onset after its first.
+pub fn render_held_chord(seconds: f64) -> Vec<f32> {
+    let rate = SAMPLE_RATE_HZ as f32;
+    (0..(seconds * f64::from(SAMPLE_RATE_HZ)) as usize)
+        .map(|k| {
+            let t = k as f32 / rate;
+            0.2 * ((2.0 * std::f32::consts::PI * 220.0 * t).sin()
+                + (2.0 * std::f32::consts::PI * 277.2 * t).sin())
+        })
+        .collect()
+}
