@@ -4,7 +4,7 @@
 //! noise, a held chord and clicks at 30 and 400 BPM they invent none.
 
 use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
-use conductor_models::beats::{render_clicks, render_held_chord, render_noise};
+use conductor_models::beats::{BeatTrack, render_clicks, render_held_chord, render_noise};
 use conductor_models::contract::N_MELS;
 use conductor_models::dataset::BeatTimes;
 use conductor_models::metrics::align_ictus;
@@ -43,15 +43,21 @@ fn the_streamed_network_equals_the_whole_piece_run() {
     assert!(whole.iter().all(|a| (0.0..=1.0).contains(&a.beat)));
 }
 
+/// The bundled network's trackers on `mel`: its beats offline and online.
+fn network_tracks(mel: &MelSpectrogram) -> [BeatTrack; 2] {
+    let network = BeatNetwork::load(bundled_network()).expect("network");
+    let offline = beats::track_offline(&network, mel).expect("offline");
+    let (online, _) = beats::track_online(&network, mel).expect("online");
+    [offline, online]
+}
+
 #[test]
 fn the_trackers_on_the_network_find_the_demo_beats() {
     let (mel, known) = demo();
-    let network = BeatNetwork::load(bundled_network()).expect("network");
     let span = mel.frames() as f64 / 90.0;
-    let offline = beats::track_offline(&network, &mel).expect("offline");
+    let [offline, online] = network_tracks(&mel);
     let found = align_ictus(&offline.beats, span, &known);
     assert!(found.f_measure >= 0.9, "offline: {found:?}");
-    let (online, _) = beats::track_online(&network, &mel).expect("online");
     let found = align_ictus(&online.beats, span, &known);
     assert!(found.f_measure >= 0.9, "online: {found:?}");
     assert!(
@@ -76,9 +82,7 @@ fn a_file_that_is_not_a_beat_network_is_refused_naming_it() {
 #[test]
 fn beats_on_the_command_line_follows_the_network_by_default() {
     let (mel, known) = demo();
-    let network = BeatNetwork::load(bundled_network()).expect("network");
-    let offline = beats::track_offline(&network, &mel).expect("offline");
-    let (online_track, _) = beats::track_online(&network, &mel).expect("online");
+    let [offline, online_track] = network_tracks(&mel);
     // The onset tracker's beats differ, so the comparison below tells which tracker ran.
     let onsets = conductor_models::beats::track_offline(&mel);
     assert_ne!(onsets.beats, offline.beats);
@@ -98,7 +102,7 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
         let run = command.output().expect("runs");
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(run.status.success(), "{stderr}");
-        let track: conductor_models::beats::BeatTrack = conductor_tests::read_json_as(&out);
+        let track: BeatTrack = conductor_tests::read_json_as(&out);
         assert_eq!(track.mode, if online { "online" } else { "offline" });
         let expected = if online { &online_track } else { &offline };
         assert_eq!(track.beats.len(), expected.beats.len(), "online {online}");
@@ -159,9 +163,7 @@ fn the_network_puts_the_beat_where_a_slow_swell_begins() {
     let mel = MelExtractor::new()
         .extract(&swelling_chords(&beats, 0.3, 20.0))
         .expect("features");
-    let network = BeatNetwork::load(bundled_network()).expect("network");
-    let offline = beats::track_offline(&network, &mel).expect("offline");
-    let (online, _) = beats::track_online(&network, &mel).expect("online");
+    let [offline, online] = network_tracks(&mel);
     for (mode, found) in [("offline", offline.beats), ("online", online.beats)] {
         let aligned = align_ictus(&found, 20.0, &beats);
         assert!(aligned.f_measure >= 0.9, "{mode}: {aligned:?}");
@@ -172,13 +174,8 @@ fn the_network_puts_the_beat_where_a_slow_swell_begins() {
 
 #[test]
 fn the_trackers_on_the_network_hear_no_beat_in_junk_and_none_faster_than_they_track() {
-    let network = BeatNetwork::load(bundled_network()).expect("network");
-    let track = |audio: &[f32]| {
-        let mel = MelExtractor::new().extract(audio).expect("features");
-        let offline = beats::track_offline(&network, &mel).expect("offline");
-        let (online, _) = beats::track_online(&network, &mel).expect("online");
-        [offline, online]
-    };
+    let track =
+        |audio: &[f32]| network_tracks(&MelExtractor::new().extract(audio).expect("features"));
     let rate = conductor_models::contract::SAMPLE_RATE_HZ as usize;
     for track in track(&vec![0.0f32; 10 * rate]) {
         assert!(

@@ -6,8 +6,9 @@
 //! one rendered piece serves many conditions: a tempo stretch (the frames resampled, the beats
 //! moved alike), slower attacks (each band's rise smoothed, its fall kept), reverberation (each
 //! band's power smeared by an exponential tail), a microphone's and a room's colour (a tilt and
-//! a bump across the bands), background noise and a gain. The targets are Böck's: 1 on a beat's frame, ½ on the frames either side; the loss is
-//! the binary cross-entropy of the beat and (half weighted) the downbeat. Adam.
+//! a bump across the bands), background noise and a gain. The targets are Böck's: 1 on a beat's
+//! frame, ½ on the frames either side; the loss is the binary cross-entropy of the beat and
+//! (half weighted) the downbeat. Adam.
 //!
 //! Every `eval_every` steps the network runs over each held-out piece whole and the causal and
 //! offline trackers follow its activations; the mean of their F-measures (± 70 ms) picks the
