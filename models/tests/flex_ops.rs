@@ -13,8 +13,8 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::generator::{Generator, GeneratorShape};
 use conductor_models::kernels::flex_ops::{
-    batch_norm, conv1d_module, dilated_conv1d, max_pool1d, max_pool2d, reflect_conv3x3,
-    use_own_kernels,
+    batch_norm, conv1d_module, dilated_conv1d, frame_conv2d, max_pool1d, max_pool2d,
+    reflect_conv3x3, use_own_kernels,
 };
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
@@ -200,6 +200,63 @@ fn conv1d_modules_and_their_gradients_match_burns() {
     ] {
         let ours = module_pass(true, &config, shape);
         let burns = module_pass(false, &config, shape);
+        assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
+        for (part, (a, b)) in [
+            "output",
+            "input gradient",
+            "weight gradient",
+            "bias gradient",
+        ]
+        .into_iter()
+        .zip(ours.iter().zip(&burns))
+        {
+            assert_close(a, b, &format!("{what}: {part}"));
+        }
+    }
+    use_own_kernels(true);
+}
+
+/// A frame-wise `Conv2d`'s output through [`frame_conv2d`] and the gradients of its input,
+/// weights and bias under `Σ y · r`.
+fn frame_pass(own: bool, config: &Conv2dConfig, x_shape: [usize; 4]) -> [Vec<f32>; 4] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(22);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let conv = config.init(&device);
+    let x = Tensor::<4>::random(x_shape, normal, &device).require_grad();
+    let y = frame_conv2d(&conv, x.clone());
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    let bias = conv.bias.as_ref().expect("a bias").val();
+    [
+        values(y),
+        values(x.grad(&grads).expect("a gradient")),
+        values(conv.weight.val().grad(&grads).expect("a gradient")),
+        values(bias.grad(&grads).expect("a gradient")),
+    ]
+}
+
+#[test]
+fn frame_convolutions_and_their_gradients_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    for (what, config, shape) in [
+        // The ST-GCN's temporal convolution: three frames, a frame of zeros either side.
+        (
+            "temporal",
+            Conv2dConfig::new([32, 32], [3, 1]).with_padding(PaddingConfig2d::Explicit(1, 0, 1, 0)),
+            [4, 32, 150, 13],
+        ),
+        // Its first graph convolution's 1×1 (2 → 32), and an unpadded temporal one.
+        ("1×1", Conv2dConfig::new([2, 32], [1, 1]), [4, 2, 150, 13]),
+        (
+            "unpadded",
+            Conv2dConfig::new([8, 16], [5, 1]),
+            [2, 8, 40, 13],
+        ),
+    ] {
+        let ours = frame_pass(true, &config, shape);
+        let burns = frame_pass(false, &config, shape);
         assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
         for (part, (a, b)) in [
             "output",

@@ -141,6 +141,10 @@ struct BenchArgs {
     /// Critic updates per generator update.
     #[arg(long, default_value_t = 5)]
     critic_iterations: usize,
+    /// Rounds in which conductor's steps and PyTorch's alternate, so that a shared machine's
+    /// changing load falls on both alike; each ratio is given over the rounds.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
 }
 
 /// `conductor-train train-gan`.
@@ -866,7 +870,8 @@ fn time_steps(runs: usize, mut step: impl FnMut() -> Result<()>) -> Result<Vec<f
 }
 
 fn bench(args: &BenchArgs) -> Result<()> {
-    use conductor_models::kernels::flex_ops::use_own_kernels;
+    use conductor_models::kernels::Simd;
+    use conductor_models::kernels::flex_ops::{use_gemm_products, use_own_kernels};
     use conductor_models::train::{Batch, GanBatch, GanTrainer, GanWeights, M2SNetTrainer, Pairs};
     // burn's CPU backend runs on rayon's pool of every core; PyTorch gets as many threads.
     let threads = std::thread::available_parallelism().map_or(1, usize::from);
@@ -882,22 +887,6 @@ fn bench(args: &BenchArgs) -> Result<()> {
         first: clip(),
         second: clip(),
     };
-    // On conductor's kernels (the music encoder's convolutions, pools and batch norms; the pose
-    // decoder's dilated convolutions), then on burn's own.
-    let mut m2snet_s = Vec::new();
-    for own in [true, false] {
-        use_own_kernels(own);
-        let mut m2snet = M2SNetTrainer::new(&device, 1e-3);
-        m2snet_s.push(time_steps(args.runs, || {
-            m2snet
-                .step(pairs.clone())
-                .map(|_| ())
-                .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
-        })?);
-    }
-    use_own_kernels(true);
-    let burn_own_m2snet = median(m2snet_s.pop().unwrap_or_default());
-    let m2snet_s = m2snet_s.pop().unwrap_or_default();
     let weights = GanWeights {
         critic_iterations: args.critic_iterations,
         learning_rate: 5e-4,
@@ -912,26 +901,135 @@ fn bench(args: &BenchArgs) -> Result<()> {
         real: Tensor::<4>::random([n, 30 * w, 13, 2], uniform, &device),
         noise: Tensor::<3>::random([n, w, 8], Distribution::Normal(0.0, 1.0), &device),
     };
-    let mut gan_s = Vec::new();
-    for own in [true, false] {
-        use_own_kernels(own);
-        let mut gan = GanTrainer::new(
+    let m2snet_step = |m2snet: &mut M2SNetTrainer| {
+        time_steps(args.runs, || {
+            m2snet
+                .step(pairs.clone())
+                .map(|_| ())
+                .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
+        })
+    };
+    let gan_step = |gan: &mut GanTrainer| {
+        time_steps(args.runs, || {
+            gan.step(batch.clone())
+                .map(|_| ())
+                .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
+        })
+    };
+    let new_gan = || {
+        GanTrainer::new(
             &device,
             m2snet::M2SNet::new(&device),
             generator::GeneratorShape::default(),
             weights,
-        );
-        gan_s.push(time_steps(args.runs, || {
-            gan.step(batch.clone())
-                .map(|_| ())
-                .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
-        })?);
-    }
+        )
+    };
+    // burn's own operations, once: far slower, and only for scale.
+    use_own_kernels(false);
+    let burn_own = (
+        median(m2snet_step(&mut M2SNetTrainer::new(&device, 1e-3))?),
+        median(gan_step(&mut new_gan())?),
+    );
     use_own_kernels(true);
-    let burn_own_gan = median(gan_s.pop().unwrap_or_default());
-    let gan_s = gan_s.pop().unwrap_or_default();
+    // The kernels' best path on this CPU and, where that is AVX-512's, gemm's AVX2 path beside it.
+    let best = match Simd::chosen() {
+        Some(Simd::Avx512) => "avx512",
+        _ => "avx2",
+    };
+    let paths: &[bool] = if best == "avx512" {
+        &[false, true]
+    } else {
+        &[false]
+    };
+    // Per round: [M²S-Net, GAN] × (each path of ours, then PyTorch), medians of `runs` steps.
+    // The trainers are made afresh each round and dropped, with the heap's free memory handed
+    // back, before PyTorch's steps: memory this process keeps slows PyTorch's (`heap.rs`).
+    let mut rounds: Vec<[Vec<f64>; 2]> = Vec::new();
+    let mut torch_version = String::new();
+    for _ in 0..args.rounds.max(1) {
+        let mut round = [Vec::new(), Vec::new()];
+        for &gemm_only in paths {
+            use_gemm_products(gemm_only);
+            round[0].push(median(m2snet_step(&mut M2SNetTrainer::new(&device, 1e-3))?));
+            round[1].push(median(gan_step(&mut new_gan())?));
+        }
+        use_gemm_products(false);
+        conductor_models::heap::release_free_memory();
+        let (m2snet_s, gan_s, version) = torch_steps(args, threads)?;
+        round[0].push(m2snet_s);
+        round[1].push(gan_s);
+        torch_version = version;
+        rounds.push(round);
+    }
+    println!(
+        "training step, {threads} threads each, median of {} steps, {} rounds alternating (PyTorch {torch_version})",
+        args.runs,
+        rounds.len(),
+    );
+    let ours_columns: Vec<String> = paths
+        .iter()
+        .map(|&gemm_only| {
+            let path = if gemm_only { "avx2, forced" } else { best };
+            format!("burn (flex, conductor's kernels: {path}) | ratio")
+        })
+        .collect();
+    println!(
+        "| step | batch | {} | PyTorch | burn (flex's own operations) | ratio |",
+        ours_columns.join(" | ")
+    );
+    println!("|---|---|{}---|---|---|", "---|---|".repeat(paths.len()));
+    let names = [
+        (format!("M²S-Net (Adam, 2 × {c} s clips per window)"), b),
+        (
+            format!(
+                "M²S-GAN ({} critic updates + generator, {w} s windows)",
+                args.critic_iterations
+            ),
+            n,
+        ),
+    ];
+    for (stage, (name, batch)) in names.iter().enumerate() {
+        let per_window = |s: f64| format!("{s:.2} s = {:.2} windows/s", *batch as f64 / s);
+        let torch_k = paths.len();
+        let torch = median(rounds.iter().map(|r| r[stage][torch_k]).collect());
+        let mut cells = Vec::new();
+        for k in 0..paths.len() {
+            let ours = median(rounds.iter().map(|r| r[stage][k]).collect());
+            // The ratio of each round, PyTorch's step against ours in the same round.
+            let ratios: Vec<f64> = rounds
+                .iter()
+                .map(|r| r[stage][torch_k] / r[stage][k])
+                .collect();
+            let (lo, hi) = ratios.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            });
+            cells.push(format!(
+                "{} | {:.2}× ({lo:.2}–{hi:.2}×)",
+                per_window(ours),
+                median(ratios.clone())
+            ));
+        }
+        let own = if stage == 0 { burn_own.0 } else { burn_own.1 };
+        println!(
+            "| {name} | {batch} | {} | {} | {} | {:.2}× |",
+            cells.join(" | "),
+            per_window(torch),
+            per_window(own),
+            torch / own
+        );
+    }
+    Ok(())
+}
 
+/// One run of the PyTorch reference: its median M²S-Net and GAN steps, s, and its version.
+fn torch_steps(args: &BenchArgs, threads: usize) -> Result<(f64, f64, String)> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/train_reference.py");
+    let (b, c, n, w) = (
+        args.m2snet_batch,
+        args.clip_s,
+        args.gan_batch,
+        args.window_s,
+    );
     let out = std::process::Command::new(&args.python)
         .arg(&script)
         .args([
@@ -959,48 +1057,9 @@ fn bench(args: &BenchArgs) -> Result<()> {
             .map(|a| a.iter().filter_map(|v| v.as_f64()).collect())
             .unwrap_or_default()
     };
-    let (torch_m2snet, torch_gan) = (
+    Ok((
         median(seconds("m2snet_step_s")),
         median(seconds("gan_step_s")),
-    );
-    let (ours_m2snet, ours_gan) = (median(m2snet_s), median(gan_s));
-    println!(
-        "training step, {threads} threads each, median of {} (PyTorch {})",
-        args.runs,
-        reference["torch"].as_str().unwrap_or("?")
-    );
-    println!(
-        "| step | batch | burn (flex, conductor's kernels) | PyTorch | ratio | burn (flex's own operations) | ratio |"
-    );
-    println!("|---|---|---|---|---|---|---|");
-    for (name, batch, ours, theirs, flex_own) in [
-        (
-            format!("M²S-Net (Adam, 2 × {c} s clips per window)"),
-            b,
-            ours_m2snet,
-            torch_m2snet,
-            burn_own_m2snet,
-        ),
-        (
-            format!(
-                "M²S-GAN ({} critic updates + generator, {w} s windows)",
-                args.critic_iterations
-            ),
-            n,
-            ours_gan,
-            torch_gan,
-            burn_own_gan,
-        ),
-    ] {
-        let per_window = |s: f64| format!("{s:.2} s = {:.2} windows/s", batch as f64 / s);
-        println!(
-            "| {name} | {batch} | {} | {} | {:.2}× | {} | {:.2}× |",
-            per_window(ours),
-            per_window(theirs),
-            theirs / ours,
-            per_window(flex_own),
-            theirs / flex_own
-        );
-    }
-    Ok(())
+        reference["torch"].as_str().unwrap_or("?").to_string(),
+    ))
 }

@@ -1,10 +1,11 @@
-//! The music encoder's 2-D max pools for training: the maximum of each window and where it is,
+//! The music encoder's 2-D and the critic's 1-D max pools for training: the maximum of each window and where it is,
 //! and the gradient sent back to that place, on channels-first `(N, C, T, F)` batches with the
 //! windows' zero-free padding (padded places never win).
 //!
 //! The window's maximum is found in two passes, along the bins and then along the frames (the
 //! window is a product of the two ranges), so each value is compared `k_T + k_F` times instead of
-//! `k_T · k_F`. The place kept is the window's first maximum in row-major order — the earliest
+//! `k_T · k_F` (one pass, along the frames, where the window is one bin wide: the critic's 1-D
+//! pools). The place kept is the window's first maximum in row-major order — the earliest
 //! frame holding the maximum, and in it the first bin — as burn's and PyTorch's pools keep it,
 //! so ties send the gradient where theirs do. A NaN never wins.
 
@@ -118,6 +119,11 @@ impl ArgmaxPool2d {
             .zip(y.par_chunks_mut(to_n * fo_n))
             .zip(argmax.par_chunks_mut(to_n * fo_n))
             .for_each(|((x, y), argmax)| {
+                // A window one bin wide needs no pass along the bins (the critic's 1-D pools).
+                if self.kernel[1] == 1 && self.stride[1] == 1 && self.padding[1] == 0 {
+                    self.along_frames(x, None, y, argmax);
+                    return;
+                }
                 // Pass 1, along the bins: each frame's maximum per output bin, and its bin.
                 let mut row_max = vec![f32::NEG_INFINITY; t_n * fo_n];
                 let mut row_arg = vec![0u32; t_n * fo_n];
@@ -135,23 +141,38 @@ impl ArgmaxPool2d {
                         row_arg[t * fo_n + fo] = at as u32;
                     }
                 }
-                // Pass 2, along the frames: the first frame holding the window's maximum.
-                for to in 0..to_n {
-                    let window = self.window(0, to);
-                    for fo in 0..fo_n {
-                        let (mut best, mut at) = (f32::NEG_INFINITY, window.start);
-                        for t in window.clone() {
-                            let v = row_max[t * fo_n + fo];
-                            if v > best {
-                                (best, at) = (v, t);
-                            }
-                        }
-                        y[to * fo_n + fo] = best;
-                        argmax[to * fo_n + fo] = (at * f_n) as u32 + row_arg[at * fo_n + fo];
-                    }
-                }
+                self.along_frames(&row_max, Some(&row_arg), y, argmax);
             });
         Ok(())
+    }
+
+    /// Pass 2, along the frames: the first frame holding each window's maximum, from one
+    /// plane's per-frame maxima `(T, F')` and their bins (`None`: each output bin is its own
+    /// input bin, as in a window one bin wide).
+    fn along_frames(
+        &self,
+        maxima: &[f32],
+        bins: Option<&[u32]>,
+        y: &mut [f32],
+        argmax: &mut [u32],
+    ) {
+        let f_n = self.size[1];
+        let [to_n, fo_n] = self.output_size();
+        for to in 0..to_n {
+            let window = self.window(0, to);
+            for fo in 0..fo_n {
+                let (mut best, mut at) = (f32::NEG_INFINITY, window.start);
+                for t in window.clone() {
+                    let v = maxima[t * fo_n + fo];
+                    if v > best {
+                        (best, at) = (v, t);
+                    }
+                }
+                y[to * fo_n + fo] = best;
+                let bin = bins.map_or(fo as u32, |bins| bins[at * fo_n + fo]);
+                argmax[to * fo_n + fo] = (at * f_n) as u32 + bin;
+            }
+        }
     }
 
     /// The input's gradient: each output's gradient added at its window's maximum.
@@ -220,11 +241,14 @@ mod tests {
 
     #[test]
     fn maxima_and_places_are_the_windows_first_maxima() {
-        // The encoder's three pools, and values with many ties (a ReLU's zeros, small integers).
+        // The encoder's three pools, the critic's 1-D ones (a window one bin wide) and values
+        // with many ties (a ReLU's zeros, small integers).
         for (kernel, stride, padding) in [
             ([5, 5], [1, 2], [2, 2]),
             ([5, 5], [3, 2], [2, 2]),
             ([3, 3], [1, 2], [1, 1]),
+            ([5, 1], [3, 1], [0, 0]),
+            ([5, 1], [2, 1], [2, 0]),
         ] {
             let p = ArgmaxPool2d {
                 planes: 3,

@@ -32,6 +32,8 @@ use burn::tensor::module::conv1d;
 use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Device, Tensor, TensorData};
 
+pub use super::product::use_gemm_products;
+
 use super::argmax_pool::ArgmaxPool2d;
 use super::batch_norm::{ChannelNorm, Moments};
 use super::dilated_conv1d::DilatedConv1d;
@@ -308,6 +310,53 @@ pub fn conv1d_module(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
         x
     };
     grouped_conv1d(x, weight, bias, conv.dilation, conv.groups)
+}
+
+/// `conv`'s forward pass over `(N, C_in, T, V)` where its kernel spans frames only (`[K, 1]`,
+/// stride 1, no dilation, one group, zero padding of frames only): the ST-GCN's temporal and
+/// 1×1 convolutions. Each frame's `V` values lie together, so over the flattened `T·V` positions
+/// this is a 1-D convolution whose taps are `V` apart, padded by `V` zeros per padded frame:
+/// [`grouped_conv1d`] on the kernels. Any other `conv` (or input) runs burn's own.
+pub fn frame_conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let (top, bottom) = match conv.padding {
+        PaddingConfig2d::Explicit(top, 0, bottom, 0) => (top, bottom),
+        PaddingConfig2d::Valid => (0, 0),
+        _ => return conv.forward(x),
+    };
+    let [n, channels_in, frames, joints] = x.dims();
+    let [channels_out, weight_in, kernel, width] = conv.weight.dims();
+    let padded = frames + top + bottom;
+    if !OWN_KERNELS.load(Ordering::Relaxed)
+        || conv.stride != [1, 1]
+        || conv.dilation != [1, 1]
+        || conv.groups != 1
+        || width != 1
+        || weight_in != channels_in
+        || padded < kernel
+        || !on_flex_f32(&x)
+    {
+        return conv.forward(x);
+    }
+    let weight = conv
+        .weight
+        .val()
+        .reshape([channels_out, channels_in, kernel]);
+    let bias = match &conv.bias {
+        Some(bias) => bias.val(),
+        None => Tensor::zeros([channels_out], &x.device()),
+    };
+    let x = x.reshape([n, channels_in, frames * joints]);
+    let x = if top + bottom > 0 {
+        x.pad([(top * joints, bottom * joints)], PadMode::Constant(0.0))
+    } else {
+        x
+    };
+    grouped_conv1d(x, weight, bias, joints, 1).reshape([
+        n,
+        channels_out,
+        padded + 1 - kernel,
+        joints,
+    ])
 }
 
 fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {

@@ -6,13 +6,14 @@
 //! Per tile of output positions: the forward pass is `W · col`, the input's gradient scatters
 //! `Wᵀ · dY` back through the same map (the exact adjoint, so an input read by several taps gets
 //! the gradient of each), and the weights' gradient is `dWᵀ = col · dYᵀ` (its long reduction over
-//! the tile runs along both operands' rows: 1.2–1.4× faster here than `dW = dY · colᵀ`). Samples
-//! run in parallel (rayon); each tile's product on one thread (`gemm`), one product per group for
-//! a grouped convolution.
-
-#![allow(unsafe_code)] // gemm's raw-pointer interface; every pointer and stride is checked here.
+//! the tile runs along both operands' rows: 1.2–1.4× faster on `gemm` than `dW = dY · colᵀ`, and
+//! contiguous rows for the AVX-512 dot products). Samples run in parallel (rayon); each tile's
+//! product on one thread ([`product`](super::product)), one product per group for a grouped
+//! convolution.
 
 use rayon::prelude::*;
+
+use super::product::{Kernels, Strided, product, product_transposed};
 
 /// A convolution's im2col: row `ci · taps + tap`, one column per output position, holds the
 /// input value that tap reads for that position.
@@ -75,6 +76,7 @@ pub(crate) fn forward<C: Im2col>(
     y: &mut [f32],
 ) {
     let (depth, positions) = (c.depth(), c.positions());
+    let kernels = Kernels::chosen();
     let Group { outputs, depth_g } = Group::of(c);
     x.par_chunks(c.input_plane())
         .zip(y.par_chunks_mut(c.output_plane()))
@@ -83,33 +85,21 @@ pub(crate) fn forward<C: Im2col>(
             for (first, count) in c.tiles() {
                 c.im2col(x, first, count, &mut col[..depth * count]);
                 for g in 0..c.groups() {
-                    // SAFETY: `y` is `(C_out, positions)`, of which columns first .. first +
-                    // count of group g's rows are written; its weights are `(outputs, depth_g)`
-                    // and its rows of `col` `(depth_g, count)`, both row-major (lengths checked
-                    // by the caller, `col` allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            outputs,
-                            count,
-                            depth_g,
-                            y[g * outputs * positions + first..].as_mut_ptr(),
-                            1,
-                            positions as isize,
-                            false,
-                            weight[g * outputs * depth_g..].as_ptr(),
-                            1,
-                            depth_g as isize,
-                            col[g * depth_g * count..].as_ptr(),
-                            1,
-                            count as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
+                    // Group g's weights `(outputs, depth_g)` times its rows of `col`
+                    // `(depth_g, count)` into its rows of `y`, columns first .. first + count.
+                    product(
+                        kernels,
+                        (outputs, count, depth_g),
+                        Strided {
+                            data: &weight[g * outputs * depth_g..],
+                            row: depth_g,
+                            col: 1,
+                        },
+                        &col[g * depth_g * count..],
+                        count,
+                        &mut y[g * outputs * positions + first..],
+                        positions,
+                    );
                 }
             }
             if let Some(bias) = bias {
@@ -124,6 +114,7 @@ pub(crate) fn forward<C: Im2col>(
 /// every length.
 pub(crate) fn backward_input<C: Im2col>(c: &C, weight: &[f32], dy: &[f32], dx: &mut [f32]) {
     let (depth, positions) = (c.depth(), c.positions());
+    let kernels = Kernels::chosen();
     let Group { outputs, depth_g } = Group::of(c);
     dy.par_chunks(c.output_plane())
         .zip(dx.par_chunks_mut(c.input_plane()))
@@ -132,34 +123,21 @@ pub(crate) fn backward_input<C: Im2col>(c: &C, weight: &[f32], dy: &[f32], dx: &
             let mut col = vec![0.0; depth * c.largest_tile()];
             for (first, count) in c.tiles() {
                 for g in 0..c.groups() {
-                    // SAFETY: group g's rows of `col` are `(depth_g, count)` row-major; its
-                    // weights `(outputs, depth_g)` read transposed (row stride 1, column stride
-                    // depth_g); its rows of `dy` `(outputs, positions)`, of which columns first ..
-                    // first + count are read (lengths checked by the caller, `col` allocated
-                    // here).
-                    unsafe {
-                        gemm::gemm(
-                            depth_g,
-                            count,
-                            outputs,
-                            col[g * depth_g * count..].as_mut_ptr(),
-                            1,
-                            count as isize,
-                            false,
-                            weight[g * outputs * depth_g..].as_ptr(),
-                            depth_g as isize,
-                            1,
-                            dy[g * outputs * positions + first..].as_ptr(),
-                            1,
-                            positions as isize,
-                            0.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
+                    // Group g's weights read transposed `(depth_g, outputs)` times its rows of
+                    // `dy`, columns first .. first + count, into its rows of `col`.
+                    product(
+                        kernels,
+                        (depth_g, count, outputs),
+                        Strided {
+                            data: &weight[g * outputs * depth_g..],
+                            row: 1,
+                            col: depth_g,
+                        },
+                        &dy[g * outputs * positions + first..],
+                        positions,
+                        &mut col[g * depth_g * count..],
+                        count,
+                    );
                 }
                 c.col2im_add(&col[..depth * count], first, count, dx);
             }
@@ -178,6 +156,7 @@ pub(crate) fn backward_weight<C: Im2col>(
     dbias: Option<&mut [f32]>,
 ) {
     let (depth, positions) = (c.depth(), c.positions());
+    let kernels = Kernels::chosen();
     let Group { outputs, depth_g } = Group::of(c);
     let per_sample = x
         .par_chunks(c.input_plane())
@@ -188,35 +167,19 @@ pub(crate) fn backward_weight<C: Im2col>(
             for (i, (first, count)) in c.tiles().into_iter().enumerate() {
                 c.im2col(x, first, count, &mut col[..depth * count]);
                 for g in 0..c.groups() {
-                    // SAFETY: group g's weight gradient is `(outputs, depth_g)` row-major,
-                    // written transposed (row stride 1, column stride depth_g); its rows of
-                    // `col` are `(depth_g, count)` row-major; its rows of `dy`
-                    // `(outputs, positions)`, of which columns first .. first + count are read
-                    // transposed (row stride 1, column stride positions) (lengths checked by the
-                    // caller, `dw` and `col` allocated here).
-                    unsafe {
-                        gemm::gemm(
-                            depth_g,
-                            outputs,
-                            count,
-                            dw[g * outputs * depth_g..].as_mut_ptr(),
-                            depth_g as isize,
-                            1,
-                            i > 0,
-                            col[g * depth_g * count..].as_ptr(),
-                            1,
-                            count as isize,
-                            dy[g * outputs * positions + first..].as_ptr(),
-                            positions as isize,
-                            1,
-                            1.0,
-                            1.0,
-                            false,
-                            false,
-                            false,
-                            gemm::Parallelism::None,
-                        );
-                    }
+                    // Group g's weight gradient `(outputs, depth_g)`, written transposed: its
+                    // rows of `col` dotted with its rows of `dy` (columns first .. first + count).
+                    product_transposed(
+                        kernels,
+                        (depth_g, outputs, count),
+                        &col[g * depth_g * count..],
+                        count,
+                        &dy[g * outputs * positions + first..],
+                        positions,
+                        &mut dw[g * outputs * depth_g..],
+                        (1, depth_g),
+                        i > 0,
+                    );
                 }
             }
             let db: Vec<f64> = dy

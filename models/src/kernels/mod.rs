@@ -7,9 +7,11 @@
 //!
 //! For training (the `train` feature), the reflect-padded 3×3 convolution with both backward
 //! passes ([`reflect_conv3x3`]), the max pool with its gradient ([`argmax_pool`]) and batch
-//! normalisation with its gradients ([`batch_norm`]) of the music encoder, and the pose
-//! decoder's dilated 1-D convolution ([`dilated_conv1d`]), which [`flex_ops`] puts under burn's
-//! Flex backend.
+//! normalisation with its gradients ([`batch_norm`]) of the music encoder, and the 1-D
+//! convolution ([`dilated_conv1d`]) of the pose decoder, the critic, the beat network and the
+//! motion encoder's frame-wise convolutions, which [`flex_ops`] puts under burn's Flex backend.
+//! Their matrix products run on AVX-512F kernels of our own where the CPU has it, else on
+//! `gemm`'s (`product`).
 
 #[cfg(feature = "train")]
 pub mod argmax_pool;
@@ -22,6 +24,8 @@ pub mod flex_ops;
 #[cfg(feature = "train")]
 mod im2col;
 pub mod max_pool;
+#[cfg(feature = "train")]
+mod product;
 #[cfg(feature = "train")]
 pub mod reflect_conv3x3;
 pub mod residual_conv;

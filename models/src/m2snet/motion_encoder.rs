@@ -10,6 +10,7 @@ use burn::tensor::{Device, Tensor};
 use firmware_shared::KEYPOINT_COUNT;
 
 use super::graph::normalized_adjacency;
+use crate::kernels::flex_ops::frame_conv2d;
 
 /// Channels of every ST-GCN layer.
 pub const STGCN_CHANNELS: usize = 32;
@@ -53,7 +54,7 @@ impl StGcnLayer {
 
     /// `x`: `(N, C_in, T, 13)`; `adjacency`: `(13, 13)`; returns `(N, 32, T, 13)`.
     pub fn forward(&self, x: Tensor<4>, adjacency: Tensor<2>) -> Tensor<4> {
-        let h = self.gcn.forward(x.clone());
+        let h = frame_conv2d(&self.gcn, x.clone());
         let [n, c, t, v] = h.dims();
         // Σ_v h[n, c, t, v] · A[v, w]
         let h = h
@@ -62,7 +63,7 @@ impl StGcnLayer {
             .reshape([n, c, t, v]);
         let h = self
             .bn_out
-            .forward(self.temporal.forward(relu(self.bn_in.forward(h))));
+            .forward(frame_conv2d(&self.temporal, relu(self.bn_in.forward(h))));
         relu(if self.residual { h + x } else { h })
     }
 }
