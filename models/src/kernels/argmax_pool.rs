@@ -160,6 +160,18 @@ impl ArgmaxPool2d {
         let [to_n, fo_n] = self.output_size();
         for to in 0..to_n {
             let window = self.window(0, to);
+            if fo_n == 1 && bins.is_none() {
+                // One bin (the critic's 1-D pools): the window's values lie together.
+                let (mut best, mut at) = (f32::NEG_INFINITY, window.start);
+                for (t, &v) in maxima[window.clone()].iter().enumerate() {
+                    if v > best {
+                        (best, at) = (v, window.start + t);
+                    }
+                }
+                y[to] = best;
+                argmax[to] = at as u32;
+                continue;
+            }
             for fo in 0..fo_n {
                 let (mut best, mut at) = (f32::NEG_INFINITY, window.start);
                 for t in window.clone() {

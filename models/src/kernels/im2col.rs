@@ -50,6 +50,27 @@ pub(crate) trait Im2col: Sync {
     }
 }
 
+thread_local! {
+    /// Each thread's im2col buffer, kept between calls: every pass writes the part it reads
+    /// before reading it, so zeroing a fresh buffer per sample (≈ 4 % of a GAN step's time in
+    /// a profile) bought nothing.
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on this thread's scratch buffer of at least `len` values (whatever they hold).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|scratch| match scratch.try_borrow_mut() {
+        Ok(mut buffer) => {
+            if buffer.len() < len {
+                buffer.resize(len, 0.0);
+            }
+            f(&mut buffer[..len])
+        }
+        // Only a nested call from within `f` finds it taken: that one gets a buffer of its own.
+        Err(_) => f(&mut vec![0.0; len]),
+    })
+}
+
 /// One group's share of a convolution: its output channels and its im2col rows.
 struct Group {
     outputs: usize,
@@ -81,27 +102,28 @@ pub(crate) fn forward<C: Im2col>(
     x.par_chunks(c.input_plane())
         .zip(y.par_chunks_mut(c.output_plane()))
         .for_each(|(x, y)| {
-            let mut col = vec![0.0; depth * c.largest_tile()];
-            for (first, count) in c.tiles() {
-                c.im2col(x, first, count, &mut col[..depth * count]);
-                for g in 0..c.groups() {
-                    // Group g's weights `(outputs, depth_g)` times its rows of `col`
-                    // `(depth_g, count)` into its rows of `y`, columns first .. first + count.
-                    product(
-                        kernels,
-                        (outputs, count, depth_g),
-                        Strided {
-                            data: &weight[g * outputs * depth_g..],
-                            row: depth_g,
-                            col: 1,
-                        },
-                        &col[g * depth_g * count..],
-                        count,
-                        &mut y[g * outputs * positions + first..],
-                        positions,
-                    );
+            with_scratch(depth * c.largest_tile(), |col| {
+                for (first, count) in c.tiles() {
+                    c.im2col(x, first, count, &mut col[..depth * count]);
+                    for g in 0..c.groups() {
+                        // Group g's weights `(outputs, depth_g)` times its rows of `col`
+                        // `(depth_g, count)` into its rows of `y`, columns first .. first + count.
+                        product(
+                            kernels,
+                            (outputs, count, depth_g),
+                            Strided {
+                                data: &weight[g * outputs * depth_g..],
+                                row: depth_g,
+                                col: 1,
+                            },
+                            &col[g * depth_g * count..],
+                            count,
+                            &mut y[g * outputs * positions + first..],
+                            positions,
+                        );
+                    }
                 }
-            }
+            });
             if let Some(bias) = bias {
                 for (row, b) in y.chunks_mut(positions).zip(bias) {
                     row.iter_mut().for_each(|v| *v += b);
@@ -120,27 +142,28 @@ pub(crate) fn backward_input<C: Im2col>(c: &C, weight: &[f32], dy: &[f32], dx: &
         .zip(dx.par_chunks_mut(c.input_plane()))
         .for_each(|(dy, dx)| {
             dx.fill(0.0);
-            let mut col = vec![0.0; depth * c.largest_tile()];
-            for (first, count) in c.tiles() {
-                for g in 0..c.groups() {
-                    // Group g's weights read transposed `(depth_g, outputs)` times its rows of
-                    // `dy`, columns first .. first + count, into its rows of `col`.
-                    product(
-                        kernels,
-                        (depth_g, count, outputs),
-                        Strided {
-                            data: &weight[g * outputs * depth_g..],
-                            row: 1,
-                            col: depth_g,
-                        },
-                        &dy[g * outputs * positions + first..],
-                        positions,
-                        &mut col[g * depth_g * count..],
-                        count,
-                    );
+            with_scratch(depth * c.largest_tile(), |col| {
+                for (first, count) in c.tiles() {
+                    for g in 0..c.groups() {
+                        // Group g's weights read transposed `(depth_g, outputs)` times its rows of
+                        // `dy`, columns first .. first + count, into its rows of `col`.
+                        product(
+                            kernels,
+                            (depth_g, count, outputs),
+                            Strided {
+                                data: &weight[g * outputs * depth_g..],
+                                row: 1,
+                                col: depth_g,
+                            },
+                            &dy[g * outputs * positions + first..],
+                            positions,
+                            &mut col[g * depth_g * count..],
+                            count,
+                        );
+                    }
+                    c.col2im_add(&col[..depth * count], first, count, dx);
                 }
-                c.col2im_add(&col[..depth * count], first, count, dx);
-            }
+            });
         });
 }
 
@@ -163,25 +186,26 @@ pub(crate) fn backward_weight<C: Im2col>(
         .zip(dy.par_chunks(c.output_plane()))
         .map(|(x, dy)| {
             let mut dw = vec![0.0; c.channels_out() * depth_g];
-            let mut col = vec![0.0; depth * c.largest_tile()];
-            for (i, (first, count)) in c.tiles().into_iter().enumerate() {
-                c.im2col(x, first, count, &mut col[..depth * count]);
-                for g in 0..c.groups() {
-                    // Group g's weight gradient `(outputs, depth_g)`, written transposed: its
-                    // rows of `col` dotted with its rows of `dy` (columns first .. first + count).
-                    product_transposed(
-                        kernels,
-                        (depth_g, outputs, count),
-                        &col[g * depth_g * count..],
-                        count,
-                        &dy[g * outputs * positions + first..],
-                        positions,
-                        &mut dw[g * outputs * depth_g..],
-                        (1, depth_g),
-                        i > 0,
-                    );
+            with_scratch(depth * c.largest_tile(), |col| {
+                for (i, (first, count)) in c.tiles().into_iter().enumerate() {
+                    c.im2col(x, first, count, &mut col[..depth * count]);
+                    for g in 0..c.groups() {
+                        // Group g's weight gradient `(outputs, depth_g)`, written transposed: its
+                        // rows of `col` dotted with its rows of `dy` (columns first .. first + count).
+                        product_transposed(
+                            kernels,
+                            (depth_g, outputs, count),
+                            &col[g * depth_g * count..],
+                            count,
+                            &dy[g * outputs * positions + first..],
+                            positions,
+                            &mut dw[g * outputs * depth_g..],
+                            (1, depth_g),
+                            i > 0,
+                        );
+                    }
                 }
-            }
+            });
             let db: Vec<f64> = dy
                 .chunks(positions)
                 .map(|row| row.iter().map(|&v| f64::from(v)).sum())
