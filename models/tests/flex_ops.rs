@@ -155,19 +155,44 @@ fn module_pass(own: bool, config: &Conv1dConfig, x_shape: [usize; 3]) -> [Vec<f3
     use_own_kernels(own);
     let device = Device::default().autodiff();
     device.seed(21);
-    let normal = Distribution::Normal(0.0, 1.0);
     let conv = config.init(&device);
-    let x = Tensor::<3>::random(x_shape, normal, &device).require_grad();
+    let x = Tensor::<3>::random(x_shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
     let y = conv1d_module(&conv, x.clone());
-    let r = Tensor::random(y.dims(), normal, &device);
+    output_and_gradients(y, x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()))
+}
+
+/// `y` and the gradients of `x`, `weight` and `bias` under `Σ y · r` for a random `r`.
+fn output_and_gradients<const D: usize, const W: usize>(
+    y: Tensor<D>,
+    x: Tensor<D>,
+    weight: Tensor<W>,
+    bias: Option<Tensor<1>>,
+) -> [Vec<f32>; 4] {
+    let r = Tensor::random(y.dims(), Distribution::Normal(0.0, 1.0), &y.device());
     let grads = (y.clone() * r).sum().backward();
-    let bias = conv.bias.as_ref().expect("a bias").val();
+    let bias = bias.expect("a bias");
     [
         values(y),
         values(x.grad(&grads).expect("a gradient")),
-        values(conv.weight.val().grad(&grads).expect("a gradient")),
+        values(weight.grad(&grads).expect("a gradient")),
         values(bias.grad(&grads).expect("a gradient")),
     ]
+}
+
+/// Each of a module pass's parts on conductor's kernels against burn's own.
+fn assert_passes_close(ours: &[Vec<f32>; 4], burns: &[Vec<f32>; 4], what: &str) {
+    assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
+    for (part, (a, b)) in [
+        "output",
+        "input gradient",
+        "weight gradient",
+        "bias gradient",
+    ]
+    .into_iter()
+    .zip(ours.iter().zip(burns))
+    {
+        assert_close(a, b, &format!("{what}: {part}"));
+    }
 }
 
 #[test]
@@ -200,18 +225,7 @@ fn conv1d_modules_and_their_gradients_match_burns() {
     ] {
         let ours = module_pass(true, &config, shape);
         let burns = module_pass(false, &config, shape);
-        assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
-        for (part, (a, b)) in [
-            "output",
-            "input gradient",
-            "weight gradient",
-            "bias gradient",
-        ]
-        .into_iter()
-        .zip(ours.iter().zip(&burns))
-        {
-            assert_close(a, b, &format!("{what}: {part}"));
-        }
+        assert_passes_close(&ours, &burns, what);
     }
     use_own_kernels(true);
 }
@@ -222,19 +236,10 @@ fn frame_pass(own: bool, config: &Conv2dConfig, x_shape: [usize; 4]) -> [Vec<f32
     use_own_kernels(own);
     let device = Device::default().autodiff();
     device.seed(22);
-    let normal = Distribution::Normal(0.0, 1.0);
     let conv = config.init(&device);
-    let x = Tensor::<4>::random(x_shape, normal, &device).require_grad();
+    let x = Tensor::<4>::random(x_shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
     let y = frame_conv2d(&conv, x.clone());
-    let r = Tensor::random(y.dims(), normal, &device);
-    let grads = (y.clone() * r).sum().backward();
-    let bias = conv.bias.as_ref().expect("a bias").val();
-    [
-        values(y),
-        values(x.grad(&grads).expect("a gradient")),
-        values(conv.weight.val().grad(&grads).expect("a gradient")),
-        values(bias.grad(&grads).expect("a gradient")),
-    ]
+    output_and_gradients(y, x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()))
 }
 
 #[test]
@@ -257,18 +262,7 @@ fn frame_convolutions_and_their_gradients_match_burns() {
     ] {
         let ours = frame_pass(true, &config, shape);
         let burns = frame_pass(false, &config, shape);
-        assert_eq!(ours[0].len(), burns[0].len(), "{what}: output length");
-        for (part, (a, b)) in [
-            "output",
-            "input gradient",
-            "weight gradient",
-            "bias gradient",
-        ]
-        .into_iter()
-        .zip(ours.iter().zip(&burns))
-        {
-            assert_close(a, b, &format!("{what}: {part}"));
-        }
+        assert_passes_close(&ours, &burns, what);
     }
     use_own_kernels(true);
 }

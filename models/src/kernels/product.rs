@@ -33,11 +33,9 @@ pub(crate) struct Strided<'a> {
     pub col: usize,
 }
 
-impl Strided<'_> {
-    /// Whether a `rows × cols` matrix fits in the slice.
-    fn holds(&self, rows: usize, cols: usize) -> bool {
-        rows == 0 || cols == 0 || (rows - 1) * self.row + (cols - 1) * self.col < self.data.len()
-    }
+/// Whether a `rows × cols` matrix with strides `(row, col)` fits in `len` values.
+fn fits(len: usize, (rows, cols): (usize, usize), (row, col): (usize, usize)) -> bool {
+    rows == 0 || cols == 0 || (rows - 1) * row + (cols - 1) * col < len
 }
 
 /// Which kernels compute the products.
@@ -74,18 +72,11 @@ pub(crate) fn product(
     c: &mut [f32],
     c_row: usize,
 ) {
-    let b_view = Strided {
-        data: b,
-        row: b_row,
-        col: 1,
-    };
     assert!(
-        a.holds(m, depth) && b_view.holds(depth, n),
-        "product operands out of bounds"
-    );
-    assert!(
-        m == 0 || n == 0 || (m - 1) * c_row + n <= c.len(),
-        "product output out of bounds"
+        fits(a.data.len(), (m, depth), (a.row, a.col))
+            && fits(b.len(), (depth, n), (b_row, 1))
+            && fits(c.len(), (m, n), (c_row, 1)),
+        "matrix product out of its slices"
     );
     if m == 0 || n == 0 {
         return;
@@ -144,14 +135,11 @@ pub(crate) fn product_transposed(
     (c_row, c_col): (usize, usize),
     accumulate: bool,
 ) {
-    let rows = |data, row| Strided { data, row, col: 1 };
     assert!(
-        rows(a, a_row).holds(m, length) && rows(b, b_row).holds(n, length),
-        "product operands out of bounds"
-    );
-    assert!(
-        m == 0 || n == 0 || (m - 1) * c_row + (n - 1) * c_col < c.len(),
-        "product output out of bounds"
+        fits(a.len(), (m, length), (a_row, 1))
+            && fits(b.len(), (n, length), (b_row, 1))
+            && fits(c.len(), (m, n), (c_row, c_col)),
+        "matrix product out of its slices"
     );
     if m == 0 || n == 0 {
         return;
