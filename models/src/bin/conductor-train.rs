@@ -932,15 +932,8 @@ fn bench(args: &BenchArgs) -> Result<()> {
     );
     use_own_kernels(true);
     // The kernels' best path on this CPU and, where that is AVX-512's, gemm's AVX2 path beside it.
-    let best = match Simd::chosen() {
-        Some(Simd::Avx512) => "avx512",
-        _ => "avx2",
-    };
-    let paths: &[bool] = if best == "avx512" {
-        &[false, true]
-    } else {
-        &[false]
-    };
+    let avx512 = Simd::chosen() == Some(Simd::Avx512);
+    let paths: &[bool] = if avx512 { &[false, true] } else { &[false] };
     // Per round: [M²S-Net, GAN] × (each path of ours, then PyTorch), medians of `runs` steps.
     // The trainers are made afresh each round and dropped, with the heap's free memory handed
     // back, before PyTorch's steps: memory this process keeps slows PyTorch's (`heap.rs`).
@@ -969,7 +962,11 @@ fn bench(args: &BenchArgs) -> Result<()> {
     let ours_columns: Vec<String> = paths
         .iter()
         .map(|&gemm_only| {
-            let path = if gemm_only { "avx2, forced" } else { best };
+            let path = match (gemm_only, avx512) {
+                (true, _) => "avx2, forced",
+                (false, true) => "avx512",
+                (false, false) => "avx2",
+            };
             format!("burn (flex, conductor's kernels: {path}) | ratio")
         })
         .collect();
@@ -1006,7 +1003,7 @@ fn bench(args: &BenchArgs) -> Result<()> {
             cells.push(format!(
                 "{} | {:.2}× ({lo:.2}–{hi:.2}×)",
                 per_window(ours),
-                median(ratios.clone())
+                median(ratios)
             ));
         }
         let own = if stage == 0 { burn_own.0 } else { burn_own.1 };
