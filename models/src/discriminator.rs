@@ -7,7 +7,7 @@
 //! The official code ships no discriminator weights, and its code has only the second branch;
 //! the critic is trained from scratch with the generator.
 
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, Param};
 use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::pool::{MaxPool1d, MaxPool1dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig1d};
@@ -109,11 +109,29 @@ impl Discriminator {
         h.reshape([n, steps])
     }
 
+    /// This critic with its weights as constants: gradients flow through it to the motion it
+    /// scores, and no pass computes its weights' gradients (where only the motion's are
+    /// wanted: the gradient penalty's probe, the generator's update). The weights are shared,
+    /// not copied.
+    pub fn with_fixed_weights(&self) -> Self {
+        self.clone().map(&mut FixedWeights)
+    }
+
     /// The critic's score of each motion: the mean of its 2.5 Hz scores, `(N)`.
     pub fn forward(&self, motion: Tensor<4>) -> Tensor<1> {
         let scores = self.scores(motion);
         let [n, _] = scores.dims();
         scores.mean_dim(1).reshape([n])
+    }
+}
+
+/// Replaces each weight by its detached value (`Module::no_grad` would also untrack the
+/// weights of the module it was cloned from, which share their lazy state).
+struct FixedWeights;
+
+impl ModuleMapper for FixedWeights {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        Param::initialized(param.id, param.val().detach()).set_require_grad(false)
     }
 }
 
@@ -130,6 +148,27 @@ mod tests {
         // 900 → 299 → 148 → 72 steps: 2.4 per second.
         assert_eq!(d.scores(motion.clone()).dims(), [2, 72]);
         assert_eq!(d.forward(motion).dims(), [2]);
+    }
+
+    #[test]
+    fn fixed_weights_score_alike_and_pass_the_gradient_to_the_motion_only() {
+        let device = Device::default().autodiff();
+        let d = Discriminator::new(&device);
+        let fixed = d.with_fixed_weights();
+        let motion = Tensor::<4>::random([2, 60, 13, 2], Distribution::Uniform(0.0, 1.0), &device);
+        let grad_of = |critic: &Discriminator| {
+            let x = motion.clone().require_grad();
+            let grads = critic.forward(x.clone()).sum().backward();
+            let weight = critic.spatial.convs[0].weight.val().grad(&grads);
+            let input: Vec<f32> = x.grad(&grads).unwrap().into_data().try_to_vec().unwrap();
+            (input, weight.is_some())
+        };
+        let (trained, fixed_grads) = (grad_of(&d), grad_of(&fixed));
+        assert_eq!(trained.0, fixed_grads.0, "the motion's gradient");
+        assert!(trained.1, "the trained critic's weights get gradients");
+        assert!(!fixed_grads.1, "the fixed copy's do not");
+        // Fixing a copy leaves the critic itself trainable.
+        assert!(d.spatial.convs[0].weight.val().is_require_grad());
     }
 
     #[test]

@@ -1,8 +1,8 @@
 //! conductor's training kernels (`kernels::flex_ops`) against burn's own `pad` + `conv2d` and
-//! `max_pool2d` on the Flex backend (and `conv1d` modules against their own forward): the
-//! convolution's output and three gradients, the pools'
-//! maxima and input gradient, and a whole M²S-Net training step (four pairings, BCE) from the
-//! same weights.
+//! `max_pool2d` on the Flex backend (and `conv1d` modules against their own forward, the mean
+//! pool against `avg_pool1d`, the joint mixing against `matmul`): the convolution's output and
+//! three gradients, the pools' maxima and input gradient, and a whole M²S-Net training step
+//! (four pairings, BCE) from the same weights.
 #![cfg(feature = "train")]
 
 use burn::module::{Module, Param};
@@ -13,8 +13,8 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 use conductor_models::generator::{Generator, GeneratorShape};
 use conductor_models::kernels::flex_ops::{
-    batch_norm, conv1d_module, dilated_conv1d, frame_conv2d, max_pool1d, max_pool2d,
-    reflect_conv3x3, use_own_kernels,
+    batch_norm, conv1d_module, dilated_conv1d, frame_conv2d, max_pool1d, max_pool2d, mean_pool1d,
+    mix_joints, reflect_conv3x3, use_own_kernels,
 };
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
@@ -294,6 +294,66 @@ fn the_critics_pools_match_burns() {
     use_own_kernels(true);
 }
 
+/// The pose decoder's mean pool (three frames, padded on both sides or before only): its output
+/// and the input's gradient under `Σ y · r`.
+fn mean_pool_pass(own: bool, padding: [usize; 2]) -> [Vec<f32>; 2] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(24);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let x = Tensor::<3>::random([8, 64, 300], normal, &device).require_grad();
+    let y = mean_pool1d(x.clone(), 3, padding);
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    [values(y), values(x.grad(&grads).expect("a gradient"))]
+}
+
+#[test]
+fn the_decoders_mean_pools_match_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    for padding in [[1, 1], [2, 0]] {
+        let [y, dx] = mean_pool_pass(true, padding);
+        let [burn_y, burn_dx] = mean_pool_pass(false, padding);
+        assert_eq!(y.len(), 8 * 64 * 300, "{padding:?}: the length kept");
+        assert_close(&y, &burn_y, &format!("{padding:?}: output"));
+        assert_close(&dx, &burn_dx, &format!("{padding:?}: input gradient"));
+    }
+    use_own_kernels(true);
+}
+
+/// The ST-GCN's mixing of joints: its output and the gradients of the features and of the
+/// weighted adjacency under `Σ y · r`.
+fn mix_pass(own: bool) -> [Vec<f32>; 3] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(25);
+    let normal = Distribution::Normal(0.0, 1.0);
+    let h = Tensor::<4>::random([4, 32, 150, 13], normal, &device).require_grad();
+    let adjacency = Tensor::<2>::random([13, 13], normal, &device).require_grad();
+    let y = mix_joints(h.clone(), adjacency.clone());
+    let r = Tensor::random(y.dims(), normal, &device);
+    let grads = (y.clone() * r).sum().backward();
+    [
+        values(y),
+        values(h.grad(&grads).expect("a gradient")),
+        values(adjacency.grad(&grads).expect("a gradient")),
+    ]
+}
+
+#[test]
+fn the_joint_mixing_and_its_gradients_match_burns_matmul() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    let ours = mix_pass(true);
+    let burns = mix_pass(false);
+    for (part, (a, b)) in ["output", "features' gradient", "adjacency's gradient"]
+        .into_iter()
+        .zip(ours.iter().zip(&burns))
+    {
+        assert_close(a, b, part);
+    }
+    use_own_kernels(true);
+}
+
 /// Every parameter's gradient of the generator after its music encoder (the GAN stage's
 /// generator: noise upsampling, the TCN) under `Σ motion · r`, the music scaled by `scale`.
 fn generator_gradients_scaled(own: bool, scale: f32) -> Vec<Vec<f32>> {
@@ -433,7 +493,7 @@ fn the_pools_and_their_gradients_match_burns() {
 }
 
 /// The loss of one M²S-Net step (four pairings of two clips of two windows) and the gradient of
-/// every parameter, from the same weights and batch, the music scaled by `scale`.
+/// every parameter, from the same weights and batch, the music and the motion scaled by `scale`.
 fn m2snet_gradients(own: bool, scale: f32) -> (f32, Vec<Vec<f32>>) {
     use_own_kernels(own);
     let device = Device::default().autodiff();
@@ -441,7 +501,7 @@ fn m2snet_gradients(own: bool, scale: f32) -> (f32, Vec<Vec<f32>>) {
     let uniform = Distribution::Uniform(0.0, 1.0);
     let clip = || Batch {
         mel: Tensor::<3>::random([2, 90 * 2, 128], uniform, &device) * scale,
-        motion: Tensor::<4>::random([2, 30 * 2, 13, 2], uniform, &device),
+        motion: Tensor::<4>::random([2, 30 * 2, 13, 2], uniform, &device) * scale,
     };
     let pairs = Pairs {
         first: clip(),

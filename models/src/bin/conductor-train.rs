@@ -145,6 +145,29 @@ struct BenchArgs {
     /// changing load falls on both alike; each ratio is given over the rounds.
     #[arg(long, default_value_t = 3)]
     rounds: usize,
+    /// Time only this side, in this process, and print its steps as JSON (the bench runs
+    /// itself so for each side).
+    #[arg(long, value_enum, hide = true)]
+    side: Option<BenchSide>,
+}
+
+/// A side of conductor's that `bench` times in a process of its own.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BenchSide {
+    /// burn with conductor's kernels (on the path the CPU and `CONDUCTOR_SIMD` choose).
+    Kernels,
+    /// burn's own operations.
+    BurnOwn,
+}
+
+impl BenchSide {
+    /// Its name on the command line.
+    fn name(self) -> &'static str {
+        match self {
+            BenchSide::Kernels => "kernels",
+            BenchSide::BurnOwn => "burn-own",
+        }
+    }
 }
 
 /// `conductor-train train-gan`.
@@ -869,12 +892,12 @@ fn time_steps(runs: usize, mut step: impl FnMut() -> Result<()>) -> Result<Vec<f
         .collect()
 }
 
-fn bench(args: &BenchArgs) -> Result<()> {
-    use conductor_models::kernels::Simd;
-    use conductor_models::kernels::flex_ops::{use_gemm_products, use_own_kernels};
+/// One side of the bench in a process of its own: its step times, printed as JSON as the
+/// PyTorch reference prints its own.
+fn bench_side(args: &BenchArgs, side: BenchSide) -> Result<()> {
+    use conductor_models::kernels::flex_ops::use_own_kernels;
     use conductor_models::train::{Batch, GanBatch, GanTrainer, GanWeights, M2SNetTrainer, Pairs};
-    // burn's CPU backend runs on rayon's pool of every core; PyTorch gets as many threads.
-    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    use_own_kernels(matches!(side, BenchSide::Kernels));
     let device = Device::default().autodiff();
     device.seed(1);
     let uniform = Distribution::Uniform(0.0, 1.0);
@@ -887,6 +910,14 @@ fn bench(args: &BenchArgs) -> Result<()> {
         first: clip(),
         second: clip(),
     };
+    let mut m2snet = M2SNetTrainer::new(&device, 1e-3);
+    let m2snet_s = time_steps(args.runs, || {
+        m2snet
+            .step(pairs.clone())
+            .map(|_| ())
+            .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
+    })?;
+    drop((m2snet, pairs));
     let weights = GanWeights {
         critic_iterations: args.critic_iterations,
         learning_rate: 5e-4,
@@ -901,57 +932,65 @@ fn bench(args: &BenchArgs) -> Result<()> {
         real: Tensor::<4>::random([n, 30 * w, 13, 2], uniform, &device),
         noise: Tensor::<3>::random([n, w, 8], Distribution::Normal(0.0, 1.0), &device),
     };
-    let m2snet_step = |m2snet: &mut M2SNetTrainer| {
-        time_steps(args.runs, || {
-            m2snet
-                .step(pairs.clone())
-                .map(|_| ())
-                .map_err(|v| anyhow::anyhow!("M²S-Net loss {v}"))
-        })
-    };
-    let gan_step = |gan: &mut GanTrainer| {
-        time_steps(args.runs, || {
-            gan.step(batch.clone())
-                .map(|_| ())
-                .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
-        })
-    };
-    let new_gan = || {
-        GanTrainer::new(
-            &device,
-            m2snet::M2SNet::new(&device),
-            generator::GeneratorShape::default(),
-            weights,
-        )
-    };
-    // burn's own operations, once: far slower, and only for scale.
-    use_own_kernels(false);
-    let burn_own = (
-        median(m2snet_step(&mut M2SNetTrainer::new(&device, 1e-3))?),
-        median(gan_step(&mut new_gan())?),
+    let shape = generator::GeneratorShape::default();
+    let mut gan = GanTrainer::new(&device, m2snet::M2SNet::new(&device), shape, weights);
+    let gan_s = time_steps(args.runs, || {
+        gan.step(batch.clone())
+            .map(|_| ())
+            .map_err(|(what, v)| anyhow::anyhow!("{what} {v}"))
+    })?;
+    println!(
+        "{}",
+        serde_json::json!({ "m2snet_step_s": m2snet_s, "gan_step_s": gan_s })
     );
-    use_own_kernels(true);
-    // The kernels' best path on this CPU and, where that is AVX-512's, gemm's AVX2 path beside it.
+    Ok(())
+}
+
+/// The bench's figures, each side timed in a fresh process of its own (conductor's, then
+/// PyTorch's, round after round) so that no side runs beside memory another has kept.
+fn bench(args: &BenchArgs) -> Result<()> {
+    use conductor_models::kernels::Simd;
+    if let Some(side) = args.side {
+        return bench_side(args, side);
+    }
+    // burn's CPU backend runs on rayon's pool of every core; PyTorch gets as many threads.
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    let ours = |side: BenchSide, avx2: bool| -> Result<(f64, f64, String)> {
+        let exe = std::env::current_exe().context("finding conductor-train itself")?;
+        let mut command = std::process::Command::new(exe);
+        command
+            .arg("bench")
+            .args(["--side", side.name()])
+            .args(shape_args(args));
+        if avx2 {
+            command.env(conductor_models::kernels::SIMD_VARIABLE, Simd::Avx2.name());
+        }
+        step_medians(command, "conductor-train bench --side")
+    };
+    let (c, w) = (args.clip_s, args.window_s);
+    // burn's own operations, once: far slower, and only for scale.
+    let burn_own = ours(BenchSide::BurnOwn, false)?;
+    // The kernels' best path on this CPU and, where that is AVX-512's, the AVX2 path beside it
+    // (`CONDUCTOR_SIMD=avx2`), compared with PyTorch kept to AVX2 too: a CPU without AVX-512
+    // runs both so.
     let avx512 = Simd::chosen() == Some(Simd::Avx512);
     let paths: &[bool] = if avx512 { &[false, true] } else { &[false] };
-    // Per round: [M²S-Net, GAN] × (each path of ours, then PyTorch), medians of `runs` steps.
-    // The trainers are made afresh each round and dropped, with the heap's free memory handed
-    // back, before PyTorch's steps: memory this process keeps slows PyTorch's (`heap.rs`).
+    // Per round: [M²S-Net, GAN] × (each path of ours, then PyTorch on each), medians of `runs`.
     let mut rounds: Vec<[Vec<f64>; 2]> = Vec::new();
     let mut torch_version = String::new();
     for _ in 0..args.rounds.max(1) {
         let mut round = [Vec::new(), Vec::new()];
-        for &gemm_only in paths {
-            use_gemm_products(gemm_only);
-            round[0].push(median(m2snet_step(&mut M2SNetTrainer::new(&device, 1e-3))?));
-            round[1].push(median(gan_step(&mut new_gan())?));
+        for &avx2 in paths {
+            let (m2snet_s, gan_s, _) = ours(BenchSide::Kernels, avx2)?;
+            round[0].push(m2snet_s);
+            round[1].push(gan_s);
         }
-        use_gemm_products(false);
-        conductor_models::heap::release_free_memory();
-        let (m2snet_s, gan_s, version) = torch_steps(args, threads)?;
-        round[0].push(m2snet_s);
-        round[1].push(gan_s);
-        torch_version = version;
+        for &avx2 in paths {
+            let (m2snet_s, gan_s, version) = torch_steps(args, threads, avx2)?;
+            round[0].push(m2snet_s);
+            round[1].push(gan_s);
+            torch_version = version;
+        }
         rounds.push(round);
     }
     println!(
@@ -959,40 +998,48 @@ fn bench(args: &BenchArgs) -> Result<()> {
         args.runs,
         rounds.len(),
     );
+    let label = |avx2: bool| match (avx2, avx512) {
+        (true, _) => "avx2, forced",
+        (false, true) => "avx512",
+        (false, false) => "avx2",
+    };
     let ours_columns: Vec<String> = paths
         .iter()
-        .map(|&gemm_only| {
-            let path = match (gemm_only, avx512) {
-                (true, _) => "avx2, forced",
-                (false, true) => "avx512",
-                (false, false) => "avx2",
-            };
-            format!("burn (flex, conductor's kernels: {path}) | ratio")
+        .map(|&avx2| format!("burn (flex, conductor's kernels: {}) | ratio", label(avx2)))
+        .collect();
+    let torch_columns: Vec<String> = paths
+        .iter()
+        .map(|&avx2| match avx2 {
+            true => "PyTorch (avx2, forced)".to_string(),
+            false => "PyTorch".to_string(),
         })
         .collect();
     println!(
-        "| step | batch | {} | PyTorch | burn (flex's own operations) | ratio |",
-        ours_columns.join(" | ")
+        "| step | batch | {} | {} | burn (flex's own operations) | ratio |",
+        ours_columns.join(" | "),
+        torch_columns.join(" | ")
     );
-    println!("|---|---|{}---|---|---|", "---|---|".repeat(paths.len()));
+    println!("|---|---|{}---|---|", "---|---|---|".repeat(paths.len()));
     let names = [
-        (format!("M²S-Net (Adam, 2 × {c} s clips per window)"), b),
+        (
+            format!("M²S-Net (Adam, 2 × {c} s clips per window)"),
+            args.m2snet_batch,
+        ),
         (
             format!(
                 "M²S-GAN ({} critic updates + generator, {w} s windows)",
                 args.critic_iterations
             ),
-            n,
+            args.gan_batch,
         ),
     ];
     for (stage, (name, batch)) in names.iter().enumerate() {
         let per_window = |s: f64| format!("{s:.2} s = {:.2} windows/s", *batch as f64 / s);
-        let torch_k = paths.len();
-        let torch = median(rounds.iter().map(|r| r[stage][torch_k]).collect());
+        let column = |k: usize| median(rounds.iter().map(|r| r[stage][k]).collect());
         let mut cells = Vec::new();
         for k in 0..paths.len() {
-            let ours = median(rounds.iter().map(|r| r[stage][k]).collect());
-            // The ratio of each round, PyTorch's step against ours in the same round.
+            // Each path against PyTorch on the same instructions, round by round.
+            let torch_k = paths.len() + k;
             let ratios: Vec<f64> = rounds
                 .iter()
                 .map(|r| r[stage][torch_k] / r[stage][k])
@@ -1002,54 +1049,79 @@ fn bench(args: &BenchArgs) -> Result<()> {
             });
             cells.push(format!(
                 "{} | {:.2}× ({lo:.2}–{hi:.2}×)",
-                per_window(ours),
+                per_window(column(k)),
                 median(ratios)
             ));
         }
+        let torch: Vec<String> = (0..paths.len())
+            .map(|k| per_window(column(paths.len() + k)))
+            .collect();
         let own = if stage == 0 { burn_own.0 } else { burn_own.1 };
         println!(
             "| {name} | {batch} | {} | {} | {} | {:.2}× |",
             cells.join(" | "),
-            per_window(torch),
+            torch.join(" | "),
             per_window(own),
-            torch / own
+            column(paths.len()) / own
         );
     }
     Ok(())
 }
 
-/// One run of the PyTorch reference: its median M²S-Net and GAN steps, s, and its version.
-fn torch_steps(args: &BenchArgs, threads: usize) -> Result<(f64, f64, String)> {
+/// PyTorch's switches that keep its CPU kernels to AVX2: ATen's own, MKL's (its matrix
+/// products) and oneDNN's.
+const TORCH_AVX2: [(&str, &str); 3] = [
+    ("ATEN_CPU_CAPABILITY", "avx2"),
+    ("MKL_ENABLE_INSTRUCTIONS", "AVX2"),
+    ("ONEDNN_MAX_CPU_ISA", "AVX2"),
+];
+
+/// One run of the PyTorch reference: its median M²S-Net and GAN steps, s, and its version; with
+/// `avx2`, its kernels kept to AVX2 ([`TORCH_AVX2`]).
+fn torch_steps(args: &BenchArgs, threads: usize, avx2: bool) -> Result<(f64, f64, String)> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/train_reference.py");
-    let (b, c, n, w) = (
-        args.m2snet_batch,
-        args.clip_s,
-        args.gan_batch,
-        args.window_s,
-    );
-    let out = std::process::Command::new(&args.python)
+    let mut command = std::process::Command::new(&args.python);
+    if avx2 {
+        command.envs(TORCH_AVX2);
+    }
+    command
         .arg(&script)
-        .args([
-            "--threads",
-            &threads.to_string(),
-            "--runs",
-            &args.runs.to_string(),
-        ])
-        .args(["--m2snet-batch", &b.to_string(), "--clip-s", &c.to_string()])
-        .args(["--gan-batch", &n.to_string(), "--window-s", &w.to_string()])
-        .args(["--critic-iterations", &args.critic_iterations.to_string()])
+        .args(["--threads", &threads.to_string()])
+        .args(shape_args(args));
+    step_medians(command, &format!("{} {}", args.python, script.display()))
+        .context("the PyTorch reference (pip install torch)")
+}
+
+/// The steps' shape, as both sides of the bench take it.
+fn shape_args(args: &BenchArgs) -> Vec<String> {
+    [
+        ("--runs", args.runs),
+        ("--m2snet-batch", args.m2snet_batch),
+        ("--clip-s", args.clip_s),
+        ("--gan-batch", args.gan_batch),
+        ("--window-s", args.window_s),
+        ("--critic-iterations", args.critic_iterations),
+    ]
+    .into_iter()
+    .flat_map(|(flag, value)| [flag.to_string(), value.to_string()])
+    .collect()
+}
+
+/// Runs one side of the bench and reads its JSON: the median M²S-Net and GAN steps, s, and its
+/// `torch` version where it gives one.
+fn step_medians(mut command: std::process::Command, what: &str) -> Result<(f64, f64, String)> {
+    let out = command
         .output()
-        .with_context(|| format!("running {} {}", args.python, script.display()))?;
+        .with_context(|| format!("running {what}"))?;
     anyhow::ensure!(
         out.status.success(),
-        "{} failed (pip install torch): {}",
-        script.display(),
+        "{what} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let reference: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .with_context(|| format!("reading {}'s output", script.display()))?;
+    let steps: serde_json::Value =
+        serde_json::from_slice(&out.stdout).with_context(|| format!("reading {what}'s output"))?;
     let seconds = |key: &str| -> Vec<f64> {
-        reference[key]
+        steps[key]
             .as_array()
             .map(|a| a.iter().filter_map(|v| v.as_f64()).collect())
             .unwrap_or_default()
@@ -1057,6 +1129,6 @@ fn torch_steps(args: &BenchArgs, threads: usize) -> Result<(f64, f64, String)> {
     Ok((
         median(seconds("m2snet_step_s")),
         median(seconds("gan_step_s")),
-        reference["torch"].as_str().unwrap_or("?").to_string(),
+        steps["torch"].as_str().unwrap_or("?").to_string(),
     ))
 }

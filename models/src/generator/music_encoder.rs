@@ -9,7 +9,9 @@ use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
-use crate::kernels::flex_ops::{batch_norm, max_pool2d, reflect_conv3x3};
+use crate::kernels::flex_ops::{
+    batch_norm, conv1d_module, frame_conv2d, max_pool2d, reflect_conv3x3,
+};
 
 /// A 1×1 convolution and batch norm that matches the channel count of a residual connection.
 #[derive(Module, Debug)]
@@ -51,7 +53,9 @@ impl ConvResLayer {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let out = relu(batch_norm(reflect_conv3x3(x.clone(), &self.conv), &self.bn));
         match (&self.residual, self.skip) {
-            (Some(projection), _) => out + batch_norm(projection.conv.forward(x), &projection.bn),
+            (Some(projection), _) => {
+                out + batch_norm(frame_conv2d(&projection.conv, x), &projection.bn)
+            }
             (None, true) => out + x,
             (None, false) => out,
         }
@@ -134,7 +138,10 @@ impl MusicEncoder {
             .swap_dims(1, 2)
             .reshape([n, frames, FLAT_FEATURES])
             .swap_dims(1, 2);
-        let codes = batch_norm(self.projection.conv.forward(flat), &self.projection.bn);
+        let codes = batch_norm(
+            conv1d_module(&self.projection.conv, flat),
+            &self.projection.bn,
+        );
         codes.swap_dims(1, 2)
     }
 }

@@ -8,6 +8,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::contract::NOISE_DIM;
+use crate::kernels::flex_ops::batch_norm;
 
 /// `(channels_in, channels_out, kernel, stride, padding)` of each transposed convolution.
 pub const UPSAMPLING_LAYERS: [(usize, usize, usize, usize, usize); 4] = [
@@ -50,6 +51,6 @@ impl NoiseUpsampler {
         for layer in &self.upsample {
             h = relu(layer.forward(h));
         }
-        self.bn.forward(h).swap_dims(1, 2)
+        batch_norm(h, &self.bn).swap_dims(1, 2)
     }
 }

@@ -13,12 +13,11 @@ use burn::module::{Module, Param};
 use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::avg_pool1d;
-use burn::tensor::ops::{AvgPoolOptions, PadMode};
+use burn::tensor::ops::PadMode;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use crate::contract::MOTION_VALUES_PER_FRAME;
-use crate::kernels::flex_ops::dilated_conv1d;
+use crate::kernels::flex_ops::{batch_norm, conv1d_module, dilated_conv1d, mean_pool1d};
 
 /// Kernel size of every TCN convolution.
 pub const TCN_KERNEL: usize = 5;
@@ -136,24 +135,13 @@ impl TemporalBlock {
 
     /// `(N, C_in, L)` → `(N, 64, L)`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let h = relu(self.bn1.forward(self.conv1.forward(x.clone())));
-        let h = relu(self.bn2.forward(self.conv2.forward(h)));
+        let h = relu(batch_norm(self.conv1.forward(x.clone()), &self.bn1));
+        let h = relu(batch_norm(self.conv2.forward(h), &self.bn2));
         // AvgPool1d(3, stride 1), zeros counted in the mean: padding 1 on each side (official),
         // or 2 before (streaming).
-        let h = if self.causal_pool {
-            let padded = h.pad([(2, 0)], PadMode::Constant(0.0));
-            avg_pool1d(padded, AvgPoolOptions::new([3]).with_stride([1]))
-        } else {
-            avg_pool1d(
-                h,
-                AvgPoolOptions::new([3])
-                    .with_stride([1])
-                    .with_padding([1])
-                    .with_count_include_pad(true),
-            )
-        };
+        let h = mean_pool1d(h, 3, if self.causal_pool { [2, 0] } else { [1, 1] });
         let skip = match &self.downsample {
-            Some(conv) => conv.forward(x),
+            Some(conv) => conv1d_module(conv, x),
             None => x,
         };
         relu(h + skip)

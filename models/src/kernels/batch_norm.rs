@@ -4,9 +4,38 @@
 //! too, the scale's and the shift's.
 //!
 //! burn's default composes these of swaps, reshapes, means and broadcasts, which copy each
-//! activation several times; here each is one or two passes over the data. Sums run in f64.
+//! activation several times; here each is one or two passes over the data. Sums run in f64, in
+//! eight independent lanes so that they vectorise.
 
 use rayon::prelude::*;
+
+/// f64 lanes of the sums: independent chains, so that they vectorise.
+const LANES: usize = 8;
+
+/// `Σ f(a, b)` over two slices of one length, and `Σ g(a, b)` beside it, in f64 lanes.
+#[inline]
+fn lane_sums(
+    a: &[f32],
+    b: &[f32],
+    f: impl Fn(f64, f64) -> f64,
+    g: impl Fn(f64, f64) -> f64,
+) -> (f64, f64) {
+    let (mut lanes_f, mut lanes_g) = ([0.0f64; LANES], [0.0f64; LANES]);
+    let ((a_lanes, a_rest), (b_lanes, b_rest)) = (a.as_chunks::<LANES>(), b.as_chunks::<LANES>());
+    for (a, b) in a_lanes.iter().zip(b_lanes) {
+        for l in 0..LANES {
+            let (a, b) = (f64::from(a[l]), f64::from(b[l]));
+            lanes_f[l] += f(a, b);
+            lanes_g[l] += g(a, b);
+        }
+    }
+    for (&a, &b) in a_rest.iter().zip(b_rest) {
+        let (a, b) = (f64::from(a), f64::from(b));
+        lanes_f[0] += f(a, b);
+        lanes_g[0] += g(a, b);
+    }
+    (lanes_f.iter().sum(), lanes_g.iter().sum())
+}
 
 /// The shape: `batch` samples of `channels` channels of `positions` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,13 +107,14 @@ impl ChannelNorm {
             .into_par_iter()
             .map(|c| {
                 let chunks = || (0..self.batch).map(move |n| self.chunk(x, n, c));
-                let mean = chunks().flatten().map(|&v| f64::from(v)).sum::<f64>() / count;
-                let variance = chunks()
-                    .flatten()
-                    .map(|&v| (f64::from(v) - mean).powi(2))
-                    .sum::<f64>()
-                    / count;
-                (mean as f32, variance as f32)
+                let sum: f64 = chunks()
+                    .map(|x| lane_sums(x, x, |v, _| v, |_, _| 0.0).0)
+                    .sum();
+                let mean = sum / count;
+                let squares: f64 = chunks()
+                    .map(|x| lane_sums(x, x, |v, _| (v - mean).powi(2), |_, _| 0.0).0)
+                    .sum();
+                (mean as f32, (squares / count) as f32)
             })
             .unzip();
         Ok(Moments { mean, variance })
@@ -168,13 +198,11 @@ impl ChannelNorm {
         let sums: Vec<(f64, f64)> = (0..c_n)
             .into_par_iter()
             .map(|c| {
-                let mean = f64::from(moments.mean[c]);
+                let (mean, inv) = (f64::from(moments.mean[c]), inv_std[c]);
                 (0..self.batch).fold((0.0, 0.0), |(s, sx), n| {
                     let (x, dy) = (self.chunk(x, n, c), self.chunk(dy, n, c));
-                    x.iter().zip(dy).fold((s, sx), |(s, sx), (&x, &g)| {
-                        let g = f64::from(g);
-                        (s + g, sx + g * (f64::from(x) - mean) * inv_std[c])
-                    })
+                    let (ds, dsx) = lane_sums(x, dy, |_, g| g, |x, g| g * (x - mean) * inv);
+                    (s + ds, sx + dsx)
                 })
             })
             .collect();

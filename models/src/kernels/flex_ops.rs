@@ -28,15 +28,15 @@ use burn::module::RunningState;
 use burn::nn::conv::{Conv1d, Conv2d};
 use burn::nn::pool::{MaxPool1d, MaxPool2d};
 use burn::nn::{BatchNorm, PaddingConfig1d, PaddingConfig2d};
-use burn::tensor::module::conv1d;
-use burn::tensor::ops::{ConvOptions, PadMode};
+use burn::tensor::module::{avg_pool1d, conv1d};
+use burn::tensor::ops::{AvgPoolOptions, ConvOptions, PadMode};
 use burn::tensor::{DType, Device, Tensor, TensorData};
-
-pub use super::product::use_gemm_products;
 
 use super::argmax_pool::ArgmaxPool2d;
 use super::batch_norm::{ChannelNorm, Moments};
 use super::dilated_conv1d::DilatedConv1d;
+use super::joint_mix::JointMix;
+use super::mean_pool::MeanPool1d;
 use super::reflect_conv3x3::ReflectConv3x3;
 
 /// The operations, routed to the tensor's backend.
@@ -69,6 +69,13 @@ pub trait TrainingOps: Backend {
         dilation: usize,
         groups: usize,
     ) -> FloatTensor<Self>;
+
+    /// The mean of each `kernel` frames, stride 1, of `x` `(N, C, L)` zero-padded by
+    /// `padding` (before, after), the zeros counted: `(N, C, L + before + after − kernel + 1)`.
+    fn mean_pool1d(x: FloatTensor<Self>, kernel: usize, padding: [usize; 2]) -> FloatTensor<Self>;
+
+    /// `x` `(R, V)` times `matrix` `(V, V)`: the ST-GCN's mixing of each row's joints.
+    fn mix_joints(x: FloatTensor<Self>, matrix: FloatTensor<Self>) -> FloatTensor<Self>;
 
     /// Each channel's mean and biased variance over the batch, `(2, C)`, of `x` `(N, C, ...)`;
     /// not differentiated.
@@ -359,6 +366,48 @@ pub fn frame_conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     ])
 }
 
+/// The mean of each `kernel` frames, stride 1, of `x` `(N, C, L)` zero-padded by `padding`
+/// (before, after) with the zeros counted in the mean (PyTorch's `AvgPool1d` with
+/// `count_include_pad`), each padding less than a window: on Flex by [`MeanPool1d`], elsewhere
+/// burn's `pad` and `avg_pool1d`, the same function.
+pub fn mean_pool1d(x: Tensor<3>, kernel: usize, padding: [usize; 2]) -> Tensor<3> {
+    let [_, _, length] = x.dims();
+    let fits = OWN_KERNELS.load(Ordering::Relaxed)
+        && kernel > padding[0].max(padding[1])
+        && length + padding[0] + padding[1] >= kernel
+        && on_flex_f32(&x);
+    if fits {
+        return Tensor::from_dispatch(<Dispatch as TrainingOps>::mean_pool1d(
+            x.into_dispatch(),
+            kernel,
+            padding,
+        ));
+    }
+    let padded = x.pad([(padding[0], padding[1])], PadMode::Constant(0.0));
+    avg_pool1d(padded, AvgPoolOptions::new([kernel]).with_stride([1]))
+}
+
+/// `Σ_v h[n, c, t, v] · matrix[v, w]` for `h` `(N, C, T, V)` and `matrix` `(V, V)`: the
+/// ST-GCN's mixing of joints by its weighted adjacency, on Flex by [`JointMix`], elsewhere
+/// burn's `matmul`, the same function.
+pub fn mix_joints(h: Tensor<4>, matrix: Tensor<2>) -> Tensor<4> {
+    let [n, c, t, v] = h.dims();
+    let h = h.reshape([n * c * t, v]);
+    let mixed = if OWN_KERNELS.load(Ordering::Relaxed)
+        && matrix.dims() == [v, v]
+        && on_flex_f32(&h)
+        && on_flex_f32(&matrix)
+    {
+        Tensor::from_dispatch(<Dispatch as TrainingOps>::mix_joints(
+            h.into_dispatch(),
+            matrix.into_dispatch(),
+        ))
+    } else {
+        h.matmul(matrix)
+    };
+    mixed.reshape([n, c, t, v])
+}
+
 fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
     x.dtype() == DType::F32 && x.device().inner() == Device::flex()
 }
@@ -439,6 +488,21 @@ impl TrainingOps for Flex {
         DilatedConv1d::of(&x, &weight, (dilation, groups)).output(&x, &weight, &bias)
     }
 
+    fn mean_pool1d(x: FlexTensor, kernel: usize, padding: [usize; 2]) -> FlexTensor {
+        let pool = mean_pool_of(&x, kernel, padding);
+        let mut y = vec![0.0; pool.rows * pool.output_length()];
+        checked(pool.forward(&values(&x), &mut y));
+        let [n, c, _] = x.shape().dims();
+        tensor(y, [n, c, pool.output_length()])
+    }
+
+    fn mix_joints(x: FlexTensor, matrix: FlexTensor) -> FlexTensor {
+        let mix = mix_of(&x);
+        let mut y = vec![0.0; mix.len()];
+        checked(mix.forward(&values(&x), &values(&matrix), &mut y));
+        tensor(y, x.shape())
+    }
+
     fn channel_moments(x: FlexTensor) -> FlexTensor {
         let norm = norm_of(&x);
         let moments = checked(norm.moments(&values(&x)));
@@ -467,6 +531,24 @@ impl TrainingOps for Flex {
         ));
         tensor(y, x.shape())
     }
+}
+
+/// The mean pool of `x` `(N, C, L)`.
+fn mean_pool_of(x: &FlexTensor, kernel: usize, [left, right]: [usize; 2]) -> MeanPool1d {
+    let [n, c, length] = x.shape().dims();
+    MeanPool1d {
+        rows: n * c,
+        length,
+        kernel,
+        left,
+        right,
+    }
+}
+
+/// The mixing of `x`'s `(R, V)` rows.
+fn mix_of(x: &FlexTensor) -> JointMix {
+    let [rows, joints] = x.shape().dims();
+    JointMix { rows, joints }
 }
 
 /// The normalisation of `x` `(N, C, ...)`.
@@ -527,6 +609,36 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         groups: usize,
     ) -> FloatTensor<Self> {
         conv_tracked::<DilatedConv1d, C>(x, weight, bias, (dilation, groups))
+    }
+
+    fn mean_pool1d(x: FloatTensor<Self>, kernel: usize, padding: [usize; 2]) -> FloatTensor<Self> {
+        let pool = mean_pool_of(x.primitive(), kernel, padding);
+        let y = <Flex as TrainingOps>::mean_pool1d(x.primitive().clone(), kernel, padding);
+        match MeanPoolBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(pool, y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
+    }
+
+    fn mix_joints(x: FloatTensor<Self>, matrix: FloatTensor<Self>) -> FloatTensor<Self> {
+        let y =
+            <Flex as TrainingOps>::mix_joints(x.primitive().clone(), matrix.primitive().clone());
+        match MixJointsBackward
+            .prepare::<C>([x.node(), matrix.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let matrix_state = prep.checkpoint(&matrix);
+                prep.finish((x_state, matrix_state), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
     }
 
     fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -595,6 +707,66 @@ impl Backward<Flex, 1> for MaxPool2dBackward {
             checked(pool.backward(&values(&dy), &argmax, &mut dx));
             let [n, c, _, _] = dy.shape().dims();
             grads.register::<Flex>(node.id, tensor(dx, [n, c, pool.size[0], pool.size[1]]));
+        }
+    }
+}
+
+/// The mean pool's backward step: the same pool over the output's gradient, mirrored.
+#[derive(Debug)]
+struct MeanPoolBackward;
+
+impl Backward<Flex, 1> for MeanPoolBackward {
+    /// The pool.
+    type State = MeanPool1d;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 1>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let pool = ops.state;
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; pool.rows * pool.length];
+            checked(pool.backward(&values(&dy), &mut dx));
+            let [n, c, _] = dy.shape().dims();
+            grads.register::<Flex>(node.id, tensor(dx, [n, c, pool.length]));
+        }
+    }
+}
+
+/// The joint mixing's backward step: the gradients of the rows and of the matrix.
+#[derive(Debug)]
+struct MixJointsBackward;
+
+impl Backward<Flex, 2> for MixJointsBackward {
+    /// The checkpointed rows and matrix.
+    type State = (NodeId, NodeId);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_matrix] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node);
+        let (x_state, matrix_state) = ops.state;
+        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+        let matrix: FlexTensor = checkpointer.retrieve_node_output(matrix_state);
+        let mix = mix_of(&x);
+        let dy = values(&dy);
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; mix.len()];
+            checked(mix.backward_input(&values(&matrix), &dy, &mut dx));
+            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
+        }
+        if let Some(node) = node_matrix {
+            let mut da = vec![0.0; mix.matrix_len()];
+            checked(mix.backward_matrix(&values(&x), &dy, &mut da));
+            grads.register::<Flex>(node.id, tensor(da, matrix.shape()));
         }
     }
 }

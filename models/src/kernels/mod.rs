@@ -23,7 +23,11 @@ pub mod dilated_conv1d;
 pub mod flex_ops;
 #[cfg(feature = "train")]
 mod im2col;
+#[cfg(feature = "train")]
+pub mod joint_mix;
 pub mod max_pool;
+#[cfg(feature = "train")]
+pub mod mean_pool;
 #[cfg(feature = "train")]
 mod product;
 #[cfg(feature = "train")]

@@ -11,19 +11,7 @@
 
 #![allow(unsafe_code)] // gemm's raw-pointer interface and AVX-512 intrinsics; bounds checked here.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-
 use super::residual_conv::Simd;
-
-/// Whether the products keep to `gemm` on any CPU ([`use_gemm_products`]).
-static GEMM_ONLY: AtomicBool = AtomicBool::new(false);
-
-/// Computes the products on `gemm`'s kernels even where AVX-512F is chosen (`true`), or on the
-/// chosen ones (`false`, the default): `conductor-train bench` times both paths in one run.
-/// `CONDUCTOR_SIMD=avx2` does the same for a whole process.
-pub fn use_gemm_products(on: bool) {
-    GEMM_ONLY.store(on, Ordering::Relaxed);
-}
 
 /// A row-major view of a matrix within a slice: element `(i, j)` at `i · row + j · col`.
 #[derive(Clone, Copy, Debug)]
@@ -48,10 +36,10 @@ pub(crate) enum Kernels {
 }
 
 impl Kernels {
-    /// The kernels this CPU, [`super::SIMD_VARIABLE`] and [`use_gemm_products`] choose.
+    /// The kernels this CPU and [`super::SIMD_VARIABLE`] choose.
     pub(crate) fn chosen() -> Self {
         match Simd::chosen() {
-            Some(Simd::Avx512) if !GEMM_ONLY.load(Ordering::Relaxed) => Kernels::Avx512,
+            Some(Simd::Avx512) => Kernels::Avx512,
             _ => Kernels::Gemm,
         }
     }
@@ -448,12 +436,13 @@ mod tests {
     }
 
     /// Every shape class the blocks have: full and partial blocks of rows and of columns.
-    const SHAPES: [(usize, usize, usize); 5] = [
+    const SHAPES: [(usize, usize, usize); 6] = [
         (16, 130, 144),
         (9, 47, 16),
         (1, 1, 1),
         (33, 200, 7),
         (8, 48, 3),
+        (14, 30, 5),
     ];
 
     #[test]

@@ -10,7 +10,7 @@ use burn::tensor::{Device, Tensor};
 use firmware_shared::KEYPOINT_COUNT;
 
 use super::graph::normalized_adjacency;
-use crate::kernels::flex_ops::frame_conv2d;
+use crate::kernels::flex_ops::{batch_norm, conv1d_module, frame_conv2d, mix_joints};
 
 /// Channels of every ST-GCN layer.
 pub const STGCN_CHANNELS: usize = 32;
@@ -54,16 +54,12 @@ impl StGcnLayer {
 
     /// `x`: `(N, C_in, T, 13)`; `adjacency`: `(13, 13)`; returns `(N, 32, T, 13)`.
     pub fn forward(&self, x: Tensor<4>, adjacency: Tensor<2>) -> Tensor<4> {
-        let h = frame_conv2d(&self.gcn, x.clone());
-        let [n, c, t, v] = h.dims();
         // Σ_v h[n, c, t, v] · A[v, w]
-        let h = h
-            .reshape([n * c * t, v])
-            .matmul(adjacency)
-            .reshape([n, c, t, v]);
-        let h = self
-            .bn_out
-            .forward(frame_conv2d(&self.temporal, relu(self.bn_in.forward(h))));
+        let h = mix_joints(frame_conv2d(&self.gcn, x.clone()), adjacency);
+        let h = batch_norm(
+            frame_conv2d(&self.temporal, relu(batch_norm(h, &self.bn_in))),
+            &self.bn_out,
+        );
         relu(if self.residual { h + x } else { h })
     }
 }
@@ -109,9 +105,7 @@ impl MotionEncoder {
     pub fn forward(&self, motion: Tensor<4>) -> Tensor<3> {
         let [n, t, v, c] = motion.dims();
         // Batch norm over the (joint, coordinate) channels: (N, 26, T), channel = 2·joint + xy.
-        let x = self
-            .data_bn
-            .forward(motion.reshape([n, t, v * c]).swap_dims(1, 2));
+        let x = batch_norm(motion.reshape([n, t, v * c]).swap_dims(1, 2), &self.data_bn);
         // (N, 26, T) → (N, 13, 2, T) → (N, 2, T, 13)
         let mut h = x.reshape([n, v, c, t]).permute([0, 2, 3, 1]);
         let adjacency = self.adjacency.val().detach().reshape([v, v]);
@@ -124,8 +118,6 @@ impl MotionEncoder {
             .swap_dims(1, 2)
             .reshape([n, t, STGCN_CHANNELS * v])
             .swap_dims(1, 2);
-        self.projection_bn
-            .forward(self.projection.forward(flat))
-            .swap_dims(1, 2)
+        batch_norm(conv1d_module(&self.projection, flat), &self.projection_bn).swap_dims(1, 2)
     }
 }

@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::Pieces;
-use super::gradient_penalty::gradient_penalty;
+use super::gradient_penalty::{penalty_of_scores, penalty_probes};
 use super::run::{RunDir, read_json, write_json};
 use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
 use crate::contract::{MOTION_FRAME_HZ, NOISE_DIM};
@@ -427,9 +427,18 @@ impl GanTrainer {
         let real = batch.real;
         let (mut critic_loss, mut penalty_value, mut w_distance) = (0.0f32, 0.0f32, 0.0f32);
         for _ in 0..w.critic_iterations {
-            let on_real = self.critic.forward(real.clone()).mean();
-            let on_fake = self.critic.forward(fake.clone().detach()).mean();
-            let penalty = gradient_penalty(&self.critic, real.clone(), fake.clone());
+            // The real, generated and penalty windows scored as one batch: the critic scores
+            // each window on its own, and one pass over 4N windows costs less than four over N.
+            let [plus, minus] = penalty_probes(&self.critic, real.clone(), fake.clone());
+            let n = real.dims()[0];
+            let scores = self.critic.forward(Tensor::cat(
+                vec![real.clone(), fake.clone().detach(), plus, minus],
+                0,
+            ));
+            let part = |k: usize| scores.clone().slice(k * n..(k + 1) * n);
+            let on_real = part(0).mean();
+            let on_fake = part(1).mean();
+            let penalty = penalty_of_scores(part(2), part(3));
             let loss = on_fake.clone() - on_real.clone() + penalty.clone() * w.penalty;
             critic_loss = loss.clone().into_scalar();
             penalty_value = penalty.into_scalar();
@@ -442,7 +451,9 @@ impl GanTrainer {
                 .optim_d
                 .step(w.learning_rate, self.critic.clone(), grads);
         }
-        let adversarial = self.critic.forward(fake.clone()).mean().neg();
+        // The critic is not trained here: only the gradient through it to the motion is wanted.
+        let critic = self.critic.with_fixed_weights();
+        let adversarial = critic.forward(fake.clone()).mean().neg();
         let sync = (self.motion_encoder.forward(fake.clone()) - batch.real_moves)
             .abs()
             .mean();

@@ -21,12 +21,27 @@ pub const PENALTY_STEP: f64 = 1e-3;
 /// The penalty of `critic` at random points between `real` and `fake` (one mixing weight per
 /// window), averaged over the batch. `real` and `fake` are detached inside.
 pub fn gradient_penalty(critic: &Discriminator, real: Tensor<4>, fake: Tensor<4>) -> Tensor<1> {
+    let [plus, minus] = penalty_probes(critic, real, fake);
+    penalty_of_scores(critic.forward(plus), critic.forward(minus))
+}
+
+/// The two points, `x̂ ± h·u`, at which [`gradient_penalty`] scores the critic: `x̂` a random
+/// mix of `real` and `fake` (one mixing weight per window), `u` the direction of `∇ₓ D(x̂)`, `h`
+/// [`PENALTY_STEP`]. A caller may score them in one batch with other motion (the critic scores
+/// each window on its own) and pass the scores to [`penalty_of_scores`].
+pub fn penalty_probes(critic: &Discriminator, real: Tensor<4>, fake: Tensor<4>) -> [Tensor<4>; 2] {
     let [n, _, _, _] = real.dims();
     let device = real.device();
     let alpha = Tensor::<4>::random([n, 1, 1, 1], Distribution::Uniform(0.0, 1.0), &device);
     let mixed =
         (real.detach() * alpha.clone() + fake.detach() * (alpha.ones_like() - alpha)).detach();
-    let slope = directional_slope(critic, mixed);
+    slope_probes(critic, mixed, PENALTY_STEP)
+}
+
+/// The batch's penalty, `mean((slope − 1)²)`, from the critic's scores at the two points of
+/// [`penalty_probes`].
+pub fn penalty_of_scores(on_plus: Tensor<1>, on_minus: Tensor<1>) -> Tensor<1> {
+    let slope = (on_plus - on_minus) / (2.0 * PENALTY_STEP);
     (slope - 1.0).powi_scalar(2).mean()
 }
 
@@ -41,9 +56,20 @@ pub fn directional_slope(critic: &Discriminator, x: Tensor<4>) -> Tensor<1> {
 /// so the slope is exact where no kink lies within `h`; kinks crossed cost up to a few per cent of
 /// accuracy at the default step, a smaller step costs f32 resolution instead.
 pub fn directional_slope_with_step(critic: &Discriminator, x: Tensor<4>, h: f64) -> Tensor<1> {
+    let [plus, minus] = slope_probes(critic, x, h);
+    (critic.forward(plus) - critic.forward(minus)) / (2.0 * h)
+}
+
+/// `x ± h·u`, with `u` the direction of `∇ₓ D(x)` (one backward pass, detached), both detached.
+fn slope_probes(critic: &Discriminator, x: Tensor<4>, h: f64) -> [Tensor<4>; 2] {
     let [n, t, j, c] = x.dims();
     let probe = x.clone().detach().require_grad();
-    let grads = critic.forward(probe.clone()).sum().backward();
+    // Only the input's gradient is wanted: the weights' would cost as much again.
+    let grads = critic
+        .with_fixed_weights()
+        .forward(probe.clone())
+        .sum()
+        .backward();
     let gradient = probe
         .grad(&grads)
         .unwrap_or_else(|| Tensor::zeros([n, t, j, c], &x.device()));
@@ -57,5 +83,5 @@ pub fn directional_slope_with_step(critic: &Discriminator, x: Tensor<4>, h: f64)
         .reshape([n, 1, 1, 1]);
     let u = (gradient / norm).detach() * h;
     let x = x.detach();
-    (critic.forward(x.clone() + u.clone()) - critic.forward(x - u)) / (2.0 * h)
+    [x.clone() + u.clone(), x - u]
 }
