@@ -448,6 +448,55 @@ fn batch_norm_and_its_gradients_match_burns() {
     use_own_kernels(true);
 }
 
+/// A batch norm that is not training, by its running statistics (made uneven by training
+/// passes first): frozen on the autodiff device, its output and the input's gradient under
+/// `Σ y · r`; and on the device without autodiff (`valid`), its output.
+fn fixed_norm_pass(own: bool) -> [Vec<f32>; 3] {
+    use_own_kernels(own);
+    let device = Device::default().autodiff();
+    device.seed(6);
+    let shape = [3, 8, 20, 13];
+    let bn = BatchNormConfig::new(shape[1])
+        .with_momentum(0.5)
+        .init(&device);
+    let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device) * 2.0 + 3.0;
+    // burn's inference reads the running statistics one update behind: two updates make them
+    // the first's.
+    for _ in 0..2 {
+        let _ = batch_norm(x.clone(), &bn);
+    }
+    let frozen = bn.freeze();
+    let x = x.detach().require_grad();
+    let y = batch_norm(x.clone(), &frozen);
+    let r = Tensor::random(y.dims(), Distribution::Normal(0.0, 1.0), &device);
+    let grads = (y.clone() * r).sum().backward();
+    let inner = frozen.valid();
+    let plain = batch_norm(x.clone().inner(), &inner);
+    [
+        values(y),
+        values(x.grad(&grads).expect("a gradient")),
+        values(plain),
+    ]
+}
+
+#[test]
+fn a_batch_norm_that_is_not_training_matches_burns() {
+    let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
+    let ours = fixed_norm_pass(true);
+    let burns = fixed_norm_pass(false);
+    for (what, (a, b)) in [
+        "frozen output",
+        "frozen input gradient",
+        "output without autodiff",
+    ]
+    .into_iter()
+    .zip(ours.iter().zip(&burns))
+    {
+        assert_close(a, b, what);
+    }
+    use_own_kernels(true);
+}
+
 /// A pool's maxima and the input's gradient under `Σ y · r`.
 fn pool_pass(own: bool, kernel: usize, stride: [usize; 2], padding: usize) -> [Vec<f32>; 2] {
     use_own_kernels(own);

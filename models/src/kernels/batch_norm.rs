@@ -60,6 +60,15 @@ pub struct NormShapeError {
     pub expected: usize,
 }
 
+/// Where a normalisation's statistics come from, which decides its input's gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Statistics {
+    /// The batch's own (training): the input's gradient flows through them too.
+    Batch,
+    /// Given ones, constants (the running statistics of a layer that is not training).
+    Fixed,
+}
+
 /// Each channel's mean and biased variance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Moments {
@@ -163,14 +172,15 @@ impl ChannelNorm {
         Ok(())
     }
 
-    /// The gradients of the input (`dx`, through the batch statistics), the scale and the shift
-    /// (`(C)` each), given the output's `dy`:
-    /// `dx = γ/√(σ² + ε) · (dy − mean(dy) − x̂ · mean(dy · x̂))`, `dγ = Σ dy · x̂`, `dβ = Σ dy`.
+    /// The gradients of the input, the scale and the shift (`(C)` each), given the output's
+    /// `dy`: `dγ = Σ dy · x̂`, `dβ = Σ dy`, and through the batch's statistics
+    /// `dx = γ/√(σ² + ε) · (dy − mean(dy) − x̂ · mean(dy · x̂))`, or by fixed ones
+    /// `dx = γ/√(σ² + ε) · dy`.
     #[allow(clippy::too_many_arguments)] // the statistics' inputs and the three gradients
     pub fn backward(
         &self,
         x: &[f32],
-        moments: &Moments,
+        (moments, statistics): (&Moments, Statistics),
         gamma: &[f32],
         epsilon: f64,
         dy: &[f32],
@@ -221,7 +231,10 @@ impl ChannelNorm {
                 let mean = moments.mean[c];
                 let inv = inv_std[c] as f32;
                 let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
-                let (mean_dy, mean_dy_xhat) = ((s / count) as f32, (sx / count) as f32);
+                let (mean_dy, mean_dy_xhat) = match statistics {
+                    Statistics::Batch => ((s / count) as f32, (sx / count) as f32),
+                    Statistics::Fixed => (0.0, 0.0),
+                };
                 for ((dx, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
                     let xhat = (x - mean) * inv;
                     *dx = scale * (g - mean_dy - xhat * mean_dy_xhat);
@@ -280,8 +293,17 @@ mod tests {
             .sum();
         assert!((total - loss(&s, &xd, &gd, &bd, &r, eps)).abs() < 1e-4);
         let (mut dx, mut dg, mut db) = (vec![0.0; s.len()], vec![0.0; 4], vec![0.0; 4]);
-        s.backward(&x, &moments, &gamma, eps, &r, &mut dx, &mut dg, &mut db)
-            .unwrap();
+        s.backward(
+            &x,
+            (&moments, Statistics::Batch),
+            &gamma,
+            eps,
+            &r,
+            &mut dx,
+            &mut dg,
+            &mut db,
+        )
+        .unwrap();
         let h = 1e-6;
         let central = |f: &dyn Fn(f64) -> f64| (f(h) - f(-h)) / (2.0 * h);
         for i in 0..s.len() {

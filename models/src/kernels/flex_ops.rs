@@ -33,7 +33,7 @@ use burn::tensor::ops::{AvgPoolOptions, ConvOptions, PadMode};
 use burn::tensor::{DType, Device, Tensor, TensorData};
 
 use super::argmax_pool::ArgmaxPool2d;
-use super::batch_norm::{ChannelNorm, Moments};
+use super::batch_norm::{ChannelNorm, Moments, Statistics};
 use super::dilated_conv1d::DilatedConv1d;
 use super::joint_mix::JointMix;
 use super::mean_pool::MeanPool1d;
@@ -81,14 +81,16 @@ pub trait TrainingOps: Backend {
     /// not differentiated.
     fn channel_moments(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
-    /// Batch normalisation of `x` `(N, C, ...)` by its own `moments` (`channel_moments(x)`),
-    /// differentiated through them: `(x − μ) · γ / √(σ² + ε) + β`.
+    /// Batch normalisation of `x` `(N, C, ...)` by `moments` `(2, C)`,
+    /// `(x − μ) · γ / √(σ² + ε) + β`: differentiated through them when they are the batch's own
+    /// (`channel_moments(x)`, training), as constants when `fixed` (running statistics).
     fn batch_norm_train(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
         moments: FloatTensor<Self>,
         epsilon: f64,
+        fixed: bool,
     ) -> FloatTensor<Self>;
 }
 
@@ -201,24 +203,36 @@ fn argmax_pooled(x: Tensor<4>, pool: ArgmaxPool2d) -> Tensor<4> {
     ))
 }
 
-/// `bn.forward(x)`: in training (an autodiff device, the layer not frozen) on Flex through
-/// [`TrainingOps`], with the running statistics updated as burn updates them; elsewhere
-/// burn's own.
+/// `bn.forward(x)` on Flex through [`TrainingOps`]: in training (an autodiff device, the layer
+/// not frozen) by the batch's statistics, with the running ones updated as burn updates them;
+/// otherwise (a frozen layer, or no autodiff) by the running statistics, as constants. On any
+/// other backend burn's own.
 pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     let channels = bn.gamma.dims()[0];
-    let fits = OWN_KERNELS.load(Ordering::Relaxed)
-        && D >= 2
-        && x.dims()[1] == channels
-        && x.device().is_autodiff()
-        && bn.training.is_enabled()
-        && on_flex_f32(&x);
+    let fits =
+        OWN_KERNELS.load(Ordering::Relaxed) && D >= 2 && x.dims()[1] == channels && on_flex_f32(&x);
     if !fits {
         return bn.forward(x);
+    }
+    let device = x.device();
+    // burn's rule: a layer trains where a backward pass is possible and it is not frozen.
+    if !(device.is_autodiff() && bn.training.is_enabled()) {
+        // `value`, not `value_sync`, as burn's own inference reads them.
+        let running = |state: &RunningState<Tensor<1>>| state.value().to_device(&device);
+        let moments =
+            Tensor::stack::<2>(vec![running(&bn.running_mean), running(&bn.running_var)], 0);
+        return Tensor::from_dispatch(<Dispatch as TrainingOps>::batch_norm_train(
+            x.into_dispatch(),
+            bn.gamma.val().into_dispatch(),
+            bn.beta.val().into_dispatch(),
+            moments.detach().into_dispatch(),
+            bn.epsilon,
+            true,
+        ));
     }
     let moments = Tensor::<2>::from_dispatch(<Dispatch as TrainingOps>::channel_moments(
         x.clone().detach().into_dispatch(),
     ));
-    let device = x.device();
     let statistic = |row: usize| moments.clone().narrow(0, row, 1).reshape([channels]);
     let update = |state: &RunningState<Tensor<1>>, batch: Tensor<1>| {
         let running = state.value_sync().to_device(&device);
@@ -235,6 +249,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
         bn.beta.val().into_dispatch(),
         moments.into_dispatch(),
         bn.epsilon,
+        false,
     ))
 }
 
@@ -517,6 +532,7 @@ impl TrainingOps for Flex {
         beta: FlexTensor,
         moments: FlexTensor,
         epsilon: f64,
+        _fixed: bool,
     ) -> FlexTensor {
         let norm = norm_of(&x);
         let mut y = vec![0.0; norm.len()];
@@ -651,6 +667,7 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         beta: FloatTensor<Self>,
         moments: FloatTensor<Self>,
         epsilon: f64,
+        fixed: bool,
     ) -> FloatTensor<Self> {
         let moments = moments.into_primitive();
         let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
@@ -660,7 +677,13 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
                 b.primitive().clone(),
                 moments.clone(),
                 epsilon,
+                fixed,
             )
+        };
+        let statistics = if fixed {
+            Statistics::Fixed
+        } else {
+            Statistics::Batch
         };
         match BatchNormBackward
             .prepare::<C>([x.node(), gamma.node(), beta.node()])
@@ -677,6 +700,7 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
                     gamma_state,
                     Arc::new(moments_of(&moments, channels)),
                     epsilon,
+                    statistics,
                 );
                 prep.finish(state, y)
             }
@@ -776,8 +800,8 @@ impl Backward<Flex, 2> for MixJointsBackward {
 struct BatchNormBackward;
 
 impl Backward<Flex, 3> for BatchNormBackward {
-    /// The checkpointed input and scale, the batch's moments and ε.
-    type State = (NodeId, NodeId, Arc<Moments>, f64);
+    /// The checkpointed input and scale, the moments, ε, and where the moments came from.
+    type State = (NodeId, NodeId, Arc<Moments>, f64, Statistics);
 
     fn backward(
         self,
@@ -787,7 +811,7 @@ impl Backward<Flex, 3> for BatchNormBackward {
     ) {
         let [node_x, node_gamma, node_beta] = ops.parents;
         let dy = grads.consume::<Flex>(&ops.node);
-        let (x_state, gamma_state, moments, epsilon) = ops.state;
+        let (x_state, gamma_state, moments, epsilon, statistics) = ops.state;
         let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
         let gamma: FlexTensor = checkpointer.retrieve_node_output(gamma_state);
         let norm = norm_of(&x);
@@ -795,7 +819,7 @@ impl Backward<Flex, 3> for BatchNormBackward {
         let (mut dgamma, mut dbeta) = (vec![0.0; norm.channels], vec![0.0; norm.channels]);
         checked(norm.backward(
             &values(&x),
-            &moments,
+            (&moments, statistics),
             &values(&gamma),
             epsilon,
             &values(&dy),
