@@ -356,11 +356,11 @@ fn the_joint_mixing_and_its_gradients_match_burns_matmul() {
 
 /// Every parameter's gradient of the generator after its music encoder (the GAN stage's
 /// generator: noise upsampling, the TCN) under `Σ motion · r`, the music scaled by `scale`.
-fn generator_gradients_scaled(own: bool, scale: f32) -> Vec<Vec<f32>> {
+fn generator_gradients_scaled(own: bool, shape: GeneratorShape, scale: f32) -> Vec<Vec<f32>> {
     use_own_kernels(own);
     let device = Device::default().autodiff();
     device.seed(13);
-    let generator = Generator::with_shape(&device, GeneratorShape::default());
+    let generator = Generator::with_shape(&device, shape);
     let music = Tensor::<3>::random([4, 300, 64], Distribution::Normal(0.0, 1.0), &device) * scale;
     let noise = Tensor::<3>::random([4, 10, 8], Distribution::Normal(0.0, 1.0), &device);
     let motion = generator.forward_codes(music, noise);
@@ -389,15 +389,24 @@ fn gradients<M: Module>(module: &M, grads: &burn::tensor::Gradients) -> Vec<Vec<
 #[test]
 fn the_generators_gradients_match_burns() {
     let _turn = PATHS.lock().unwrap_or_else(|e| e.into_inner());
-    let ours = generator_gradients_scaled(true, 1.0);
-    let burns = generator_gradients_scaled(false, 1.0);
-    let rounded: Vec<_> = ROUNDINGS
-        .into_iter()
-        .map(|scale| generator_gradients_scaled(false, scale))
-        .collect();
+    // The offline decoder (reflection padding, centred pools) and the streaming one (zero
+    // padding, causal pools).
+    for shape in [
+        GeneratorShape::default(),
+        GeneratorShape {
+            lookahead_frames: Some(8),
+        },
+    ] {
+        let ours = generator_gradients_scaled(true, shape, 1.0);
+        let burns = generator_gradients_scaled(false, shape, 1.0);
+        let rounded: Vec<_> = ROUNDINGS
+            .into_iter()
+            .map(|scale| generator_gradients_scaled(false, shape, scale))
+            .collect();
+        assert!(ours.len() >= 24, "{} gradients", ours.len());
+        assert_step_matches(&ours, &burns, &rounded);
+    }
     use_own_kernels(true);
-    assert!(ours.len() >= 24, "{} gradients", ours.len());
-    assert_step_matches(&ours, &burns, &rounded);
 }
 
 /// A batch norm's output (in training) and the gradients of its input, scale and shift under

@@ -17,7 +17,9 @@ use burn::tensor::ops::PadMode;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use crate::contract::MOTION_VALUES_PER_FRAME;
-use crate::kernels::flex_ops::{batch_norm, conv1d_module, dilated_conv1d, mean_pool1d};
+use crate::kernels::flex_ops::{
+    batch_norm, conv1d_module, dilated_conv1d, grouped_conv1d, mean_pool1d,
+};
 
 /// Kernel size of every TCN convolution.
 pub const TCN_KERNEL: usize = 5;
@@ -87,12 +89,11 @@ impl WeightNormConv1d {
 
     /// `(N, C_in, L)` → `(N, C_out, L)`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let mode = if self.zero_padded {
-            PadMode::Constant(0.0)
-        } else {
-            PadMode::Reflect
-        };
-        let padded = x.pad([(self.pad_left, self.pad_right)], mode);
+        let padding = [self.pad_left, self.pad_right];
+        if self.zero_padded {
+            return grouped_conv1d(x, self.weight(), self.bias.val(), self.dilation, 1, padding);
+        }
+        let padded = x.pad([(self.pad_left, self.pad_right)], PadMode::Reflect);
         dilated_conv1d(padded, self.weight(), self.bias.val(), self.dilation)
     }
 }

@@ -1,15 +1,16 @@
-//! The pose decoder's dilated 1-D convolution for training (the TCN's, its input already
-//! padded): the forward pass and both backward passes on channels-first `(N, C, L)` batches,
-//! each one matrix product per tile of positions ([`im2col`](super::im2col)) over an im2col of
-//! the dilated taps.
+//! The 1-D convolution for training (the pose decoder's dilated one, the critic's, the beat
+//! network's and the motion encoder's frame-wise ones), with zero padding: the forward pass and
+//! both backward passes on channels-first `(N, C, L)` batches, each one matrix product per tile
+//! of positions ([`im2col`](super::im2col)) over an im2col of the dilated taps. The padding's
+//! zeros are written into the im2col, never into a padded copy of the input.
 
 use super::im2col::{self, Im2col};
 
 /// Output positions of one tile.
 const TILE_POSITIONS: usize = 4096;
 
-/// One convolution: `(N, C_in, L)` → `(N, C_out, L − (K − 1)·d)`, weights
-/// `(C_out, C_in / G, K)`, no padding (the caller pads), stride 1.
+/// One convolution: `(N, C_in, L)` zero-padded by `padding` → `(N, C_out, L + before + after −
+/// (K − 1)·d)`, weights `(C_out, C_in / G, K)`, stride 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DilatedConv1d {
     /// Samples `N`.
@@ -27,6 +28,8 @@ pub struct DilatedConv1d {
     /// Groups `G` (1: an ordinary convolution): output channel `o` reads input channels
     /// `g · C_in / G ..` of its group `g = o / (C_out / G)` only.
     pub groups: usize,
+    /// Zero positions before and after the input.
+    pub padding: [usize; 2],
 }
 
 /// A convolution longer than its input, or a buffer of the wrong length.
@@ -65,9 +68,15 @@ pub enum Conv1dShapeError {
 }
 
 impl DilatedConv1d {
-    /// Output positions `L − (K − 1)·d` (0 for a convolution that does not fit).
+    /// Output positions `L + before + after − (K − 1)·d` (0 for a convolution that does not
+    /// fit).
     pub fn output_length(&self) -> usize {
-        self.length.saturating_sub(self.reach())
+        self.padded_length().saturating_sub(self.reach())
+    }
+
+    /// `L + before + after`.
+    fn padded_length(&self) -> usize {
+        self.length + self.padding[0] + self.padding[1]
     }
 
     /// `(K − 1)·d`.
@@ -97,10 +106,13 @@ impl DilatedConv1d {
             && self.channels_out.is_multiple_of(self.groups)
     }
 
-    /// Whether it fits: at least one tap, spaced at least 1 apart, within the input, and groups
-    /// that divide the channels.
+    /// Whether it fits: at least one tap, spaced at least 1 apart, within the padded input,
+    /// and groups that divide the channels.
     pub fn fits(&self) -> bool {
-        self.kernel > 0 && self.dilation > 0 && self.reach() < self.length && self.grouped()
+        self.kernel > 0
+            && self.dilation > 0
+            && self.reach() < self.padded_length()
+            && self.grouped()
     }
 
     fn check(&self, buffers: &[(&'static str, usize, usize)]) -> Result<(), Conv1dShapeError> {
@@ -186,6 +198,23 @@ impl DilatedConv1d {
     }
 }
 
+impl DilatedConv1d {
+    /// For tap `k` over the tile's output positions `t0 .. t0 + p`: the columns whose input
+    /// position `t + k·d − before` lies within the input (empty where none does), and the
+    /// first of those input positions.
+    fn inside(&self, k: usize, t0: usize, p: usize) -> (std::ops::Range<usize>, usize) {
+        let (shift, before) = (k * self.dilation, self.padding[0]);
+        // Output t reads input t + shift − before: inside for before − shift ≤ t < L + before − shift.
+        let first = before.saturating_sub(shift).max(t0).min(t0 + p);
+        let end = (self.length + before)
+            .saturating_sub(shift)
+            .min(t0 + p)
+            .max(first);
+        let from = (first + shift).saturating_sub(before).min(self.length);
+        (first - t0..end - t0, from)
+    }
+}
+
 impl Im2col for DilatedConv1d {
     fn channels_out(&self) -> usize {
         self.channels_out
@@ -215,22 +244,29 @@ impl Im2col for DilatedConv1d {
             .collect()
     }
 
-    /// Row `ci·K + k`, column `t − t0` holds `x[ci][t + k·d]`.
+    /// Row `ci·K + k`, column `t − t0` holds `x[ci][t + k·d − before]`, zero outside the
+    /// input.
     fn im2col(&self, x: &[f32], t0: usize, p: usize, col: &mut [f32]) {
         for ci in 0..self.channels_in {
+            let x = &x[ci * self.length..][..self.length];
             for k in 0..self.kernel {
-                let src = &x[ci * self.length + t0 + k * self.dilation..][..p];
-                col[(ci * self.kernel + k) * p..][..p].copy_from_slice(src);
+                let row = &mut col[(ci * self.kernel + k) * p..][..p];
+                let (inside, from) = self.inside(k, t0, p);
+                row[..inside.start].fill(0.0);
+                row[inside.clone()].copy_from_slice(&x[from..][..inside.len()]);
+                row[inside.end..].fill(0.0);
             }
         }
     }
 
     fn col2im_add(&self, col: &[f32], t0: usize, p: usize, dx: &mut [f32]) {
         for ci in 0..self.channels_in {
+            let dx = &mut dx[ci * self.length..][..self.length];
             for k in 0..self.kernel {
-                let dst = &mut dx[ci * self.length + t0 + k * self.dilation..][..p];
-                let src = &col[(ci * self.kernel + k) * p..][..p];
-                dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+                let row = &col[(ci * self.kernel + k) * p..][..p];
+                let (inside, from) = self.inside(k, t0, p);
+                let dst = &mut dx[from..][..inside.len()];
+                dst.iter_mut().zip(&row[inside]).for_each(|(d, s)| *d += s);
             }
         }
     }
@@ -252,9 +288,15 @@ mod tests {
                     for i in 0..group_in {
                         let ci = first_in + i;
                         for k in 0..s.kernel {
+                            // Input position t + k·d − before; the padding's zeros add nothing.
+                            let Some(at) = (t + k * s.dilation).checked_sub(s.padding[0]) else {
+                                continue;
+                            };
+                            if at >= s.length {
+                                continue;
+                            }
                             acc += w[(o * group_in + i) * s.kernel + k] as f64
-                                * x[(n * s.channels_in + ci) * s.length + t + k * s.dilation]
-                                    as f64;
+                                * x[(n * s.channels_in + ci) * s.length + at] as f64;
                         }
                     }
                     y[(n * s.channels_out + o) * out + t] = acc;
@@ -282,13 +324,21 @@ mod tests {
 
     #[test]
     fn forward_and_gradients_match_the_definition() {
-        for (batch, ci, co, length, kernel, dilation, groups) in [
-            (2, 3, 4, 40, 5, 4, 1),
-            (1, 2, 3, 9, 5, 2, 1),
-            (2, 1, 2, 4200, 3, 1, 1),
+        for (batch, ci, co, length, kernel, dilation, groups, padding) in [
+            (2, 3, 4, 40, 5, 4, 1, [0, 0]),
+            (1, 2, 3, 9, 5, 2, 1, [0, 0]),
+            (2, 1, 2, 4200, 3, 1, 1, [0, 0]),
             // The critic's joint branch in small: two channels a group in, three out.
-            (2, 6, 9, 30, 5, 1, 3),
-            (1, 4, 4, 12, 3, 2, 4),
+            (2, 6, 9, 30, 5, 1, 3, [2, 2]),
+            (1, 4, 4, 12, 3, 2, 4, [0, 0]),
+            // Causal (the beat network's), look-ahead only, more padding than the taps reach,
+            // and a padded input shorter than the taps' reach.
+            (2, 3, 2, 20, 5, 2, 1, [8, 0]),
+            (1, 2, 3, 15, 3, 3, 1, [0, 6]),
+            (1, 2, 2, 10, 3, 1, 1, [4, 3]),
+            (1, 1, 2, 3, 5, 2, 1, [4, 4]),
+            // A padded input longer than a tile.
+            (1, 2, 2, 4200, 3, 13, 1, [13, 13]),
         ] {
             let s = DilatedConv1d {
                 batch,
@@ -298,6 +348,7 @@ mod tests {
                 kernel,
                 dilation,
                 groups,
+                padding,
             };
             let (x, w, dy) = (
                 values(s.input_len(), 1),
@@ -353,8 +404,16 @@ mod tests {
             kernel: 5,
             dilation: 2,
             groups: 1,
+            padding: [0, 0],
         };
         assert!(!s.fits());
+        assert!(
+            DilatedConv1d {
+                padding: [1, 0],
+                ..s
+            }
+            .fits()
+        );
         assert!(matches!(
             s.forward(&[0.0; 8], &[0.0; 5], None, &mut []),
             Err(Conv1dShapeError::TooShort { .. })

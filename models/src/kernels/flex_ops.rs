@@ -59,15 +59,16 @@ pub trait TrainingOps: Backend {
         padding: [usize; 2],
     ) -> FloatTensor<Self>;
 
-    /// `conv1d(x, weight) + bias` with the taps `dilation` apart in `groups` groups, no
-    /// padding, stride 1: `x` `(N, C_in, L)`, `weight` `(C_out, C_in / groups, K)`, `bias`
-    /// `(C_out)` → `(N, C_out, L − (K−1)·d)`.
+    /// `conv1d(x, weight) + bias` with the taps `dilation` apart in `groups` groups, `x`
+    /// zero-padded by `padding` (before, after), stride 1: `x` `(N, C_in, L)`, `weight`
+    /// `(C_out, C_in / groups, K)`, `bias` `(C_out)` → `(N, C_out, L + before + after − (K−1)·d)`.
     fn dilated_conv1d(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         dilation: usize,
         groups: usize,
+        padding: [usize; 2],
     ) -> FloatTensor<Self>;
 
     /// The mean of each `kernel` frames, stride 1, of `x` `(N, C, L)` zero-padded by
@@ -261,17 +262,19 @@ pub fn dilated_conv1d(
     bias: Tensor<1>,
     dilation: usize,
 ) -> Tensor<3> {
-    grouped_conv1d(x, weight, bias, dilation, 1)
+    grouped_conv1d(x, weight, bias, dilation, 1, [0, 0])
 }
 
-/// [`dilated_conv1d`] in `groups` groups (`weight` `(C_out, C_in / groups, K)`), as burn's
-/// `conv1d` with that many groups.
+/// [`dilated_conv1d`] in `groups` groups (`weight` `(C_out, C_in / groups, K)`), `x`
+/// zero-padded by `padding` (before, after), as burn's `conv1d` with that many groups and
+/// padding. On the kernels the padding's zeros go into the im2col, not into a copy of `x`.
 pub fn grouped_conv1d(
     x: Tensor<3>,
     weight: Tensor<3>,
     bias: Tensor<1>,
     dilation: usize,
     groups: usize,
+    padding: [usize; 2],
 ) -> Tensor<3> {
     let [batch, channels_in, length] = x.dims();
     let [channels_out, weight_in, kernel] = weight.dims();
@@ -283,6 +286,7 @@ pub fn grouped_conv1d(
         kernel,
         dilation,
         groups,
+        padding,
     };
     if OWN_KERNELS.load(Ordering::Relaxed)
         && shape.fits()
@@ -290,21 +294,26 @@ pub fn grouped_conv1d(
         && bias.dims() == [channels_out]
         && on_flex_f32(&x)
     {
-        Tensor::from_dispatch(<Dispatch as TrainingOps>::dilated_conv1d(
+        return Tensor::from_dispatch(<Dispatch as TrainingOps>::dilated_conv1d(
             x.into_dispatch(),
             weight.into_dispatch(),
             bias.into_dispatch(),
             dilation,
             groups,
-        ))
-    } else {
-        conv1d(
-            x,
-            weight,
-            Some(bias),
-            ConvOptions::new([1], [0], [dilation], groups.max(1)),
-        )
+            padding,
+        ));
     }
+    let x = if padding != [0, 0] {
+        x.pad([(padding[0], padding[1])], PadMode::Constant(0.0))
+    } else {
+        x
+    };
+    conv1d(
+        x,
+        weight,
+        Some(bias),
+        ConvOptions::new([1], [0], [dilation], groups.max(1)),
+    )
 }
 
 /// Whether `x` is f32 on the Flex backend (with autodiff or not): the kernels' home.
@@ -326,12 +335,7 @@ pub fn conv1d_module(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
         Some(bias) => bias.val(),
         None => Tensor::zeros([weight.dims()[0]], &x.device()),
     };
-    let x = if left + right > 0 {
-        x.pad([(left, right)], PadMode::Constant(0.0))
-    } else {
-        x
-    };
-    grouped_conv1d(x, weight, bias, conv.dilation, conv.groups)
+    grouped_conv1d(x, weight, bias, conv.dilation, conv.groups, [left, right])
 }
 
 /// `conv`'s forward pass over `(N, C_in, T, V)` where its kernel spans frames only (`[K, 1]`,
@@ -368,12 +372,8 @@ pub fn frame_conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         None => Tensor::zeros([channels_out], &x.device()),
     };
     let x = x.reshape([n, channels_in, frames * joints]);
-    let x = if top + bottom > 0 {
-        x.pad([(top * joints, bottom * joints)], PadMode::Constant(0.0))
-    } else {
-        x
-    };
-    grouped_conv1d(x, weight, bias, joints, 1).reshape([
+    let padding = [top * joints, bottom * joints];
+    grouped_conv1d(x, weight, bias, joints, 1, padding).reshape([
         n,
         channels_out,
         padded + 1 - kernel,
@@ -499,8 +499,9 @@ impl TrainingOps for Flex {
         bias: FlexTensor,
         dilation: usize,
         groups: usize,
+        padding: [usize; 2],
     ) -> FlexTensor {
-        DilatedConv1d::of(&x, &weight, (dilation, groups)).output(&x, &weight, &bias)
+        DilatedConv1d::of(&x, &weight, (dilation, groups, padding)).output(&x, &weight, &bias)
     }
 
     fn mean_pool1d(x: FlexTensor, kernel: usize, padding: [usize; 2]) -> FlexTensor {
@@ -623,8 +624,9 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         bias: FloatTensor<Self>,
         dilation: usize,
         groups: usize,
+        padding: [usize; 2],
     ) -> FloatTensor<Self> {
-        conv_tracked::<DilatedConv1d, C>(x, weight, bias, (dilation, groups))
+        conv_tracked::<DilatedConv1d, C>(x, weight, bias, (dilation, groups, padding))
     }
 
     fn mean_pool1d(x: FloatTensor<Self>, kernel: usize, padding: [usize; 2]) -> FloatTensor<Self> {
@@ -890,10 +892,14 @@ impl KernelConv for ReflectConv3x3 {
 }
 
 impl KernelConv for DilatedConv1d {
-    /// The taps' spacing and the groups.
-    type Param = (usize, usize);
+    /// The taps' spacing, the groups and the zero padding.
+    type Param = (usize, usize, [usize; 2]);
 
-    fn of(x: &FlexTensor, weight: &FlexTensor, (dilation, groups): (usize, usize)) -> Self {
+    fn of(
+        x: &FlexTensor,
+        weight: &FlexTensor,
+        (dilation, groups, padding): (usize, usize, [usize; 2]),
+    ) -> Self {
         let [batch, channels_in, length] = x.shape().dims();
         let [channels_out, _, kernel] = weight.shape().dims();
         Self {
@@ -904,6 +910,7 @@ impl KernelConv for DilatedConv1d {
             kernel,
             dilation,
             groups,
+            padding,
         }
     }
 
