@@ -389,6 +389,22 @@ pub struct GanTrainer {
     weights: GanWeights,
 }
 
+/// The critic's objective's terms: its mean score on `real` and on `fake` (detached), and the
+/// gradient penalty between them. The real, generated and penalty windows are scored as one
+/// batch: the critic scores each window on its own, and one pass over 4N windows costs less than
+/// four over N.
+fn critic_terms(critic: &Discriminator, real: Tensor<4>, fake: Tensor<4>) -> [Tensor<1>; 3] {
+    let [plus, minus] = penalty_probes(critic, real.clone(), fake.clone());
+    let n = real.dims()[0];
+    let scores = critic.forward(Tensor::cat(vec![real, fake.detach(), plus, minus], 0));
+    let part = |k: usize| scores.clone().slice(k * n..(k + 1) * n);
+    [
+        part(0).mean(),
+        part(1).mean(),
+        penalty_of_scores(part(2), part(3)),
+    ]
+}
+
 /// RMSprop as PyTorch defines it.
 fn rmsprop() -> ModuleOptimizer {
     RmsPropConfig::new()
@@ -427,18 +443,8 @@ impl GanTrainer {
         let real = batch.real;
         let (mut critic_loss, mut penalty_value, mut w_distance) = (0.0f32, 0.0f32, 0.0f32);
         for _ in 0..w.critic_iterations {
-            // The real, generated and penalty windows scored as one batch: the critic scores
-            // each window on its own, and one pass over 4N windows costs less than four over N.
-            let [plus, minus] = penalty_probes(&self.critic, real.clone(), fake.clone());
-            let n = real.dims()[0];
-            let scores = self.critic.forward(Tensor::cat(
-                vec![real.clone(), fake.clone().detach(), plus, minus],
-                0,
-            ));
-            let part = |k: usize| scores.clone().slice(k * n..(k + 1) * n);
-            let on_real = part(0).mean();
-            let on_fake = part(1).mean();
-            let penalty = penalty_of_scores(part(2), part(3));
+            let [on_real, on_fake, penalty] =
+                critic_terms(&self.critic, real.clone(), fake.clone());
             let loss = on_fake.clone() - on_real.clone() + penalty.clone() * w.penalty;
             critic_loss = loss.clone().into_scalar();
             penalty_value = penalty.into_scalar();
@@ -515,5 +521,76 @@ impl GanTrainer {
             CRITIC_OPTIMIZER,
             rmsprop(),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::gradient_penalty::gradient_penalty;
+
+    /// The batched terms equal the critic's three separate passes (and the penalty's own), in
+    /// value and in every convolution's weight gradient, from the same random mixing: the
+    /// scores' to 1e-5, the penalty's to 1e-2 (its directional difference divides the two
+    /// passes' difference by 2h = 2e-3, so an order of summation moves it by ~1e-3).
+    #[test]
+    fn the_batched_critic_terms_equal_separate_passes() {
+        let device = Device::default().autodiff();
+        let critic = Discriminator::new(&device);
+        let uniform = Distribution::Uniform(0.0, 1.0);
+        let real = Tensor::<4>::random([3, 90, 13, 2], uniform, &device);
+        let fake = Tensor::<4>::random([3, 90, 13, 2], uniform, &device);
+        // burn backpropagates a graph once: each objective recomputes its terms.
+        let batched = || {
+            device.seed(3);
+            critic_terms(&critic, real.clone(), fake.clone())
+        };
+        let separate = || {
+            device.seed(3);
+            [
+                critic.forward(real.clone()).mean(),
+                critic.forward(fake.clone().detach()).mean(),
+                gradient_penalty(&critic, real.clone(), fake.clone()),
+            ]
+        };
+        let weights = |loss: Tensor<1>| -> Vec<Vec<f32>> {
+            let grads = loss.backward();
+            let convs = critic.spatial.convs.iter().chain(&critic.joints.convs);
+            convs
+                .map(|c| {
+                    let grad = c.weight.val().grad(&grads).unwrap();
+                    grad.into_data().try_to_vec().unwrap()
+                })
+                .collect()
+        };
+        let scores = |[on_real, on_fake, _]: &[Tensor<1>; 3]| on_fake.clone() - on_real.clone();
+        let penalty = |terms: &[Tensor<1>; 3]| terms[2].clone();
+        for (what, objective, tolerance) in [
+            (
+                "scores",
+                &scores as &dyn Fn(&[Tensor<1>; 3]) -> Tensor<1>,
+                1e-5,
+            ),
+            ("penalty", &penalty, 1e-2),
+        ] {
+            let (a, b) = (objective(&batched()), objective(&separate()));
+            let (va, vb): (f32, f32) = (a.clone().into_scalar(), b.clone().into_scalar());
+            assert!(
+                (va - vb).abs() <= 1e-5 * vb.abs().max(1.0),
+                "{what}: {va} against {vb}"
+            );
+            for (i, (a, b)) in weights(a).iter().zip(&weights(b)).enumerate() {
+                let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                let worst = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(
+                    scale > 0.0 && worst <= tolerance * scale,
+                    "{what}, convolution {i}: differs by {worst} of {scale}"
+                );
+            }
+        }
     }
 }
