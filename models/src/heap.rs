@@ -29,20 +29,3 @@ pub fn keep_large_allocations() -> bool {
         false
     }
 }
-
-/// Hands the heap's free memory back to the system (`malloc_trim`); returns whether any was
-/// (always false off glibc). `conductor-train bench` calls it before PyTorch's steps: on the
-/// development VM, PyTorch's M²S-Net step took 0.8–0.9 s instead of 0.5 s while another
-/// process held 900 MB, whatever that process did.
-pub fn release_free_memory() -> bool {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    #[allow(unsafe_code)]
-    {
-        // SAFETY: malloc_trim only returns free heap pages to the system.
-        unsafe { libc::malloc_trim(0) == 1 }
-    }
-    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-    {
-        false
-    }
-}

@@ -93,7 +93,7 @@ impl WeightNormConv1d {
         if self.zero_padded {
             return grouped_conv1d(x, self.weight(), self.bias.val(), self.dilation, 1, padding);
         }
-        let padded = x.pad([(self.pad_left, self.pad_right)], PadMode::Reflect);
+        let padded = x.pad([(padding[0], padding[1])], PadMode::Reflect);
         dilated_conv1d(padded, self.weight(), self.bias.val(), self.dilation)
     }
 }

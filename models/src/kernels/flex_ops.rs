@@ -1,9 +1,11 @@
 //! conductor's training kernels as burn operations: the music encoder's reflect-padded 3×3
-//! convolution, max pools and batch norms, and the pose decoder's dilated 1-D convolution. On
-//! the Flex backend (CPU) their forward and backward passes run [`ReflectConv3x3`],
-//! [`ArgmaxPool2d`], [`ChannelNorm`] and [`DilatedConv1d`] in place of burn's own operations and
-//! their gradients; on any other backend (wgpu, CUDA), or with [`use_own_kernels`]`(false)`,
-//! they are burn's own, so a model trains the same everywhere.
+//! convolution, max pools and batch norms, the 1-D convolutions (the pose decoder's dilated
+//! ones, the critic's, the beat network's, the motion encoder's frame-wise ones), the decoder's
+//! average pools and the ST-GCN's joint mixing. On the Flex backend (CPU) their forward and
+//! backward passes run [`ReflectConv3x3`], [`ArgmaxPool2d`], [`ChannelNorm`], [`DilatedConv1d`],
+//! [`MeanPool1d`] and [`JointMix`] in place of burn's own operations and their gradients; on
+//! any other backend (wgpu, CUDA), or with [`use_own_kernels`]`(false)`, they are burn's own, so
+//! a model trains the same everywhere.
 //!
 //! burn's extension mechanism ([`backend_extension`]) routes each call to the tensor's backend;
 //! the gradients are written by hand for `Autodiff<Flex>` ([`Backward`]), as burn's own
@@ -85,7 +87,7 @@ pub trait TrainingOps: Backend {
     /// Batch normalisation of `x` `(N, C, ...)` by `moments` `(2, C)`,
     /// `(x − μ) · γ / √(σ² + ε) + β`: differentiated through them when they are the batch's own
     /// (`channel_moments(x)`, training), as constants when `fixed` (running statistics).
-    fn batch_norm_train(
+    fn normalize_channels(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
@@ -98,7 +100,7 @@ pub trait TrainingOps: Backend {
 /// Whether the operations here run conductor's kernels on Flex (the default).
 static OWN_KERNELS: AtomicBool = AtomicBool::new(true);
 
-/// Makes [`reflect_conv3x3`], [`max_pool2d`], [`batch_norm`] and [`dilated_conv1d`] run
+/// Makes the operations here ([`reflect_conv3x3`], [`batch_norm`], [`grouped_conv1d`], …) run
 /// conductor's kernels on Flex (`true`, the default) or burn's own operations everywhere
 /// (`false`), for the whole process: to compare the two (`conductor-train bench`, the tests).
 pub fn use_own_kernels(on: bool) {
@@ -222,7 +224,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
         let running = |state: &RunningState<Tensor<1>>| state.value().to_device(&device);
         let moments =
             Tensor::stack::<2>(vec![running(&bn.running_mean), running(&bn.running_var)], 0);
-        return Tensor::from_dispatch(<Dispatch as TrainingOps>::batch_norm_train(
+        return Tensor::from_dispatch(<Dispatch as TrainingOps>::normalize_channels(
             x.into_dispatch(),
             bn.gamma.val().into_dispatch(),
             bn.beta.val().into_dispatch(),
@@ -244,7 +246,7 @@ pub fn batch_norm<const D: usize>(x: Tensor<D>, bn: &BatchNorm) -> Tensor<D> {
     };
     update(&bn.running_mean, statistic(0));
     update(&bn.running_var, statistic(1));
-    Tensor::from_dispatch(<Dispatch as TrainingOps>::batch_norm_train(
+    Tensor::from_dispatch(<Dispatch as TrainingOps>::normalize_channels(
         x.into_dispatch(),
         bn.gamma.val().into_dispatch(),
         bn.beta.val().into_dispatch(),
@@ -527,7 +529,7 @@ impl TrainingOps for Flex {
         tensor(both, [2, norm.channels])
     }
 
-    fn batch_norm_train(
+    fn normalize_channels(
         x: FlexTensor,
         gamma: FlexTensor,
         beta: FlexTensor,
@@ -663,7 +665,7 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
         Self::from_inner(<Flex as TrainingOps>::channel_moments(x.into_primitive()))
     }
 
-    fn batch_norm_train(
+    fn normalize_channels(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
@@ -673,7 +675,7 @@ impl<C: CheckpointStrategy> TrainingOps for Autodiff<Flex, C> {
     ) -> FloatTensor<Self> {
         let moments = moments.into_primitive();
         let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            <Flex as TrainingOps>::batch_norm_train(
+            <Flex as TrainingOps>::normalize_channels(
                 x.primitive().clone(),
                 g.primitive().clone(),
                 b.primitive().clone(),

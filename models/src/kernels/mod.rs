@@ -6,10 +6,12 @@
 //! graph, up to the order of f32 sums.
 //!
 //! For training (the `train` feature), the reflect-padded 3×3 convolution with both backward
-//! passes ([`reflect_conv3x3`]), the max pool with its gradient ([`argmax_pool`]) and batch
-//! normalisation with its gradients ([`batch_norm`]) of the music encoder, and the 1-D
-//! convolution ([`dilated_conv1d`]) of the pose decoder, the critic, the beat network and the
-//! motion encoder's frame-wise convolutions, which [`flex_ops`] puts under burn's Flex backend.
+//! passes ([`reflect_conv3x3`]) and the max pool with its gradient ([`argmax_pool`]) of the
+//! music encoder, batch normalisation with its gradients ([`batch_norm`]), the 1-D convolution
+//! ([`dilated_conv1d`]) of the pose decoder, the critic, the beat network and the motion
+//! encoder's frame-wise convolutions, the pose decoder's average pool ([`mean_pool`]) and the
+//! motion encoder's joint mixing ([`joint_mix`]), which [`flex_ops`] puts under burn's Flex
+//! backend.
 //! Their matrix products run on AVX-512F kernels of our own where the CPU has it, else on
 //! `gemm`'s (`product`).
 
