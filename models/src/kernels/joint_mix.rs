@@ -159,19 +159,7 @@ fn transposed(a: &[f32], v: usize) -> Vec<f32> {
 mod tests {
     use super::*;
     use crate::kernels::Simd;
-
-    /// Values in [−1, 1) from a fixed sequence.
-    fn values(len: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed;
-        (0..len)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
-    }
+    use crate::kernels::test_values::values;
 
     #[test]
     fn mixing_and_its_gradients_match_their_definitions_on_every_kernel() {

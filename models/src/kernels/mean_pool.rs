@@ -145,19 +145,7 @@ impl MeanPool1d {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Values in [−1, 1) from a fixed sequence.
-    fn values(len: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed;
-        (0..len)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
-    }
+    use crate::kernels::test_values::values;
 
     #[test]
     fn the_pool_and_its_gradient_match_their_definitions() {

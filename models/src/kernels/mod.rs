@@ -36,5 +36,22 @@ mod product;
 pub mod reflect_conv3x3;
 pub mod residual_conv;
 
+#[cfg(all(test, feature = "train"))]
+mod test_values {
+    /// Values in [−1, 1) from a fixed sequence (a linear congruential generator), for the
+    /// training kernels' tests.
+    pub(crate) fn values(len: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..len)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+}
+
 pub use max_pool::MaxPool2d;
 pub use residual_conv::{ResidualConv3x3, SIMD_VARIABLE, Simd, Skip, Unsupported};
