@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use super::{LengthError, check_lengths};
+
 /// f64 lanes of the sums: independent chains, so that they vectorise.
 const LANES: usize = 8;
 
@@ -48,18 +50,6 @@ pub struct ChannelNorm {
     pub positions: usize,
 }
 
-/// A buffer whose length does not match the shape.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{what} holds {len} values where {expected} are needed")]
-pub struct NormShapeError {
-    /// Which buffer.
-    pub what: &'static str,
-    /// Its length.
-    pub len: usize,
-    /// The length the shape needs.
-    pub expected: usize,
-}
-
 /// Where a normalisation's statistics come from, which decides its input's gradient.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Statistics {
@@ -89,19 +79,6 @@ impl ChannelNorm {
         self.len() == 0
     }
 
-    fn check(&self, buffers: &[(&'static str, usize, usize)]) -> Result<(), NormShapeError> {
-        for &(what, len, expected) in buffers {
-            if len != expected {
-                return Err(NormShapeError {
-                    what,
-                    len,
-                    expected,
-                });
-            }
-        }
-        Ok(())
-    }
-
     /// Channel `c`'s values of sample `n`.
     fn chunk<'a>(&self, x: &'a [f32], n: usize, c: usize) -> &'a [f32] {
         &x[(n * self.channels + c) * self.positions..][..self.positions]
@@ -109,8 +86,8 @@ impl ChannelNorm {
 
     /// Each channel's mean and biased variance (two passes, so that a large mean does not
     /// cancel the variance).
-    pub fn moments(&self, x: &[f32]) -> Result<Moments, NormShapeError> {
-        self.check(&[("input", x.len(), self.len())])?;
+    pub fn moments(&self, x: &[f32]) -> Result<Moments, LengthError> {
+        check_lengths(&[("input", x.len(), self.len())])?;
         let count = (self.batch * self.positions).max(1) as f64;
         let (mean, variance) = (0..self.channels)
             .into_par_iter()
@@ -148,9 +125,9 @@ impl ChannelNorm {
         beta: &[f32],
         epsilon: f64,
         y: &mut [f32],
-    ) -> Result<(), NormShapeError> {
+    ) -> Result<(), LengthError> {
         let c_n = self.channels;
-        self.check(&[
+        check_lengths(&[
             ("input", x.len(), self.len()),
             ("output", y.len(), self.len()),
             ("mean", moments.mean.len(), c_n),
@@ -187,9 +164,9 @@ impl ChannelNorm {
         dx: &mut [f32],
         dgamma: &mut [f32],
         dbeta: &mut [f32],
-    ) -> Result<(), NormShapeError> {
+    ) -> Result<(), LengthError> {
         let c_n = self.channels;
-        self.check(&[
+        check_lengths(&[
             ("input", x.len(), self.len()),
             ("output gradient", dy.len(), self.len()),
             ("input gradient", dx.len(), self.len()),

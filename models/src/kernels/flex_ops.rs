@@ -388,12 +388,8 @@ pub fn frame_conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 /// `count_include_pad`), each padding less than a window: on Flex by [`MeanPool1d`], elsewhere
 /// burn's `pad` and `avg_pool1d`, the same function.
 pub fn mean_pool1d(x: Tensor<3>, kernel: usize, padding: [usize; 2]) -> Tensor<3> {
-    let [_, _, length] = x.dims();
-    let fits = OWN_KERNELS.load(Ordering::Relaxed)
-        && kernel > padding[0].max(padding[1])
-        && length + padding[0] + padding[1] >= kernel
-        && on_flex_f32(&x);
-    if fits {
+    let pool = MeanPool1d::of(x.dims(), kernel, padding);
+    if OWN_KERNELS.load(Ordering::Relaxed) && pool.fits() && on_flex_f32(&x) {
         return Tensor::from_dispatch(<Dispatch as TrainingOps>::mean_pool1d(
             x.into_dispatch(),
             kernel,
@@ -553,15 +549,8 @@ impl TrainingOps for Flex {
 }
 
 /// The mean pool of `x` `(N, C, L)`.
-fn mean_pool_of(x: &FlexTensor, kernel: usize, [left, right]: [usize; 2]) -> MeanPool1d {
-    let [n, c, length] = x.shape().dims();
-    MeanPool1d {
-        rows: n * c,
-        length,
-        kernel,
-        left,
-        right,
-    }
+fn mean_pool_of(x: &FlexTensor, kernel: usize, padding: [usize; 2]) -> MeanPool1d {
+    MeanPool1d::of(x.shape().dims(), kernel, padding)
 }
 
 /// The mixing of `x`'s `(R, V)` rows.

@@ -11,6 +11,7 @@
 use rayon::prelude::*;
 
 use super::product::{Kernels, Strided, product};
+use super::{LengthError, check_lengths};
 
 /// Rows per parallel chunk: a few hundred kilobytes of each operand.
 const CHUNK_ROWS: usize = 4096;
@@ -22,18 +23,6 @@ pub struct JointMix {
     pub rows: usize,
     /// Joints `V`.
     pub joints: usize,
-}
-
-/// A buffer whose length does not match the shape.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{what} holds {len} values where {expected} are needed")]
-pub struct MixShapeError {
-    /// Which buffer.
-    pub what: &'static str,
-    /// Its length.
-    pub len: usize,
-    /// The length the shape needs.
-    pub expected: usize,
 }
 
 impl JointMix {
@@ -52,20 +41,9 @@ impl JointMix {
         self.joints * self.joints
     }
 
-    fn check(&self, buffers: &[(&'static str, usize, usize)]) -> Result<(), MixShapeError> {
-        match buffers.iter().find(|(_, len, expected)| len != expected) {
-            Some(&(what, len, expected)) => Err(MixShapeError {
-                what,
-                len,
-                expected,
-            }),
-            None => Ok(()),
-        }
-    }
-
     /// `y = x · A`, both `(rows, V)`.
-    pub fn forward(&self, x: &[f32], a: &[f32], y: &mut [f32]) -> Result<(), MixShapeError> {
-        self.check(&[
+    pub fn forward(&self, x: &[f32], a: &[f32], y: &mut [f32]) -> Result<(), LengthError> {
+        check_lengths(&[
             ("input", x.len(), self.len()),
             ("matrix", a.len(), self.matrix_len()),
             ("output", y.len(), self.len()),
@@ -75,13 +53,8 @@ impl JointMix {
     }
 
     /// The input's gradient, `dx = dy · Aᵀ`.
-    pub fn backward_input(
-        &self,
-        a: &[f32],
-        dy: &[f32],
-        dx: &mut [f32],
-    ) -> Result<(), MixShapeError> {
-        self.check(&[
+    pub fn backward_input(&self, a: &[f32], dy: &[f32], dx: &mut [f32]) -> Result<(), LengthError> {
+        check_lengths(&[
             ("matrix", a.len(), self.matrix_len()),
             ("output gradient", dy.len(), self.len()),
             ("input gradient", dx.len(), self.len()),
@@ -96,8 +69,8 @@ impl JointMix {
         x: &[f32],
         dy: &[f32],
         da: &mut [f32],
-    ) -> Result<(), MixShapeError> {
-        self.check(&[
+    ) -> Result<(), LengthError> {
+        check_lengths(&[
             ("input", x.len(), self.len()),
             ("output gradient", dy.len(), self.len()),
             ("matrix gradient", da.len(), self.matrix_len()),
@@ -234,7 +207,7 @@ mod tests {
             .unwrap_err();
         assert_eq!(
             err,
-            MixShapeError {
+            LengthError {
                 what: "matrix",
                 len: 12,
                 expected: 169

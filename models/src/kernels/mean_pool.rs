@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use super::{LengthError, check_lengths};
+
 /// Rows per parallel chunk.
 const CHUNK_ROWS: usize = 64;
 
@@ -31,15 +33,8 @@ pub struct MeanPool1d {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MeanPoolError {
     /// A buffer's length does not match the shape.
-    #[error("{what} holds {len} values where {expected} are needed")]
-    Length {
-        /// Which buffer.
-        what: &'static str,
-        /// Its length.
-        len: usize,
-        /// The length the shape needs.
-        expected: usize,
-    },
+    #[error(transparent)]
+    Length(#[from] LengthError),
     /// The kernel is empty, longer than the padded row, or a padding is a whole window.
     #[error("a {kernel}-frame mean over {length} frames padded by ({left}, {right}) is not taken")]
     Shape {
@@ -55,6 +50,17 @@ pub enum MeanPoolError {
 }
 
 impl MeanPool1d {
+    /// The pool of a `(N, C, L)` batch, zero-padded by `[left, right]` frames.
+    pub fn of([n, c, length]: [usize; 3], kernel: usize, [left, right]: [usize; 2]) -> Self {
+        Self {
+            rows: n * c,
+            length,
+            kernel,
+            left,
+            right,
+        }
+    }
+
     /// Frames of each output row.
     pub fn output_length(&self) -> usize {
         (self.length + self.left + self.right + 1).saturating_sub(self.kernel)
@@ -72,12 +78,15 @@ impl MeanPool1d {
         }
     }
 
+    /// Whether it can run: a window of at least one frame within the padded row, and each
+    /// padding less than a window.
+    pub fn fits(&self) -> bool {
+        self.kernel > self.left.max(self.right)
+            && self.length + self.left + self.right >= self.kernel
+    }
+
     fn check(&self, x: &[f32], y: &[f32]) -> Result<(), MeanPoolError> {
-        if self.kernel == 0
-            || self.left >= self.kernel
-            || self.right >= self.kernel
-            || self.length + self.left + self.right < self.kernel
-        {
+        if !self.fits() {
             return Err(MeanPoolError::Shape {
                 kernel: self.kernel,
                 length: self.length,
@@ -85,18 +94,10 @@ impl MeanPool1d {
                 right: self.right,
             });
         }
-        for (what, len, expected) in [
+        check_lengths(&[
             ("input", x.len(), self.rows * self.length),
             ("output", y.len(), self.rows * self.output_length()),
-        ] {
-            if len != expected {
-                return Err(MeanPoolError::Length {
-                    what,
-                    len,
-                    expected,
-                });
-            }
-        }
+        ])?;
         Ok(())
     }
 

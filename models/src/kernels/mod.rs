@@ -36,6 +36,32 @@ mod product;
 pub mod reflect_conv3x3;
 pub mod residual_conv;
 
+/// A training kernel's buffer whose length does not match the kernel's shape.
+#[cfg(feature = "train")]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what} holds {len} values where {expected} are needed")]
+pub struct LengthError {
+    /// Which buffer.
+    pub what: &'static str,
+    /// Its length.
+    pub len: usize,
+    /// The length the shape needs.
+    pub expected: usize,
+}
+
+/// The first of `(what, len, expected)` whose length is not the one expected, as an error.
+#[cfg(feature = "train")]
+fn check_lengths(buffers: &[(&'static str, usize, usize)]) -> Result<(), LengthError> {
+    match buffers.iter().find(|(_, len, expected)| len != expected) {
+        Some(&(what, len, expected)) => Err(LengthError {
+            what,
+            len,
+            expected,
+        }),
+        None => Ok(()),
+    }
+}
+
 #[cfg(all(test, feature = "train"))]
 mod test_values {
     /// Values in [−1, 1) from a fixed sequence (a linear congruential generator), for the
