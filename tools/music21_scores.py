@@ -59,7 +59,11 @@ def export(score, path, out_dir, default_bpm, max_seconds, forced_bpm=None, expa
             downbeats.append(q * seconds_per_quarter)
         q += unit
     signatures = [[ts.numerator, ts.denominator, 0.0]]
-    end = score.highestTime * seconds_per_quarter
+    # The MIDI file ends with the last note, not with the rests after it: beats beyond the
+    # sound would mark silence as beats.
+    notes = score.flatten().notes
+    sounding = max((n.offset + n.duration.quarterLength for n in notes), default=0.0)
+    end = min(score.highestTime, sounding) * seconds_per_quarter
     if end > max_seconds:
         return None
     name = path.replace("/", "_").replace(".", "_")
