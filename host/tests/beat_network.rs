@@ -114,6 +114,57 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
         }
         let found = align_ictus(&track.beats, 32.0, &known);
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
+
+        // The bundled network's own file, named by --beat-network, gives the same beats.
+        let named = dir.path().join(format!("named-{online}.json"));
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"))
+            .arg("beats")
+            .arg(root.join("bach-bwv101.7.flac"))
+            .args(if online { &["--online"][..] } else { &[][..] })
+            .arg("--beat-network")
+            .arg(root.join("../bundled/beat-network.onnx"))
+            .arg("-o")
+            .arg(&named)
+            .output()
+            .expect("runs");
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let again: BeatTrack = conductor_tests::read_json_as(&named);
+        assert_eq!(again.beats, track.beats, "online {online}");
+    }
+}
+
+#[test]
+fn a_beat_network_for_the_onset_tracker_or_one_that_is_not_a_network_is_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let junk = dir.path().join("junk.onnx");
+    std::fs::write(&junk, b"not onnx").expect("write");
+    let demo =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/demo/bach-bwv101.7.flac");
+    for (extra, says) in [
+        (
+            &["--tracker", "onsets"][..],
+            "only by the network's trackers",
+        ),
+        (&[][..], "not a usable beat network"),
+    ] {
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"))
+            .arg("beats")
+            .arg(&demo)
+            .args(extra)
+            .arg("--beat-network")
+            .arg(&junk)
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success(), "{stderr}");
+        assert!(
+            stderr.contains("junk.onnx") && stderr.contains(says),
+            "{stderr}"
+        );
     }
 }
 

@@ -3,6 +3,8 @@
 
 pub mod network;
 
+use std::path::Path;
+
 use conductor_models::MelSpectrogram;
 use conductor_models::beats::{
     Activation, BeatEstimate, BeatTrack, Evidence, OnlineTracker, StateSpace,
@@ -63,12 +65,19 @@ impl Tracker {
         })
     }
 
-    /// The trackers on the activations `evidence` names (the bundled network's for
-    /// [`Evidence::Network`]).
-    pub fn load(evidence: Evidence) -> Result<Self, BeatNetworkError> {
-        match evidence {
-            Evidence::Onsets => Ok(Self::onsets()),
-            Evidence::Network => Self::network(bundled_network()),
+    /// The trackers on the activations `evidence` names: for [`Evidence::Network`], the beat
+    /// network in `network` (ONNX, as `conductor-train export-beats` writes it) or, without
+    /// it, the bundled one. A network file given with [`Evidence::Onsets`] is refused rather
+    /// than ignored.
+    pub fn load(evidence: Evidence, network: Option<&Path>) -> Result<Self, BeatNetworkError> {
+        match (evidence, network) {
+            (Evidence::Onsets, None) => Ok(Self::onsets()),
+            (Evidence::Onsets, Some(path)) => Err(BeatNetworkError::NotFollowed {
+                path: path.to_path_buf(),
+            }),
+            (Evidence::Network, path) => {
+                Self::network(ModelFile::from_arg(path, Bundled::BeatNetwork))
+            }
         }
     }
 

@@ -43,6 +43,12 @@ pub enum BeatNetworkError {
     /// tract failed while running it.
     #[error("beat network: {0}")]
     Run(String),
+    /// A beat network was given to trackers that follow the onset function.
+    #[error("{path}: a beat network is followed only by the network's trackers, not the onsets'")]
+    NotFollowed {
+        /// The model file.
+        path: PathBuf,
+    },
 }
 
 /// Loads, checks and declutters the ONNX beat network.

@@ -15,6 +15,7 @@
 //! [sync]
 //! mode = "beats"             # strokes locked to the tracked beats, or "none"
 //! tracker = "network"        # the trackers follow the beat network, or "onsets" (the onset function)
+//! # beat_network = "beats.onnx"  # the network's trackers follow this one (default: the bundled one)
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -123,6 +124,10 @@ pub struct Sync {
     pub mode: SyncMode,
     /// What the beat trackers follow.
     pub tracker: BeatTracker,
+    /// The beat network the trackers follow when `tracker = "network"` (ONNX, as
+    /// `conductor-train export-beats` writes it); without it, the bundled one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub beat_network: Option<PathBuf>,
     /// The servos' response lag, s: commands lead the music by it (measured on the bundled
     /// robot in the simulator by `conductor bench --conduct`; each run reports its own).
     pub servo_lag_s: f64,
@@ -136,6 +141,7 @@ impl Default for Sync {
         Self {
             mode: SyncMode::Beats,
             tracker: BeatTracker::default(),
+            beat_network: None,
             servo_lag_s: 0.05,
             live_margin_s: 0.03,
         }
@@ -394,6 +400,9 @@ impl ConductConfig {
         if let Some(map) = &mut self.map {
             *map = resolve(map);
         }
+        if let Some(network) = &mut self.sync.beat_network {
+            *network = resolve(network);
+        }
         let robot = Path::new(&self.robot);
         if !crate::robot::is_bundled(&self.robot) && robot.is_relative() {
             self.robot = resolve(robot).display().to_string();
@@ -439,6 +448,13 @@ impl ConductConfig {
                 expected: expected.into(),
             })
         };
+        if let (Some(network), BeatTracker::Onsets) = (&self.sync.beat_network, self.sync.tracker) {
+            return bad(
+                "sync.beat_network",
+                network.display().to_string(),
+                "no beat network with tracker = \"onsets\" (the onsets' trackers follow none)",
+            );
+        }
         let positive = |v: f64| v.is_finite() && v > 0.0;
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
         if !(positive(self.rates.control_hz) && self.rates.control_hz <= 1000.0) {
@@ -592,6 +608,13 @@ mod tests {
         assert!(err.to_string().contains("never loosened"), "{err}");
         let err = ConductConfig::parse("robots = 'x'", Path::new("c.toml")).expect_err("typo");
         assert!(err.to_string().contains("c.toml"), "{err}");
+        // A beat network the onset function's trackers would not follow is refused, not ignored.
+        let err = ConductConfig::parse(
+            "[sync]\ntracker = 'onsets'\nbeat_network = 'b.onnx'",
+            Path::new("c.toml"),
+        )
+        .expect_err("network with onsets");
+        assert!(err.to_string().contains("sync.beat_network"), "{err}");
 
         let limits = [JointLimits {
             min_rad: -1.0,
@@ -647,13 +670,18 @@ mod tests {
         let path = dir.path().join("stage.toml");
         std::fs::write(
             &path,
-            "bus = '/dev/ttyUSB0'\nmodel = 'nets/g.onnx'\nrobot = 'arms/mine.xml'",
+            "bus = '/dev/ttyUSB0'\nmodel = 'nets/g.onnx'\nrobot = 'arms/mine.xml'\n\
+             [sync]\nbeat_network = 'nets/beats.onnx'",
         )
         .expect("written");
         let loaded = ConductConfig::load(&path).expect("loads");
         assert_eq!(
             loaded.model_path(),
             Some(dir.path().join("nets/g.onnx").as_path())
+        );
+        assert_eq!(
+            loaded.sync.beat_network,
+            Some(dir.path().join("nets/beats.onnx"))
         );
         assert_eq!(Path::new(&loaded.robot), dir.path().join("arms/mine.xml"));
         assert_eq!(loaded.bus, BusChoice::Port("/dev/ttyUSB0".into()));

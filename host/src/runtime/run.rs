@@ -383,7 +383,10 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
     let live_lead_s = (config.sync.mode == SyncMode::Beats).then(|| live_lock_lead_s(config));
     // The beat trackers, when the strokes are locked to the beats.
     let tracker = match config.sync.mode {
-        SyncMode::Beats => Some(Tracker::load(config.sync.tracker.evidence())?),
+        SyncMode::Beats => Some(Tracker::load(
+            config.sync.tracker.evidence(),
+            config.sync.beat_network.as_deref(),
+        )?),
         SyncMode::None => None,
     };
     // Read ahead, or live: the source and, for a file, its name.

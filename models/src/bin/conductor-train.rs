@@ -275,7 +275,8 @@ struct EvalArgs {
 #[derive(Debug, clap::Args)]
 struct TrainBeatsArgs {
     /// Datasets (ConductorMotion100 layout with beats.json, e.g. from `synth-dataset`); their
-    /// splits of the same name are trained on together.
+    /// splits of the same name are trained on together, each piece drawn as often as any other,
+    /// so a dataset named twice counts twice (a way to weigh it against the others).
     #[arg(long, required = true, num_args = 1..)]
     data: Vec<PathBuf>,
     /// The run's folder: config, log.jsonl, checkpoints.

@@ -90,6 +90,10 @@ pub struct ConfigOverrides {
     /// tempi, which the network beats twice as fast; README "Keeping time").
     #[arg(long, value_enum)]
     pub tracker: Option<conductor_host::runtime::config::BeatTracker>,
+    /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
+    /// it) instead of the bundled one; only with the network's tracker (`sync.beat_network`).
+    #[arg(long)]
+    pub beat_network: Option<PathBuf>,
     /// The generator's noise seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -444,6 +448,10 @@ pub struct GenerateArgs {
     /// What the beat tracker follows: the bundled beat network or the onset function.
     #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
+    /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
+    /// it) instead of the bundled one; only with the network's tracker.
+    #[arg(long)]
+    pub beat_network: Option<PathBuf>,
     /// Output .npy file.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -470,6 +478,10 @@ pub struct BeatsArgs {
     /// `conduct` use by default; trained, see models/README.md) or the onset function.
     #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
+    /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
+    /// it) instead of the bundled one; only with the network's tracker.
+    #[arg(long)]
+    pub beat_network: Option<PathBuf>,
     /// Write the beats as JSON (beats, downbeats, beats_in_bar, tempo_curve, confidence).
     #[arg(short, long)]
     pub output: Option<PathBuf>,

@@ -36,6 +36,7 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         || settings.servo_lag_s.is_some()
         || settings.sync.is_some()
         || settings.tracker.is_some()
+        || settings.beat_network.is_some()
         || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
@@ -66,6 +67,9 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
     }
     if let Some(v) = settings.tracker {
         config.sync.tracker = v;
+    }
+    if let Some(v) = &settings.beat_network {
+        config.sync.beat_network = Some(v.clone());
     }
     if let Some(v) = settings.seed {
         config.seed = v;

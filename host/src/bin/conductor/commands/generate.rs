@@ -51,7 +51,9 @@ pub fn generate(args: GenerateArgs) -> Result<()> {
         (None, None) => bail!("give an audio file or --mel"),
     };
     let track = match args.sync {
-        SyncMode::Beats => Some(Tracker::load(args.tracker.evidence())?.offline(&mel)?),
+        SyncMode::Beats => Some(
+            Tracker::load(args.tracker.evidence(), args.beat_network.as_deref())?.offline(&mel)?,
+        ),
         SyncMode::None => None,
     };
     let frames = mel.frames();
