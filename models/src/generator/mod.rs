@@ -8,6 +8,7 @@
 //! The official code pads with reflection at the sequence ends, so a window must be long enough
 //! for the widest reflection: see [`MIN_SECONDS`].
 
+mod frozen_music_encoder;
 mod music_encoder;
 mod noise;
 pub mod onnx;
@@ -16,6 +17,7 @@ mod pose_decoder;
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
+pub use frozen_music_encoder::{FrozenEncoderError, FrozenMusicEncoder};
 pub use music_encoder::MusicEncoder;
 pub use noise::NoiseUpsampler;
 pub use pose_decoder::{PoseDecoder, TCN_DILATIONS, TCN_KERNEL, TemporalBlock, WeightNormConv1d};

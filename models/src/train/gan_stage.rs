@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer, RmsPropConfig};
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -27,7 +27,10 @@ use crate::contract::{MOTION_FRAME_HZ, NOISE_DIM};
 use crate::dataset::{Split, Window, windows};
 use crate::discriminator::Discriminator;
 use crate::evaluate::{EvaluationError, Judges, evaluate};
-use crate::generator::{Generator, GeneratorShape, MIN_SECONDS};
+use crate::generator::{
+    FrozenEncoderError, FrozenMusicEncoder, Generator, GeneratorShape, MIN_SECONDS,
+};
+use crate::kernels::residual_conv::Unsupported;
 use crate::m2snet::{M2SNet, MotionEncoder};
 
 /// What a GAN run is asked to do.
@@ -132,28 +135,66 @@ pub const BEST_GENERATOR_FILE: &str = "generator.best.bpk";
 const GENERATOR_OPTIMIZER: &str = "generator.optim.bpk";
 const CRITIC_OPTIMIZER: &str = "critic.optim.bpk";
 
+/// The frozen encoders of a run: M²S-Net's, and its music encoder packed for the direct 3×3
+/// kernel where the CPU has one (the same codes up to summation order, in about half burn's
+/// time; elsewhere burn's forward).
+struct FrozenEncoders {
+    net: M2SNet,
+    music: Option<FrozenMusicEncoder>,
+}
+
+impl FrozenEncoders {
+    fn new(net: M2SNet) -> Result<Self, TrainError> {
+        let music = match FrozenMusicEncoder::new(&net.music_encoder) {
+            Ok(music) => Some(music),
+            Err(FrozenEncoderError::Unsupported(Unsupported::NoSimd)) => None,
+            Err(other) => return Err(other.into()),
+        };
+        Ok(Self { net, music })
+    }
+
+    /// Music codes `(N, T30, 64)` of `(N, T, 128)` mel windows.
+    fn music_codes(&self, mel: Tensor<3>) -> Result<TensorData, TrainError> {
+        let Some(kernel) = &self.music else {
+            return Ok(self.net.music_encoder.forward(mel).into_data());
+        };
+        let [n, frames, _] = mel.dims();
+        let values = mel
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| FrozenEncoderError::Input(format!("mel windows: {e:?}")))?;
+        let (codes, frames_out) = kernel.encode(&values, n, frames)?;
+        let channels = codes.len() / (n * frames_out).max(1);
+        Ok(TensorData::new(codes, [n, frames_out, channels]))
+    }
+}
+
 /// One batch's windows encoded by the frozen encoders, as the generator's step takes them.
 fn encode_batch(
     pieces: &Pieces,
     picks: &[&Window],
     frames: usize,
     room: Option<&mut ChaCha8Rng>,
-    net: &M2SNet,
+    frozen: &FrozenEncoders,
     device: &Device,
     on: &Device,
-) -> (Tensor<3>, Tensor<3>, Tensor<4>) {
+) -> Result<(Tensor<3>, Tensor<3>, Tensor<4>), TrainError> {
     let starts: Vec<(usize, usize)> = picks
         .iter()
         .map(|w| (w.piece, w.motion_frames().start))
         .collect();
     let batch = pieces.batch(&starts, frames, room, device);
-    let music = net.music_encoder.forward(batch.mel).into_data();
-    let moves = net.motion_encoder.forward(batch.motion.clone()).into_data();
-    (
+    let music = frozen.music_codes(batch.mel)?;
+    let moves = frozen
+        .net
+        .motion_encoder
+        .forward(batch.motion.clone())
+        .into_data();
+    Ok((
         Tensor::from_data(music, on),
         Tensor::from_data(moves, on),
         Tensor::from_data(batch.motion.into_data(), on),
-    )
+    ))
 }
 
 /// Conducts every held-out piece of the run's evaluation split and scores it.
@@ -241,7 +282,7 @@ pub fn train_gan(
             .try_load_file(&config.m2snet)
             .map_err(|e| TrainError::checkpoint(&config.m2snet, e))
     };
-    let frozen = load(&plain)?.valid();
+    let frozen = FrozenEncoders::new(load(&plain)?.valid())?;
 
     let device = Device::default().autodiff();
     device.seed(config.seed);
@@ -267,7 +308,7 @@ pub fn train_gan(
             .collect();
         let room = config.augment.then_some(&mut rng);
         let (music, real_moves, real) =
-            encode_batch(&pieces, &picks, frames, room, &frozen, &plain, &device);
+            encode_batch(&pieces, &picks, frames, room, &frozen, &plain, &device)?;
         let batch = GanBatch {
             music,
             real_moves,

@@ -58,6 +58,9 @@ pub enum TrainError {
         /// burn's message.
         reason: String,
     },
+    /// The frozen music encoder's kernels failed.
+    #[error(transparent)]
+    Encoder(#[from] crate::generator::FrozenEncoderError),
     /// The network produced NaN or infinity.
     #[error(
         "step {step}: the {what} is not finite ({value}); lower the learning rate or resume from the last checkpoint"
