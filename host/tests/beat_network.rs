@@ -88,21 +88,25 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
     assert_ne!(onsets.beats, offline.beats);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/demo");
     let dir = tempfile::tempdir().expect("temp dir");
-    for online in [false, true] {
-        let out = dir.path().join(format!("beats-{online}.json"));
-        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"));
-        command
+    // `conductor beats` on the demo with `extra` arguments: the beats it writes.
+    let beats = |extra: &[&std::ffi::OsStr], name: &str| -> BeatTrack {
+        let out = dir.path().join(name);
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"))
             .arg("beats")
             .arg(root.join("bach-bwv101.7.flac"))
+            .args(extra)
             .arg("-o")
-            .arg(&out);
-        if online {
-            command.arg("--online");
-        }
-        let run = command.output().expect("runs");
+            .arg(&out)
+            .output()
+            .expect("runs");
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(run.status.success(), "{stderr}");
-        let track: BeatTrack = conductor_tests::read_json_as(&out);
+        conductor_tests::read_json_as(&out)
+    };
+    let bundled_file = root.join("../bundled/beat-network.onnx");
+    for online in [false, true] {
+        let mode: &[&std::ffi::OsStr] = if online { &["--online".as_ref()] } else { &[] };
+        let track = beats(mode, &format!("beats-{online}.json"));
         assert_eq!(track.mode, if online { "online" } else { "offline" });
         let expected = if online { &online_track } else { &offline };
         assert_eq!(track.beats.len(), expected.beats.len(), "online {online}");
@@ -116,23 +120,8 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
 
         // The bundled network's own file, named by --beat-network, gives the same beats.
-        let named = dir.path().join(format!("named-{online}.json"));
-        let run = std::process::Command::new(env!("CARGO_BIN_EXE_conductor"))
-            .arg("beats")
-            .arg(root.join("bach-bwv101.7.flac"))
-            .args(if online { &["--online"][..] } else { &[][..] })
-            .arg("--beat-network")
-            .arg(root.join("../bundled/beat-network.onnx"))
-            .arg("-o")
-            .arg(&named)
-            .output()
-            .expect("runs");
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        let again: BeatTrack = conductor_tests::read_json_as(&named);
+        let named = [mode, &["--beat-network".as_ref(), bundled_file.as_os_str()]].concat();
+        let again = beats(&named, &format!("named-{online}.json"));
         assert_eq!(again.beats, track.beats, "online {online}");
     }
 }
