@@ -250,6 +250,7 @@ fn beat_config(data: &Path, steps: usize) -> BeatConfig {
         checkpoint_every: 1,
         eval_every: 3,
         init: None,
+        no_beat_share: 0.0,
     }
 }
 
@@ -326,6 +327,26 @@ fn the_beat_network_learns_resumes_keeps_its_best_and_exports() {
     let (run, _) = RunDir::open(&root.path().join("missing"), &missing, false).unwrap();
     let error = train_beat_network(&missing, &run, None, &mut |_| {}).unwrap_err();
     assert!(error.to_string().contains("none.bpk"), "{error}");
+
+    // Half the windows with no beat: the run trains and measures the trackers in held-out
+    // sound with no beat; a share of every window is refused by name.
+    let quiet = BeatConfig {
+        no_beat_share: 0.5,
+        ..beat_config(&data, 3)
+    };
+    let steps = run_beats(&root.path().join("quiet"), &quiet, false);
+    let held_out = steps[2].held_out.expect("evaluated on step 3");
+    assert!(
+        held_out.no_beat_beats_per_min.is_finite() && held_out.no_beat_beats_per_min >= 0.0,
+        "{held_out:?}"
+    );
+    let every = BeatConfig {
+        no_beat_share: 1.0,
+        ..beat_config(&data, 1)
+    };
+    let (run, _) = RunDir::open(&root.path().join("every"), &every, false).unwrap();
+    let error = train_beat_network(&every, &run, None, &mut |_| {}).unwrap_err();
+    assert!(error.to_string().contains("no beat"), "{error}");
 
     // The exported network runs in tract as in burn.
     let net = conductor_models::beat_network::BeatNetwork::new(&Device::default())

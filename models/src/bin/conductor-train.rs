@@ -313,6 +313,10 @@ struct TrainBeatsArgs {
     /// beat_network.best.bpk) instead of random ones; the optimiser starts afresh.
     #[arg(long)]
     init: Option<PathBuf>,
+    /// The share of windows (0 to below 1) that are sound with no beat (noise, hum, held
+    /// chords, every target 0), so that the trackers do not beat to them.
+    #[arg(long, default_value_t = 0.0)]
+    no_beat_share: f64,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -814,6 +818,7 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         checkpoint_every: args.checkpoint_every,
         eval_every: args.eval_every,
         init: args.init.clone(),
+        no_beat_share: args.no_beat_share,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);
@@ -824,8 +829,8 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         bar.set_position(s.step as u64);
         if let Some(h) = s.held_out {
             held_out = format!(
-                ", held out F {:.3} online / {:.3} offline",
-                h.online_f, h.offline_f
+                ", held out F {:.3} online / {:.3} offline, {:.1} beats/min in no beat",
+                h.online_f, h.offline_f, h.no_beat_beats_per_min
             );
             bar.println(format!("step {}{held_out}", s.step));
         }

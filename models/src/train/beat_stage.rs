@@ -10,9 +10,13 @@
 //! frame, ½ on the frames either side; the loss is the binary cross-entropy of the beat and
 //! (half weighted) the downbeat. Adam.
 //!
+//! A share of the windows (`no_beat_share`) is sound with no beat at all (noise, hum, held
+//! chords: [`super::no_beat`]), every target 0.
+//!
 //! Every `eval_every` steps the network runs over each held-out piece whole and the causal and
 //! offline trackers follow its activations; the mean of their F-measures (± 70 ms) picks the
-//! best checkpoint (`beat_network.best.bpk`).
+//! best checkpoint (`beat_network.best.bpk`), among those whose trackers find at most
+//! [`MOST_NO_BEAT_BEATS_PER_MIN`] beats a minute in held-out sound with no beat.
 
 use std::path::PathBuf;
 
@@ -25,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::augment::{self, FEATURE_RANGE_DB};
+use super::no_beat::{NO_BEAT_CLIP_S, no_beat_pieces};
 use super::run::{RunDir, read_json};
 use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
 use crate::beat_network::BeatNetwork;
@@ -41,6 +46,13 @@ pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
 const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
+/// Clips of sound with no beat trained on, and held out (other draws).
+const NO_BEAT_CLIPS: usize = 32;
+const HELD_OUT_NO_BEAT_CLIPS: usize = 8;
+/// A checkpoint whose trackers find more beats than this a minute (online and offline
+/// together) in the held-out sound with no beat is never the best: a conductor that beats
+/// to a fan is worse than one a little less sure of the music.
+pub const MOST_NO_BEAT_BEATS_PER_MIN: f64 = 5.0;
 
 /// What a beat-network run is asked to do.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -69,6 +81,14 @@ pub struct BeatConfig {
     /// instead of random ones; the optimiser starts afresh.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<PathBuf>,
+    /// The share of windows (0–1) that are sound with no beat, every target 0. Runs written
+    /// before it existed had none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub no_beat_share: f64,
+}
+
+fn is_zero(share: &f64) -> bool {
+    *share == 0.0
 }
 
 /// A piece's features and beats, in memory.
@@ -133,11 +153,17 @@ pub struct HeldOut {
     pub offline_f: f64,
     /// Mean binary cross-entropy of the beat activation.
     pub loss: f64,
+    /// Beats a minute the causal and offline trackers found, together, in held-out sound with
+    /// no beat (noise, hum, held chords). Scores written before it was measured read 0.
+    #[serde(default)]
+    pub no_beat_beats_per_min: f64,
 }
 
 impl HeldOut {
-    fn score(&self) -> f64 {
-        0.5 * (self.online_f + self.offline_f)
+    /// What picks the best checkpoint: the mean F, or nothing for one that beats in noise.
+    fn score(&self) -> Option<f64> {
+        (self.no_beat_beats_per_min <= MOST_NO_BEAT_BEATS_PER_MIN)
+            .then_some(0.5 * (self.online_f + self.offline_f))
     }
 }
 
@@ -168,6 +194,22 @@ pub fn train_beat_network(
             config.window_s * 1.25
         )));
     }
+    if !(0.0..1.0).contains(&config.no_beat_share) {
+        return Err(TrainError::Config(format!(
+            "a share of {} of the windows with no beat cannot train (0 to below 1)",
+            config.no_beat_share
+        )));
+    }
+    if config.window_s * 1.25 >= NO_BEAT_CLIP_S && config.no_beat_share > 0.0 {
+        return Err(TrainError::Config(format!(
+            "windows of {} s are too long for the {NO_BEAT_CLIP_S} s clips with no beat",
+            config.window_s
+        )));
+    }
+    let no_beat_error = |e| TrainError::Config(format!("rendering sound with no beat: {e}"));
+    let no_beat = no_beat_pieces(NO_BEAT_CLIPS, config.seed).map_err(no_beat_error)?;
+    let held_out_no_beat =
+        no_beat_pieces(HELD_OUT_NO_BEAT_CLIPS, !config.seed).map_err(no_beat_error)?;
     let device = Device::default().autodiff();
     device.seed(config.seed);
     let mut trainer = BeatTrainer::new(&device, config.learning_rate);
@@ -188,7 +230,12 @@ pub fn train_beat_network(
         device.seed(step_seed(config.seed ^ 1, step));
         let windows: Vec<Window> = (0..config.batch)
             .map(|_| {
-                let piece = &train[usable[rng.random_range(0..usable.len())]];
+                // No draw for a run without such windows, so that its draws stay as they were.
+                let piece = if config.no_beat_share > 0.0 && rng.random_bool(config.no_beat_share) {
+                    &no_beat[rng.random_range(0..no_beat.len())]
+                } else {
+                    &train[usable[rng.random_range(0..usable.len())]]
+                };
                 Window::draw(piece, window, &mut rng)
             })
             .collect();
@@ -202,7 +249,8 @@ pub fn train_beat_network(
         let done = step + 1;
         let evaluate =
             !held_out.is_empty() && (done % config.eval_every.max(1) == 0 || done == config.steps);
-        let scores = evaluate.then(|| evaluate_beats(&trainer.net.valid(), &held_out));
+        let scores =
+            evaluate.then(|| evaluate_beats(&trainer.net.valid(), &held_out, &held_out_no_beat));
         let record = BeatStep {
             step: done,
             steps: config.steps,
@@ -213,7 +261,8 @@ pub fn train_beat_network(
         run.log(&record)?;
         report(&record);
         if let Some(scores) = scores
-            && best.is_none_or(|b| scores.score() > b.score())
+            && let Some(score) = scores.score()
+            && best.and_then(|b| b.score()).is_none_or(|b| score > b)
         {
             best = Some(scores);
             save_best(run, trainer.net.valid(), BEST_BEAT_NETWORK_FILE, &scores)?;
@@ -233,30 +282,48 @@ pub fn train_beat_network(
     }
 }
 
-/// Runs `net` over each piece whole and scores the trackers on its activations.
-pub fn evaluate_beats(net: &BeatNetwork, pieces: &[BeatPiece]) -> HeldOut {
-    let device = Device::default();
+/// `net`'s activations over `piece` whole.
+fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
+    let frames = piece.frames();
+    let mel = Tensor::<3>::from_data(
+        TensorData::new(piece.mel.clone(), [1, frames, N_MELS]),
+        &Device::default(),
+    );
+    let out = net
+        .forward(mel)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default();
+    (0..frames)
+        .map(|t| {
+            Activation::from_network(
+                out.get(2 * t).copied().unwrap_or(0.0),
+                out.get(2 * t + 1).copied().unwrap_or(0.0),
+                &piece.mel[t * N_MELS..(t + 1) * N_MELS],
+            )
+        })
+        .collect()
+}
+
+/// Runs `net` over each piece whole and scores the trackers on its activations, and counts
+/// the beats they find in `without_beat` (sound with no beat).
+pub fn evaluate_beats(
+    net: &BeatNetwork,
+    pieces: &[BeatPiece],
+    without_beat: &[BeatPiece],
+) -> HeldOut {
+    let (mut false_beats, mut minutes) = (0usize, 0.0);
+    for piece in without_beat {
+        let activations = activations(net, piece);
+        let (online, _) = beats::track_online_activations(&activations, Evidence::Network);
+        let offline = beats::track_offline_activations(&activations, Evidence::Network);
+        false_beats += online.beats.len() + offline.beats.len();
+        minutes += piece.frames() as f64 / f64::from(MEL_FRAME_HZ) / 60.0;
+    }
     let (mut online, mut offline, mut loss) = (0.0, 0.0, 0.0);
     for piece in pieces {
         let frames = piece.frames();
-        let mel = Tensor::<3>::from_data(
-            TensorData::new(piece.mel.clone(), [1, frames, N_MELS]),
-            &device,
-        );
-        let out = net
-            .forward(mel)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap_or_default();
-        let activations: Vec<Activation> = (0..frames)
-            .map(|t| {
-                Activation::from_network(
-                    out.get(2 * t).copied().unwrap_or(0.0),
-                    out.get(2 * t + 1).copied().unwrap_or(0.0),
-                    &piece.mel[t * N_MELS..(t + 1) * N_MELS],
-                )
-            })
-            .collect();
+        let activations = activations(net, piece);
         let span = frames as f64 / f64::from(MEL_FRAME_HZ);
         let (track, _) = beats::track_online_activations(&activations, Evidence::Network);
         online += align_ictus(&track.beats, span, &piece.beats).f_measure;
@@ -278,6 +345,11 @@ pub fn evaluate_beats(net: &BeatNetwork, pieces: &[BeatPiece]) -> HeldOut {
         online_f: online / n,
         offline_f: offline / n,
         loss: loss / n,
+        no_beat_beats_per_min: if minutes > 0.0 {
+            false_beats as f64 / minutes
+        } else {
+            0.0
+        },
     }
 }
 
@@ -446,6 +518,40 @@ mod tests {
             assert!(w.mel.iter().all(|v| (0.0..=1.0).contains(v)));
             assert!(w.beat.contains(&1.0));
         }
+    }
+
+    #[test]
+    fn a_window_of_sound_with_no_beat_has_no_target() {
+        let pieces = no_beat_pieces(4, 1).expect("features");
+        for (k, piece) in pieces.iter().enumerate() {
+            let w = Window::draw(
+                piece,
+                15 * MEL_FRAME_HZ as usize,
+                &mut ChaCha8Rng::seed_from_u64(7),
+            );
+            assert!(w.mel.iter().all(|v| (0.0..=1.0).contains(v)), "clip {k}");
+            assert!(
+                w.beat.iter().chain(&w.downbeat).all(|&y| y == 0.0),
+                "clip {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_that_beats_in_noise_is_never_the_best() {
+        let scores = |no_beat_beats_per_min| HeldOut {
+            online_f: 0.75,
+            offline_f: 0.25,
+            loss: 0.1,
+            no_beat_beats_per_min,
+        };
+        assert_eq!(scores(0.0).score(), Some(0.5));
+        assert_eq!(scores(MOST_NO_BEAT_BEATS_PER_MIN).score(), Some(0.5));
+        assert_eq!(scores(2.0 * MOST_NO_BEAT_BEATS_PER_MIN).score(), None);
+        // Scores written before the measure read none.
+        let old: HeldOut =
+            serde_json::from_str(r#"{"online_f": 0.7, "offline_f": 0.8, "loss": 0.1}"#).unwrap();
+        assert_eq!(old.no_beat_beats_per_min, 0.0);
     }
 
     #[test]

@@ -8,13 +8,14 @@ mod data;
 mod gan_stage;
 mod gradient_penalty;
 mod m2snet_stage;
+mod no_beat;
 mod pairs;
 mod report;
 mod run;
 
 pub use beat_stage::{
     BEAT_NETWORK_FILE, BEST_BEAT_NETWORK_FILE, BeatConfig, BeatPiece, BeatStep, HeldOut,
-    evaluate_beats, load_beat_pieces, train_beat_network,
+    MOST_NO_BEAT_BEATS_PER_MIN, evaluate_beats, load_beat_pieces, train_beat_network,
 };
 pub use data::{Batch, Pieces};
 pub use gan_stage::{
