@@ -16,6 +16,7 @@ use conductor_models::kernels::flex_ops::{
     batch_norm, conv1d_module, dilated_conv1d, frame_conv2d, grouped_conv1d, max_pool1d,
     max_pool2d, mean_pool1d, mix_joints, reflect_conv3x3, use_own_kernels,
 };
+use conductor_models::kernels::residual_conv::Simd;
 use conductor_models::train::{Batch, M2SNetTrainer, Pairs};
 
 /// The switch between the two paths is one for the process; the device's random generator too.
@@ -391,18 +392,6 @@ fn generator_gradients_scaled(own: bool, shape: GeneratorShape, scale: f32) -> V
     gradients(&generator.decoder, &grads)
 }
 
-/// Whether this CPU has AVX-512F (where burn's pass of the streaming decoder is a reference).
-fn cpu_has_avx512f() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// Every float parameter's gradient of `module`, in visiting order.
 fn gradients<M: Module>(module: &M, grads: &burn::tensor::Gradients) -> Vec<Vec<f32>> {
     struct Collect<'a>(&'a burn::tensor::Gradients, Vec<Vec<f32>>);
@@ -435,7 +424,7 @@ fn the_generators_gradients_match_burns() {
         lookahead_frames: Some(8),
     };
     for shape in [GeneratorShape::default(), streaming] {
-        if shape == streaming && !cpu_has_avx512f() {
+        if shape == streaming && !Simd::Avx512.supported() {
             eprintln!(
                 "the streaming decoder's whole pass is not compared with burn's on a CPU without AVX-512F"
             );

@@ -207,7 +207,12 @@ pub fn train_beat_network(
         )));
     }
     let no_beat_error = |e| TrainError::Config(format!("rendering sound with no beat: {e}"));
-    let no_beat = no_beat_pieces(NO_BEAT_CLIPS, config.seed).map_err(no_beat_error)?;
+    // Rendered only for a run that trains on them; every run is measured on the held-out ones.
+    let no_beat = if config.no_beat_share > 0.0 {
+        no_beat_pieces(NO_BEAT_CLIPS, config.seed).map_err(no_beat_error)?
+    } else {
+        Vec::new()
+    };
     let held_out_no_beat =
         no_beat_pieces(HELD_OUT_NO_BEAT_CLIPS, !config.seed).map_err(no_beat_error)?;
     let device = Device::default().autodiff();
