@@ -1,9 +1,10 @@
 //! The bundled beat network run with tract: streamed frame by frame it gives what the whole
-//! piece run at once gives (the network is causal), and on the demo piece and on chords that
+//! piece run at once gives (the network is causal; so does one with a tempo output), and on the demo piece and on chords that
 //! swell like bowed strings the trackers on its activations find the known beats; in silence,
 //! noise, a held chord and clicks at 30 and 400 BPM they invent none.
 
 use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
+use conductor_host::inference::ModelFile;
 use conductor_models::beats::{BeatTrack, render_clicks, render_held_chord, render_noise};
 use conductor_models::contract::N_MELS;
 use conductor_models::dataset::BeatTimes;
@@ -22,25 +23,41 @@ fn demo() -> (MelSpectrogram, Vec<f64>) {
 #[test]
 fn the_streamed_network_equals_the_whole_piece_run() {
     let (mel, _) = demo();
-    let whole = BeatNetwork::load(bundled_network())
-        .expect("the bundled beat network")
-        .activations(&mel)
-        .expect("activations");
-    let mut stream = BeatNetworkStream::load(bundled_network()).expect("streamed");
-    assert_eq!(whole.len(), mel.frames());
-    let mut worst = 0.0f32;
-    for (t, expected) in whole.iter().enumerate() {
-        let bands: &[f32; N_MELS] = mel.frame(t).try_into().expect("128 bands");
-        let got = stream.push(bands).expect("pulse");
-        worst = worst
-            .max((got.beat - expected.beat).abs())
-            .max((got.accent - expected.accent).abs());
-        assert_eq!(got.silent, expected.silent, "frame {t}");
+    // The bundled network, and the run whose network has a tempo output
+    // (models/runs/beat-network-tempo/, not bundled).
+    let with_tempo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/runs/beat-network-tempo/beat-network.onnx");
+    for (model, has_tempo) in [
+        (bundled_network(), false),
+        (ModelFile::File(with_tempo), true),
+    ] {
+        let whole = BeatNetwork::load(model.clone())
+            .expect("the beat network")
+            .activations(&mel)
+            .expect("activations");
+        let mut stream = BeatNetworkStream::load(model).expect("streamed");
+        assert_eq!(whole.len(), mel.frames());
+        let mut worst = 0.0f32;
+        for (t, expected) in whole.iter().enumerate() {
+            let bands: &[f32; N_MELS] = mel.frame(t).try_into().expect("128 bands");
+            let got = stream.push(bands).expect("pulse");
+            worst = worst
+                .max((got.beat - expected.beat).abs())
+                .max((got.accent - expected.accent).abs());
+            assert_eq!(got.silent, expected.silent, "frame {t}");
+            assert_eq!(got.tempo.is_some(), has_tempo, "frame {t}");
+            if let (Some(got), Some(expected)) = (got.tempo, expected.tempo) {
+                for (g, e) in got.iter().zip(&expected) {
+                    worst = worst.max((g - e).abs());
+                }
+                assert!((got.iter().sum::<f32>() - 1.0).abs() < 1e-4, "frame {t}");
+            }
+        }
+        assert_eq!(stream.frames(), mel.frames());
+        assert!(worst < 1e-5, "streamed and whole differ by {worst}");
+        // The activations mean something: beat frames are far more active than the rest.
+        assert!(whole.iter().all(|a| (0.0..=1.0).contains(&a.beat)));
     }
-    assert_eq!(stream.frames(), mel.frames());
-    assert!(worst < 1e-5, "streamed and whole differ by {worst}");
-    // The activations mean something: beat frames are far more active than the rest.
-    assert!(whole.iter().all(|a| (0.0..=1.0).contains(&a.beat)));
 }
 
 /// The bundled network's trackers on `mel`: its beats offline and online.

@@ -1,11 +1,13 @@
 //! The beat tracker on rendered audio with known beats (`beats::render_beats`: a chord and a
 //! melody note on every beat, softer notes between, the bass on each downbeat, a held chord).
 
+use conductor_models::beats::tempo::{self, TEMPO_BINS};
 use conductor_models::beats::{
-    BeatStream, render_beats as render, render_clicks as clicks, render_held_chord, render_noise,
-    track_offline, track_online,
+    Activation, BeatStream, Evidence, render_beats as render, render_clicks as clicks,
+    render_held_chord, render_noise, track_offline, track_offline_activations, track_online,
+    track_online_activations,
 };
-use conductor_models::contract::SAMPLE_RATE_HZ;
+use conductor_models::contract::{N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 use conductor_models::{MelExtractor, Reference, StreamingMel};
 
@@ -209,4 +211,56 @@ fn clicks_at_absurd_tempi_give_no_beat_or_a_beat_a_conductor_could_give() {
     let slow = clicks(2.0, 16.0);
     assert!(track_offline(&mel(&slow)).beats.is_empty());
     assert!(track_online(&mel(&slow)).0.beats.is_empty());
+}
+
+/// A beat network's activations of 30 s at 90 BPM whose eighths fire nearly as strongly as
+/// its beats (0.35 against 0.6), with `belief` as every frame's tempo belief.
+fn eighths_firing(belief: &[f32]) -> (Vec<Activation>, Vec<f64>) {
+    let bands: Vec<f32> = (0..N_MELS).map(|k| 0.5 + 0.001 * k as f32).collect();
+    let beat = |t: usize| match t % 60 {
+        0 => 0.6,
+        1 | 59 => 0.3,
+        30 => 0.35,
+        _ => 0.02,
+    };
+    let activations = (0..30 * 90)
+        .map(|t| Activation::from_network(beat(t), 0.0, belief, &bands))
+        .collect();
+    (
+        activations,
+        (0..45).map(|k| k as f64 * 60.0 / 90.0).collect(),
+    )
+}
+
+#[test]
+fn a_tempo_belief_picks_the_beat_among_its_subdivisions() {
+    let tempo_of = |track: &conductor_models::beats::BeatTrack| track.median_bpm().unwrap_or(0.0);
+    // With no belief (a network without the tempo output), the eighths are taken for beats.
+    let (activations, beats) = eighths_firing(&[]);
+    let (online, _) = track_online_activations(&activations, Evidence::Network);
+    let offline = track_offline_activations(&activations, Evidence::Network);
+    for track in [&online, &offline] {
+        assert!((tempo_of(track) / 180.0 - 1.0).abs() < 0.03, "{track:?}");
+    }
+    // A belief with no opinion changes nothing.
+    let (uniform, _) = eighths_firing(&[1.0 / TEMPO_BINS as f32; TEMPO_BINS]);
+    assert_eq!(
+        track_online_activations(&uniform, Evidence::Network)
+            .0
+            .beats,
+        online.beats
+    );
+    assert_eq!(
+        track_offline_activations(&uniform, Evidence::Network).beats,
+        offline.beats
+    );
+    // Believing in 90 BPM, both trackers beat the beats, once each.
+    let (believed, _) = eighths_firing(&tempo::target(90.0).expect("in the bins"));
+    let (online, _) = track_online_activations(&believed, Evidence::Network);
+    let offline = track_offline_activations(&believed, Evidence::Network);
+    for track in [&online, &offline] {
+        let found = align_ictus(&track.beats, 30.0, &beats);
+        assert!((tempo_of(track) / 90.0 - 1.0).abs() < 0.03, "{track:?}");
+        assert!(found.f_measure >= 0.9, "{found:?}");
+    }
 }

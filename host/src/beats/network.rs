@@ -1,6 +1,7 @@
 //! The beat network (`conductor-train train-beats`, ONNX: `mel` `(1, T, 128)` → `beats`
-//! `(1, T, 2)`) run with tract: over a whole piece at once, or streamed one 90 Hz frame at a
-//! time with tract-pulse. The network is causal, so both give the same activations.
+//! `(1, T, 29)`: beat, downbeat and the tempo belief's 27 bins; or `(1, T, 2)`, a network made
+//! before the tempo output) run with tract: over a whole piece at once, or streamed one 90 Hz
+//! frame at a time with tract-pulse. The network is causal, so both give the same activations.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -11,6 +12,7 @@ use tract_pulse::internal::{PulsedModel, PulsedModelExt};
 
 use conductor_models::MelSpectrogram;
 use conductor_models::beats::Activation;
+use conductor_models::beats::tempo::TEMPO_BINS;
 use conductor_models::contract::N_MELS;
 
 use crate::inference::chain;
@@ -19,7 +21,9 @@ use crate::inference::model_file::ModelFile;
 /// The network's time symbol: 90 Hz frames.
 const FRAMES_SYMBOL: &str = "T";
 /// Activations per frame: beat, downbeat.
-const OUTPUTS: usize = 2;
+const BEAT_OUTPUTS: usize = 2;
+/// Outputs per frame of a network with a tempo output: the activations, then the tempo bins.
+const OUTPUTS_WITH_TEMPO: usize = BEAT_OUTPUTS + TEMPO_BINS;
 
 /// Errors of the beat network.
 #[derive(Debug, thiserror::Error)]
@@ -51,8 +55,16 @@ pub enum BeatNetworkError {
     },
 }
 
+/// A loaded network: its graph, time symbol, label and outputs per frame.
+struct Loaded {
+    typed: TypedModel,
+    frames: Symbol,
+    path: PathBuf,
+    outputs: usize,
+}
+
 /// Loads, checks and declutters the ONNX beat network.
-fn load_typed(model: &ModelFile) -> Result<(TypedModel, Symbol, PathBuf), BeatNetworkError> {
+fn load_typed(model: &ModelFile) -> Result<Loaded, BeatNetworkError> {
     let path = model.label();
     let bytes = model.read().map_err(|e| match e {
         crate::inference::InferenceError::Io { path, source } => {
@@ -87,28 +99,42 @@ fn load_typed(model: &ModelFile) -> Result<(TypedModel, Symbol, PathBuf), BeatNe
             typed.outputs.len()
         )));
     }
-    for (outlet, width, name) in [
-        (typed.inputs[0], N_MELS, "mel"),
-        (typed.outputs[0], OUTPUTS, "beats"),
-    ] {
-        let got = shape(outlet)?;
-        let expected = tvec![1.into(), t.clone(), (width as i64).into()];
-        if got != expected {
-            return Err(bad(format!(
-                "{name} has shape {got:?}, expected {expected:?} (T = frames, symbolic)"
-            )));
-        }
+    let expected = |width: usize| tvec![1.into(), t.clone(), (width as i64).into()];
+    let mel = shape(typed.inputs[0])?;
+    if mel != expected(N_MELS) {
+        return Err(bad(format!(
+            "mel has shape {mel:?}, expected {:?} (T = frames, symbolic)",
+            expected(N_MELS)
+        )));
     }
-    Ok((typed, frames, path))
+    let beats = shape(typed.outputs[0])?;
+    let Some(outputs) = [OUTPUTS_WITH_TEMPO, BEAT_OUTPUTS]
+        .into_iter()
+        .find(|&width| beats == expected(width))
+    else {
+        return Err(bad(format!(
+            "beats has shape {beats:?}, expected {:?} or {:?} (T = frames, symbolic)",
+            expected(OUTPUTS_WITH_TEMPO),
+            expected(BEAT_OUTPUTS)
+        )));
+    };
+    Ok(Loaded {
+        typed,
+        frames,
+        path,
+        outputs,
+    })
 }
 
-/// The activations of `frames` frames of `bands` from the network's `(frames, 2)` outputs.
-fn activations(outputs: &[f32], bands: &[f32]) -> Vec<Activation> {
-    outputs
-        .chunks_exact(OUTPUTS)
-        .zip(bands.chunks_exact(N_MELS))
-        .map(|(o, b)| Activation::from_network(o[0], o[1], b))
-        .collect()
+/// A frame's activation from its `outputs` (beat, downbeat, then the tempo bins if any) and
+/// its `bands`.
+fn activation(outputs: &[f32], bands: &[f32]) -> Activation {
+    Activation::from_network(
+        outputs.first().copied().unwrap_or(0.0),
+        outputs.get(1).copied().unwrap_or(0.0),
+        outputs.get(BEAT_OUTPUTS..).unwrap_or(&[]),
+        bands,
+    )
 }
 
 /// The beat network for whole pieces.
@@ -116,16 +142,23 @@ pub struct BeatNetwork {
     path: PathBuf,
     typed: TypedModel,
     frames: Symbol,
+    outputs: usize,
 }
 
 impl BeatNetwork {
     /// Loads an ONNX beat network (a file, or the bundled one) and checks its signature.
     pub fn load(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
-        let (typed, frames, path) = load_typed(&model.into())?;
+        let Loaded {
+            typed,
+            frames,
+            path,
+            outputs,
+        } = load_typed(&model.into())?;
         Ok(Self {
             path,
             typed,
             frames,
+            outputs,
         })
     }
 
@@ -143,7 +176,7 @@ impl BeatNetwork {
             })
     }
 
-    /// Runs `frames` frames (`(frames, 128)` row-major) at once: `(frames, 2)` outputs.
+    /// Runs `frames` frames (`(frames, 128)` row-major) at once: `(frames, outputs)` values.
     fn run(&self, mel: &[f32]) -> Result<Vec<f32>, BeatNetworkError> {
         let frames = mel.len() / N_MELS;
         let plan = self.plan(frames)?;
@@ -166,7 +199,11 @@ impl BeatNetwork {
             return Ok(Vec::new());
         }
         let outputs = self.run(&bands)?;
-        Ok(activations(&outputs, &bands))
+        Ok(outputs
+            .chunks_exact(self.outputs)
+            .zip(bands.chunks_exact(N_MELS))
+            .map(|(o, b)| activation(o, b))
+            .collect())
     }
 }
 
@@ -180,7 +217,12 @@ pub struct BeatNetworkStream {
 impl BeatNetworkStream {
     /// Loads an ONNX beat network and prepares its streaming state.
     pub fn load(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
-        let (typed, frames, path) = load_typed(&model.into())?;
+        let Loaded {
+            typed,
+            frames,
+            path,
+            ..
+        } = load_typed(&model.into())?;
         let bad = |reason: String| BeatNetworkError::Model {
             path: path.clone(),
             reason,
@@ -218,11 +260,7 @@ impl BeatNetworkStream {
         let view = output[0].try_as_plain_ram().map_err(run)?;
         let values = view.as_slice::<f32>().map_err(run)?;
         self.frames += 1;
-        Ok(Activation::from_network(
-            values.first().copied().unwrap_or(0.0),
-            values.get(1).copied().unwrap_or(0.0),
-            &bands,
-        ))
+        Ok(activation(values, &bands))
     }
 
     /// Frames pushed so far.

@@ -1,6 +1,8 @@
 //! The beat network: a small causal temporal convolution network (after Böck & Davies' TCN beat
 //! tracker, 2019/2020) that reads the generator's own 90 Hz mel frames and says, for every
-//! frame, how likely it is to hold a beat and a downbeat.
+//! frame, how likely it is to hold a beat and a downbeat, and how likely each tempo is (a
+//! [`TempoBelief`](crate::beats::tempo::TempoBelief), which steers the trackers to the beat's
+//! metrical level).
 //!
 //! Causal throughout (every convolution is zero-padded in the past only), so that the same
 //! weights run on a whole file and streamed frame by frame on the live path, with the same
@@ -14,11 +16,12 @@ pub mod onnx;
 use burn::module::Module;
 use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::{Dropout, DropoutConfig, PaddingConfig1d};
-use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::activation::{relu, sigmoid, softmax};
 use burn::tensor::{Device, Tensor};
 
+use crate::beats::tempo::TEMPO_BINS;
 use crate::contract::N_MELS;
-use crate::kernels::flex_ops::conv1d_module;
+use crate::kernels::flex_ops::{conv1d_module, grouped_conv1d};
 
 /// Channels of every hidden layer.
 pub const CHANNELS: usize = 32;
@@ -30,8 +33,18 @@ pub const BLOCK_KERNEL: usize = 5;
 pub const BLOCKS: usize = 8;
 /// Frames of the past that one output frame depends on, itself included.
 pub const RECEPTIVE_FIELD_FRAMES: usize = INPUT_KERNEL + (BLOCK_KERNEL - 1) * ((1 << BLOCKS) - 1);
-/// Outputs per frame: the beat and the downbeat activations.
-pub const OUTPUTS: usize = 2;
+/// Activations per frame: the beat and the downbeat.
+pub const BEAT_OUTPUTS: usize = 2;
+/// Outputs per frame: the beat and downbeat activations, then the tempo belief's bins.
+pub const OUTPUTS: usize = BEAT_OUTPUTS + TEMPO_BINS;
+/// Frames of the trunk's past whose tempo logits each frame's tempo belief averages: one every
+/// [`TEMPO_POOL_SPACING`] frames. The trunk's features change with the phase of the beat; their
+/// average over several beats does not. (So the tempo belief reaches
+/// `(TEMPO_POOL_TAPS − 1) · TEMPO_POOL_SPACING` = 260 frames further back than
+/// [`RECEPTIVE_FIELD_FRAMES`].)
+pub const TEMPO_POOL_TAPS: usize = 27;
+/// Frames between the averaged frames (27 taps 10 frames apart span 2.9 s).
+pub const TEMPO_POOL_SPACING: usize = 10;
 /// Dropout of the blocks while training.
 const DROPOUT: f64 = 0.1;
 
@@ -44,6 +57,11 @@ pub struct BeatNetwork {
     pub blocks: Vec<Conv1d>,
     /// Hidden channels → beat and downbeat logits.
     pub output: Conv1d,
+    /// Hidden channels → the tempo branch's hidden channels.
+    pub tempo_hidden: Conv1d,
+    /// The tempo branch's channels → the tempo bins' logits (then averaged over
+    /// [`TEMPO_POOL_TAPS`] frames of the past).
+    pub tempo: Conv1d,
     dropout: Dropout,
 }
 
@@ -63,24 +81,63 @@ impl BeatNetwork {
             blocks: (0..BLOCKS)
                 .map(|i| causal(CHANNELS, BLOCK_KERNEL, 1 << i, device))
                 .collect(),
-            output: Conv1dConfig::new(CHANNELS, OUTPUTS, 1).init(device),
+            output: Conv1dConfig::new(CHANNELS, BEAT_OUTPUTS, 1).init(device),
+            tempo_hidden: Conv1dConfig::new(CHANNELS, CHANNELS, 1).init(device),
+            tempo: Conv1dConfig::new(CHANNELS, TEMPO_BINS, 1).init(device),
             dropout: DropoutConfig::new(DROPOUT).init(),
         }
     }
 
-    /// `(N, T, 128)` mel frames → `(N, 2, T)` logits of the beat and the downbeat.
+    /// `(N, T, 128)` mel frames → `(N, OUTPUTS, T)` logits: the beat, the downbeat, then the
+    /// tempo bins.
     pub fn logits(&self, mel: Tensor<3>) -> Tensor<3> {
         let mut h = relu(conv1d_module(&self.input, mel.swap_dims(1, 2)));
         for block in &self.blocks {
             h = h.clone() + self.dropout.forward(relu(conv1d_module(block, h)));
         }
-        conv1d_module(&self.output, h)
+        let tempo = relu(conv1d_module(&self.tempo_hidden, h.clone()));
+        let tempo = tempo_pool(conv1d_module(&self.tempo, tempo));
+        Tensor::cat(vec![conv1d_module(&self.output, h), tempo], 1)
     }
 
-    /// `(N, T, 128)` mel frames → `(N, T, 2)` activations in [0, 1]: beat, downbeat.
+    /// `(N, T, 128)` mel frames → `(N, T, OUTPUTS)`: the beat and downbeat activations in
+    /// [0, 1], then the tempo bins' probabilities (summing to 1).
     pub fn forward(&self, mel: Tensor<3>) -> Tensor<3> {
-        sigmoid(self.logits(mel)).swap_dims(1, 2)
+        let logits = self.logits(mel);
+        let [n, _, t] = logits.dims();
+        let beats = sigmoid(logits.clone().slice([0..n, 0..BEAT_OUTPUTS, 0..t]));
+        let tempo = softmax(logits.slice([0..n, BEAT_OUTPUTS..OUTPUTS, 0..t]), 1);
+        Tensor::cat(vec![beats, tempo], 1).swap_dims(1, 2)
     }
+}
+
+/// Each bin's logits `(N, TEMPO_BINS, T)` averaged over the [`TEMPO_POOL_TAPS`] frames
+/// [`TEMPO_POOL_SPACING`] apart up to each frame (the frames before the start count as 0).
+fn tempo_pool(logits: Tensor<3>) -> Tensor<3> {
+    let device = logits.device();
+    let weight =
+        Tensor::<3>::ones([TEMPO_BINS, 1, TEMPO_POOL_TAPS], &device) / TEMPO_POOL_TAPS as f32;
+    let reach = (TEMPO_POOL_TAPS - 1) * TEMPO_POOL_SPACING;
+    let bias = Tensor::zeros([TEMPO_BINS], &device);
+    grouped_conv1d(
+        logits,
+        weight,
+        bias,
+        TEMPO_POOL_SPACING,
+        TEMPO_BINS,
+        [reach, 0],
+    )
+}
+
+/// The weights of the tempo average as one convolution over all bins `(TEMPO_BINS, TEMPO_BINS,
+/// TEMPO_POOL_TAPS)` flat (each bin averages itself only), for the ONNX graph.
+pub(crate) fn tempo_pool_weights() -> Vec<f32> {
+    let mut w = vec![0.0; TEMPO_BINS * TEMPO_BINS * TEMPO_POOL_TAPS];
+    for k in 0..TEMPO_BINS {
+        let at = (k * TEMPO_BINS + k) * TEMPO_POOL_TAPS;
+        w[at..at + TEMPO_POOL_TAPS].fill(1.0 / TEMPO_POOL_TAPS as f32);
+    }
+    w
 }
 
 #[cfg(test)]
@@ -99,7 +156,7 @@ mod tests {
             &device,
         );
         drop(turn);
-        // The logits, `(1, 2, T)`, not the sigmoids: a far frame's reach through eight layers
+        // The logits, `(1, OUTPUTS, T)`, not the sigmoids: a far frame's reach through eight layers
         // of small random weights can be below one ulp of a saturating sigmoid.
         let logits = |mel: Tensor<3>| net.logits(mel).into_data().try_to_vec::<f32>().unwrap();
         // A frame set far outside the input's range, so that its effect is well above rounding.

@@ -1,5 +1,6 @@
 //! Writes the beat network as an ONNX graph that tract runs whole or streamed: input `mel`
-//! `(1, T, 128)`, output `beats` `(1, T, 2)` (beat, downbeat), `T` symbolic. Each causal
+//! `(1, T, 128)`, output `beats` `(1, T, 29)` (beat, downbeat, then the 27 tempo bins'
+//! probabilities), `T` symbolic. Each causal
 //! convolution is a zero `Pad` before the sequence and an unpadded `Conv`, which tract-pulse
 //! streams without delay.
 
@@ -8,10 +9,15 @@ use std::path::Path;
 use burn::tensor::{Device, TensorData};
 use tract_onnx::pb;
 
-use super::{BLOCK_KERNEL, BeatNetwork, INPUT_KERNEL, OUTPUTS};
+use super::{
+    BLOCK_KERNEL, BeatNetwork, INPUT_KERNEL, OUTPUTS, TEMPO_POOL_SPACING, TEMPO_POOL_TAPS,
+    tempo_pool_weights,
+};
+use crate::beats::tempo::TEMPO_BINS;
 use crate::contract::N_MELS;
 use crate::onnx_graph::{
-    ExportError, FoldedConv, GraphBuilder, max_abs_difference, model_proto, value_info, write_model,
+    ExportError, FoldedConv, GraphBuilder, Weight, int, max_abs_difference, model_proto,
+    value_info, write_model,
 };
 
 /// Name of the mel input.
@@ -37,8 +43,26 @@ pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
         let y = g.relu(&y);
         h = g.node("Add", &[&h, &y], vec![]);
     }
-    let h = g.conv(&h, FoldedConv::conv1d("output", &net.output, None)?, 1);
-    let h = g.node("Sigmoid", &[&h], vec![]);
+    let beats = g.conv(&h, FoldedConv::conv1d("output", &net.output, None)?, 1);
+    let beats = g.node("Sigmoid", &[&beats], vec![]);
+    let tempo = g.conv(
+        &h,
+        FoldedConv::conv1d("tempo_hidden", &net.tempo_hidden, None)?,
+        1,
+    );
+    let tempo = g.relu(&tempo);
+    let tempo = g.conv(&tempo, FoldedConv::conv1d("tempo", &net.tempo, None)?, 1);
+    let tempo = causal(&mut g, &tempo, (TEMPO_POOL_TAPS - 1) * TEMPO_POOL_SPACING);
+    let pool = FoldedConv {
+        weight: Weight {
+            dims: vec![TEMPO_BINS, TEMPO_BINS, TEMPO_POOL_TAPS],
+            values: tempo_pool_weights(),
+        },
+        bias: vec![0.0; TEMPO_BINS],
+    };
+    let tempo = g.conv(&tempo, pool, TEMPO_POOL_SPACING as i64);
+    let tempo = g.node("Softmax", &[&tempo], vec![int("axis", 1)]);
+    let h = g.node("Concat", &[&beats, &tempo], vec![int("axis", 1)]);
     let out = g.transpose(&h, &[0, 2, 1]);
     g.rename_output(&out, BEATS_OUTPUT);
     let graph = pb::GraphProto {
@@ -57,7 +81,7 @@ pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
     };
     Ok(model_proto(
         graph,
-        "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 2) beat and downbeat activations in [0, 1].",
+        "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 29) beat and downbeat activations in [0, 1], then the probabilities of 27 tempo bins 1/12 octave apart from 40 BPM.",
     ))
 }
 

@@ -10,6 +10,7 @@
 //! maximum filter of SuperFlux, Böck & Widmer 2013), so that vibrato and glides, which move
 //! energy between neighbouring bands, do not read as onsets.
 
+use super::tempo::TempoBelief;
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
 
 /// Frames whose loudest band lies below this (on the features' [0, 1] scale of 80 dB: 60 dB
@@ -51,13 +52,17 @@ pub struct Activation {
     /// last, as the features order them): the spectrum the metre compares across beats to
     /// hear the harmony change.
     pub harmony: [f32; HARMONY_BANDS],
+    /// A beat network's tempo belief of the frame, when it has one (the onset function has
+    /// none).
+    pub tempo: Option<TempoBelief>,
 }
 
 impl Activation {
     /// A beat network's activations of a frame (`beat`, `downbeat` in [0, 1]; the downbeat is
-    /// the accent), with the frame's `bands` for silence and the harmony. Non-finite values
-    /// count as 0.
-    pub fn from_network(beat: f32, downbeat: f32, bands: &[f32]) -> Self {
+    /// the accent; `tempo`, when the network has a tempo output, its
+    /// [`TEMPO_BINS`](super::tempo::TEMPO_BINS) probabilities), with the frame's `bands` for silence and the harmony. Non-finite values
+    /// count as 0; a tempo of any other length as none.
+    pub fn from_network(beat: f32, downbeat: f32, tempo: &[f32], bands: &[f32]) -> Self {
         // Only the lowest bands' levels are needed (a band missing from `bands` counts as 0).
         let low: [f32; 2 * HARMONY_BANDS] = std::array::from_fn(|k| {
             bands
@@ -69,6 +74,7 @@ impl Activation {
             accent: unit(downbeat),
             silent: is_silent(bands),
             harmony: harmony(&low),
+            tempo: <TempoBelief>::try_from(tempo).ok().map(|t| t.map(unit)),
         }
     }
 }
@@ -136,6 +142,7 @@ impl OnsetActivation {
                 accent: 0.0,
                 silent,
                 harmony,
+                tempo: None,
             };
         };
         let mut flux = 0.0f32;
@@ -161,6 +168,7 @@ impl OnsetActivation {
                 accent: 0.0,
                 silent,
                 harmony,
+                tempo: None,
             };
         }
         self.peak = (self.peak * self.decay).max(flux).max(PEAK_FLOOR);
@@ -172,6 +180,7 @@ impl OnsetActivation {
             accent,
             silent,
             harmony,
+            tempo: None,
         }
     }
 }

@@ -620,6 +620,7 @@ mod tests {
             accent: 0.0,
             silent: false,
             harmony: [0.1; HARMONY_BANDS],
+            tempo: None,
         };
         let mut activations = Vec::new();
         for j in 0..12 {
@@ -653,6 +654,7 @@ mod tests {
             accent: if downbeat && t == 0 { 1.0 } else { 0.1 },
             silent: false,
             harmony: [if downbeat { 0.5 } else { 0.2 } + 0.01 * (t % 3) as f32; HARMONY_BANDS],
+            tempo: None,
         };
         for j in 0..64 {
             for t in 0..30 {

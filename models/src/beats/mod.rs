@@ -10,6 +10,7 @@
 //!   confident or silent), or decoded whole by Viterbi for files;
 //! - [`metre`]: which beat of the bar each beat is, from the beats' bass accents, harmony
 //!   changes and levels.
+//! - [`tempo`]: a beat network's tempo belief, and how the trackers weigh their tempi by it.
 //!
 //! On them, the lock of the network's strokes onto the beats: [`lock`] for a file (the whole
 //! piece known) and [`live`] for a stream (the network's latest strokes onto the predicted
@@ -28,6 +29,7 @@ pub mod offline;
 pub mod online;
 mod rendered;
 pub mod state_space;
+pub mod tempo;
 
 use serde::{Deserialize, Serialize};
 
@@ -222,12 +224,11 @@ pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
 pub fn track_offline_activations(activations: &[Activation], evidence: Evidence) -> BeatTrack {
     let space = StateSpace::with_evidence(evidence);
     let (_, estimates) = follow(activations, space.clone());
-    let beat_activations: Vec<f32> = activations.iter().map(|a| a.beat).collect();
     let fps = f64::from(MEL_FRAME_HZ);
     let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;
     let mut frames = Vec::new();
     let mut confidence = Vec::new();
-    for (frame, _) in offline::viterbi_beats(&space, &beat_activations) {
+    for (frame, _) in offline::viterbi_beats(&space, activations) {
         let mut reach: Vec<f64> = estimates[frame..(frame + lookahead).min(estimates.len())]
             .iter()
             .map(|e| e.confidence)

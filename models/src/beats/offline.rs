@@ -3,24 +3,29 @@
 //! within its reach.
 //!
 //! Positions advance deterministically, so only the intervals chosen at each beat need
-//! back-pointers: one byte per interval per frame.
+//! back-pointers: one byte per interval per frame. Where the activations hold a tempo belief,
+//! each interval's states are weighed by it ([`TempoEvidence`]).
 
+use super::activation::Activation;
 use super::state_space::StateSpace;
+use super::tempo::TempoEvidence;
 
 /// The beat frames of the likeliest path through `activations` (one per 90 Hz frame), with
 /// each beat's interval index in `space`.
-pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usize)> {
+pub fn viterbi_beats(space: &StateSpace, activations: &[Activation]) -> Vec<(usize, usize)> {
     let n = space.intervals.len();
     let frames = activations.len();
     if frames == 0 {
         return Vec::new();
     }
+    let tempo = TempoEvidence::new(space);
+    let mut tempo_weights = vec![0.0; n];
     // delta[state]: the best log probability of a path ending there.
     let mut delta = vec![f64::NEG_INFINITY; space.states];
     let mut next = vec![f64::NEG_INFINITY; space.states];
     // For each frame and interval: which interval the path came from when it was at position 0.
     let mut came_from = vec![0u8; frames * n];
-    let (first_beat, first_elsewhere) = space.observation(activations[0]);
+    let (first_beat, first_elsewhere) = space.observation(activations[0].beat);
     for (i, &tau) in space.intervals.iter().enumerate() {
         let start = space.offsets[i];
         let prior = space.log_prior[i] - (tau as f64).ln();
@@ -33,8 +38,12 @@ pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usi
             delta[start + p] = prior + o.ln();
         }
     }
-    for (t, &a) in activations.iter().enumerate().skip(1) {
-        let (at_beat, elsewhere) = space.observation(a);
+    for (t, a) in activations.iter().enumerate().skip(1) {
+        let (at_beat, elsewhere) = space.observation(a.beat);
+        match &a.tempo {
+            Some(belief) => tempo.log_weights(belief, &mut tempo_weights),
+            None => tempo_weights.fill(0.0),
+        }
         let (log_at, log_elsewhere) = (at_beat.ln(), elsewhere.ln());
         for (i, &tau) in space.intervals.iter().enumerate() {
             let start = space.offsets[i];
@@ -47,14 +56,15 @@ pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usi
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .unwrap_or((0, f64::NEG_INFINITY));
             came_from[t * n + i] = from as u8;
-            next[start] = best + log_at;
+            let weight = tempo_weights[i];
+            next[start] = best + weight + log_at;
             for p in 1..tau {
                 let o = if StateSpace::at_beat(tau, p) {
                     log_at
                 } else {
                     log_elsewhere
                 };
-                next[start + p] = delta[start + p - 1] + o;
+                next[start + p] = delta[start + p - 1] + o + weight;
             }
         }
         std::mem::swap(&mut delta, &mut next);
@@ -88,7 +98,7 @@ pub fn viterbi_beats(space: &StateSpace, activations: &[f32]) -> Vec<(usize, usi
         if let Some((best, _)) = activations[from..to]
             .iter()
             .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
+            .max_by(|a, b| a.1.beat.total_cmp(&b.1.beat))
         {
             *frame = from + best;
         }

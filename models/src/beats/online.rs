@@ -6,6 +6,7 @@ use crate::contract::MEL_FRAME_HZ;
 use super::activation::Activation;
 use super::metre::MetreTracker;
 use super::state_space::StateSpace;
+use super::tempo::TempoEvidence;
 
 /// Silence longer than this forgets the tempo and phase, s: the music that follows may be
 /// another piece or another tempo.
@@ -59,6 +60,9 @@ pub struct OnlineTracker {
     last_beat_frame: Option<usize>,
     beat_share: f64,
     metre: MetreTracker,
+    tempo: TempoEvidence,
+    /// Each interval's weight from the present frame's tempo belief (ratios, not logs).
+    tempo_weights: Vec<f64>,
 }
 
 impl Default for OnlineTracker {
@@ -89,6 +93,8 @@ impl OnlineTracker {
             last_beat_frame: None,
             beat_share: space.beat_share(),
             metre: MetreTracker::new(),
+            tempo: TempoEvidence::new(&space),
+            tempo_weights: vec![0.0; space.intervals.len()],
             space,
         };
         tracker.reset();
@@ -143,7 +149,15 @@ impl OnlineTracker {
                 next_beat_in_bar: None,
             };
         }
-        self.predict();
+        let believed = match &activation.tempo {
+            Some(belief) => {
+                self.tempo.log_weights(belief, &mut self.tempo_weights);
+                self.tempo_weights.iter_mut().for_each(|w| *w = w.exp());
+                true
+            }
+            None => false,
+        };
+        self.predict(believed);
         let (at_beat, elsewhere) = self.space.observation(activation.beat);
         // Weigh each state by the observation; the total is the predictive likelihood.
         let mut total = 0.0;
@@ -241,8 +255,10 @@ impl OnlineTracker {
     }
 
     /// Moves every state one frame on: positions advance, and the interval may change where
-    /// they wrap.
-    fn predict(&mut self) {
+    /// they wrap; with `believed`, every state is weighed by its interval's weight from the
+    /// frame's tempo belief (`tempo_weights`), and the whole is normalised again: the belief
+    /// moves mass between tempi, and the confidence is the beat activations' alone.
+    fn predict(&mut self, believed: bool) {
         let n = self.space.intervals.len();
         // The mass leaving each interval at its last position becomes beats of any interval.
         for (i, &tau) in self.space.intervals.iter().enumerate() {
@@ -257,6 +273,18 @@ impl OnlineTracker {
                 arriving += w * self.space.transition[from * n + i];
             }
             self.scratch[start] = arriving;
+            if believed {
+                let weight = self.tempo_weights[i];
+                self.scratch[start..start + tau]
+                    .iter_mut()
+                    .for_each(|a| *a *= weight);
+            }
+        }
+        if believed {
+            let total: f64 = self.scratch.iter().sum();
+            if total > 0.0 && total.is_finite() {
+                self.scratch.iter_mut().for_each(|a| *a /= total);
+            }
         }
         std::mem::swap(&mut self.alpha, &mut self.scratch);
     }

@@ -829,8 +829,11 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         bar.set_position(s.step as u64);
         if let Some(h) = s.held_out {
             held_out = format!(
-                ", held out F {:.3} online / {:.3} offline, {:.1} beats/min in no beat",
-                h.online_f, h.offline_f, h.no_beat_beats_per_min
+                ", held out F {:.3} online / {:.3} offline, {:.0} % at tempo offline, {:.1} beats/min in no beat",
+                h.online_f,
+                h.offline_f,
+                100.0 * h.offline_at_tempo,
+                h.no_beat_beats_per_min
             );
             bar.println(format!("step {}{held_out}", s.step));
         }

@@ -22,7 +22,7 @@ use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::relu;
+use burn::tensor::activation::{log_softmax, relu};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -32,7 +32,8 @@ use super::augment::{self, FEATURE_RANGE_DB};
 use super::no_beat::{NO_BEAT_CLIP_S, no_beat_pieces};
 use super::run::{RunDir, read_json};
 use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
-use crate::beat_network::BeatNetwork;
+use crate::beat_network::{BEAT_OUTPUTS, BeatNetwork, OUTPUTS};
+use crate::beats::tempo::{self, TEMPO_BINS};
 use crate::beats::{self, Activation, Evidence};
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
 use crate::dataset::Split;
@@ -46,6 +47,8 @@ pub const BEST_BEAT_NETWORK_FILE: &str = "beat_network.best.bpk";
 const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
+/// The tempo belief's cross-entropy weighed against the beat's.
+const TEMPO_WEIGHT: f32 = 0.2;
 /// Clips of sound with no beat trained on, and held out (other draws).
 const NO_BEAT_CLIPS: usize = 32;
 const HELD_OUT_NO_BEAT_CLIPS: usize = 8;
@@ -157,6 +160,11 @@ pub struct HeldOut {
     /// no beat (noise, hum, held chords). Scores written before it was measured read 0.
     #[serde(default)]
     pub no_beat_beats_per_min: f64,
+    /// The share of pieces the offline tracker follows at their tempo (tempo ratio 0.95–1.05:
+    /// one beat per beat, not two or one and a half). Scores written before it was measured
+    /// read 0.
+    #[serde(default)]
+    pub offline_at_tempo: f64,
 }
 
 impl HeldOut {
@@ -222,11 +230,7 @@ pub fn train_beat_network(
     if start > 0 {
         trainer.load(run)?;
     } else if let Some(init) = &config.init {
-        trainer.net = trainer
-            .net
-            .clone()
-            .try_load_file(init)
-            .map_err(|e| TrainError::checkpoint(init, e))?;
+        trainer.net = load_init(trainer.net.clone(), init)?;
     }
     let mut best: Option<HeldOut> = read_json(&run.file(BEST_FILE)).ok();
     for step in start..config.steps {
@@ -287,6 +291,19 @@ pub fn train_beat_network(
     }
 }
 
+/// `net` with the weights of `init`. A network saved before the tempo output was added loads
+/// too: its tempo head keeps `net`'s fresh weights (every tensor of `init` must still land in
+/// `net`, so another network's file is refused).
+fn load_init(net: BeatNetwork, init: &std::path::Path) -> Result<BeatNetwork, TrainError> {
+    net.clone().try_load_file(init).or_else(|_| {
+        let record = burn::store::ModuleRecord::load(init)
+            .map_err(|e| TrainError::checkpoint(init, e))?
+            .allow_partial(true);
+        net.try_load_record(record)
+            .map_err(|e| TrainError::checkpoint(init, e))
+    })
+}
+
 /// `net`'s activations over `piece` whole.
 fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
     let frames = piece.frames();
@@ -301,9 +318,11 @@ fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
         .unwrap_or_default();
     (0..frames)
         .map(|t| {
+            let o = out.get(OUTPUTS * t..OUTPUTS * (t + 1)).unwrap_or(&[]);
             Activation::from_network(
-                out.get(2 * t).copied().unwrap_or(0.0),
-                out.get(2 * t + 1).copied().unwrap_or(0.0),
+                o.first().copied().unwrap_or(0.0),
+                o.get(1).copied().unwrap_or(0.0),
+                o.get(BEAT_OUTPUTS..).unwrap_or(&[]),
                 &piece.mel[t * N_MELS..(t + 1) * N_MELS],
             )
         })
@@ -325,7 +344,7 @@ pub fn evaluate_beats(
         false_beats += online.beats.len() + offline.beats.len();
         minutes += piece.frames() as f64 / f64::from(MEL_FRAME_HZ) / 60.0;
     }
-    let (mut online, mut offline, mut loss) = (0.0, 0.0, 0.0);
+    let (mut online, mut offline, mut loss, mut at_tempo) = (0.0, 0.0, 0.0, 0.0);
     for piece in pieces {
         let frames = piece.frames();
         let activations = activations(net, piece);
@@ -333,7 +352,14 @@ pub fn evaluate_beats(
         let (track, _) = beats::track_online_activations(&activations, Evidence::Network);
         online += align_ictus(&track.beats, span, &piece.beats).f_measure;
         let track = beats::track_offline_activations(&activations, Evidence::Network);
-        offline += align_ictus(&track.beats, span, &piece.beats).f_measure;
+        let alignment = align_ictus(&track.beats, span, &piece.beats);
+        offline += alignment.f_measure;
+        if alignment
+            .tempo_ratio
+            .is_some_and(|r| (0.95..=1.05).contains(&r))
+        {
+            at_tempo += 1.0;
+        }
         let target = targets(&piece.beats, 0.0, 1.0, frames);
         loss += target
             .iter()
@@ -350,6 +376,7 @@ pub fn evaluate_beats(
         online_f: online / n,
         offline_f: offline / n,
         loss: loss / n,
+        offline_at_tempo: at_tempo / n,
         no_beat_beats_per_min: if minutes > 0.0 {
             false_beats as f64 / minutes
         } else {
@@ -380,11 +407,41 @@ fn targets(times_s: &[f64], start_s: f64, stretch: f64, frames: usize) -> Vec<f3
     target
 }
 
+/// The tempo targets of a window's frames (as [`targets`] places them): each frame's
+/// [`tempo::target`] of the beat interval it lies in, `(frames, TEMPO_BINS)` flat, and whether
+/// it has one (a frame before the first beat, after the last, or of a tempo outside the bins
+/// has none).
+fn tempo_targets(beats: &[f64], start_s: f64, stretch: f64, frames: usize) -> (Vec<f32>, Vec<f32>) {
+    let fps = f64::from(MEL_FRAME_HZ);
+    let mut target = vec![0.0f32; frames * TEMPO_BINS];
+    let mut known = vec![0.0f32; frames];
+    for j in 0..frames {
+        let s = start_s + j as f64 * stretch / fps;
+        let next = beats.partition_point(|&b| b <= s);
+        if next == 0 || next == beats.len() {
+            continue;
+        }
+        let interval_s = (beats[next] - beats[next - 1]) / stretch;
+        if let Some(t) = (interval_s > 0.0)
+            .then(|| tempo::target(60.0 / interval_s))
+            .flatten()
+        {
+            target[j * TEMPO_BINS..(j + 1) * TEMPO_BINS].copy_from_slice(&t);
+            known[j] = 1.0;
+        }
+    }
+    (target, known)
+}
+
 /// One training window: its augmented features and targets.
 struct Window {
     mel: Vec<f32>,
     beat: Vec<f32>,
     downbeat: Vec<f32>,
+    /// `(frames, TEMPO_BINS)`: each frame's tempo target.
+    tempo: Vec<f32>,
+    /// Whether each frame has a tempo target (1) or not (0).
+    tempo_known: Vec<f32>,
 }
 
 impl Window {
@@ -413,10 +470,13 @@ impl Window {
             .map(|d| (d / FEATURE_RANGE_DB + 1.0).clamp(0.0, 1.0))
             .collect();
         let start_s = start as f64 / fps;
+        let (tempo, tempo_known) = tempo_targets(&piece.beats, start_s, stretch, frames);
         Self {
             mel,
             beat: targets(&piece.beats, start_s, stretch, frames),
             downbeat: targets(&piece.downbeats, start_s, stretch, frames),
+            tempo,
+            tempo_known,
         }
     }
 }
@@ -426,6 +486,17 @@ impl Window {
 fn bce_with_logits(logits: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
     let softplus = (logits.clone().abs().neg().exp() + 1.0).log();
     (relu(logits.clone()) - logits * target + softplus).mean()
+}
+
+/// Cross-entropy of the softmax of `logits` `(N, K, T)` against the distributions `target`
+/// (same shape), averaged over the frames where `known` `(N, T)` is 1 (0 when none is).
+fn masked_cross_entropy(logits: Tensor<3>, target: Tensor<3>, known: Tensor<2>) -> Tensor<1> {
+    let per_frame = (log_softmax(logits, 1) * target)
+        .sum_dim(1)
+        .squeeze_dim::<2>(1)
+        .neg();
+    let frames = known.clone().sum().clamp_min(1.0);
+    (per_frame * known).sum() / frames
 }
 
 /// A beat network and its optimiser: one training step at a time.
@@ -460,9 +531,20 @@ impl BeatTrainer {
         };
         let logits = self.net.logits(mel);
         let beat = logits.clone().narrow(1, 0, 1).reshape([n, frames]);
-        let downbeat = logits.narrow(1, 1, 1).reshape([n, frames]);
+        let downbeat = logits.clone().narrow(1, 1, 1).reshape([n, frames]);
+        let tempo = logits.narrow(1, BEAT_OUTPUTS, TEMPO_BINS);
+        let tempo_target: Vec<f32> = windows
+            .iter()
+            .flat_map(|w| w.tempo.iter().copied())
+            .collect();
+        let tempo_target = Tensor::<3>::from_data(
+            TensorData::new(tempo_target, [n, frames, TEMPO_BINS]),
+            device,
+        )
+        .swap_dims(1, 2);
         let loss = bce_with_logits(beat, target(|w| &w.beat))
-            + bce_with_logits(downbeat, target(|w| &w.downbeat)) * DOWNBEAT_WEIGHT;
+            + bce_with_logits(downbeat, target(|w| &w.downbeat)) * DOWNBEAT_WEIGHT
+            + masked_cross_entropy(tempo, tempo_target, target(|w| &w.tempo_known)) * TEMPO_WEIGHT;
         let value: f32 = loss.clone().into_scalar();
         if !value.is_finite() {
             return Err(value);
@@ -543,12 +625,38 @@ mod tests {
     }
 
     #[test]
+    fn tempo_targets_are_the_tempo_of_each_frames_beat_in_the_stretched_window() {
+        // Beats 1 s apart, then 0.5 s apart from 3 s; the window starts at 0.5 s and plays
+        // 1.25× as fast (60 → 75 BPM, 120 → 150 BPM).
+        let beats = [1.0, 2.0, 3.0, 3.5, 4.0, 4.5];
+        let (target, known) = tempo_targets(&beats, 0.5, 1.25, 360);
+        let peak = |j: usize| {
+            let t = &target[j * TEMPO_BINS..(j + 1) * TEMPO_BINS];
+            assert!((t.iter().sum::<f32>() - 1.0).abs() < 1e-5, "frame {j}");
+            tempo::bin_bpm(
+                (0..TEMPO_BINS)
+                    .max_by(|&a, &b| t[a].total_cmp(&t[b]))
+                    .unwrap(),
+            )
+        };
+        // Window frame j is piece time 0.5 + 1.25·j/90 s: frames 36 (1 s) to 287 (4.49 s) lie
+        // between beats.
+        assert!(known[..36].iter().chain(&known[288..]).all(|&k| k == 0.0));
+        assert!(known[36..288].iter().all(|&k| k == 1.0));
+        assert!((peak(50) / 75.0 - 1.0).abs() < 0.03, "{}", peak(50)); // 1.19 s
+        assert!((peak(200) / 150.0 - 1.0).abs() < 0.03, "{}", peak(200)); // 3.28 s
+        // No beats, no tempo.
+        assert!(tempo_targets(&[], 0.0, 1.0, 90).1.iter().all(|&k| k == 0.0));
+    }
+
+    #[test]
     fn a_checkpoint_that_beats_in_noise_is_never_the_best() {
         let scores = |no_beat_beats_per_min| HeldOut {
             online_f: 0.75,
             offline_f: 0.25,
             loss: 0.1,
             no_beat_beats_per_min,
+            offline_at_tempo: 0.5,
         };
         assert_eq!(scores(0.0).score(), Some(0.5));
         assert_eq!(scores(MOST_NO_BEAT_BEATS_PER_MIN).score(), Some(0.5));
@@ -556,7 +664,10 @@ mod tests {
         // Scores written before the measure read none.
         let old: HeldOut =
             serde_json::from_str(r#"{"online_f": 0.7, "offline_f": 0.8, "loss": 0.1}"#).unwrap();
-        assert_eq!(old.no_beat_beats_per_min, 0.0);
+        assert_eq!(
+            (old.no_beat_beats_per_min, old.offline_at_tempo),
+            (0.0, 0.0)
+        );
     }
 
     #[test]
@@ -571,5 +682,56 @@ mod tests {
         // ln 2 for z = 0; 200 for a sure wrong answer; 0 for a sure right one.
         let expected = (std::f32::consts::LN_2 + 200.0) / 3.0;
         assert!((loss - expected).abs() < 1e-3, "{loss} vs {expected}");
+    }
+
+    #[test]
+    fn the_tempo_loss_is_the_cross_entropy_of_the_known_frames() {
+        let device = Device::default();
+        // Two bins, three frames: logits (0, 0), (2, 0), (0, 50); the last frame unknown.
+        let logits = Tensor::<3>::from_data(
+            TensorData::new(vec![0.0f32, 2.0, 0.0, 0.0, 0.0, 50.0], [1, 2, 3]),
+            &device,
+        );
+        let target = Tensor::<3>::from_data(
+            TensorData::new(vec![1.0f32, 0.5, 1.0, 0.0, 0.5, 0.0], [1, 2, 3]),
+            &device,
+        );
+        let known =
+            Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 1.0, 0.0], [1, 3]), &device);
+        let loss: f32 = masked_cross_entropy(logits, target, known).into_scalar();
+        // ln 2 for the first frame; −(½ ln σ(2) + ½ ln σ(−2)) for the second.
+        let sigmoid = |z: f32| 1.0 / (1.0 + (-z).exp());
+        let second = -0.5 * (sigmoid(2.0).ln() + sigmoid(-2.0).ln());
+        let expected = (std::f32::consts::LN_2 + second) / 2.0;
+        assert!((loss - expected).abs() < 1e-5, "{loss} vs {expected}");
+    }
+
+    #[test]
+    fn a_network_saved_before_the_tempo_output_starts_from_its_weights() {
+        let device = Device::default();
+        let old = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("runs/beat-network-no-beat/beat_network.best.bpk");
+        let fresh = BeatNetwork::new(&device);
+        assert!(fresh.clone().try_load_file(&old).is_err());
+        let loaded = load_init(fresh.clone(), &old).expect("loads");
+        let values = |t: Tensor<3>| t.into_data().try_to_vec::<f32>().unwrap();
+        // The trunk and the beat head are the file's, the tempo head the fresh one.
+        assert_ne!(
+            values(loaded.input.weight.val()),
+            values(fresh.input.weight.val())
+        );
+        assert_ne!(
+            values(loaded.output.weight.val()),
+            values(fresh.output.weight.val())
+        );
+        assert_eq!(
+            values(loaded.tempo.weight.val()),
+            values(fresh.tempo.weight.val())
+        );
+        // A file that is not a beat network is refused.
+        let dir = tempfile::tempdir().unwrap();
+        let junk = dir.path().join("junk.bpk");
+        std::fs::write(&junk, b"not a record").unwrap();
+        assert!(load_init(fresh, &junk).is_err());
     }
 }
