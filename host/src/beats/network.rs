@@ -138,40 +138,25 @@ fn activation(outputs: &[f32], bands: &[f32]) -> Activation {
 }
 
 /// The beat network for whole pieces.
-pub struct BeatNetwork {
-    path: PathBuf,
-    typed: TypedModel,
-    frames: Symbol,
-    outputs: usize,
-}
+pub struct BeatNetwork(Loaded);
 
 impl BeatNetwork {
     /// Loads an ONNX beat network (a file, or the bundled one) and checks its signature.
     pub fn load(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
-        let Loaded {
-            typed,
-            frames,
-            path,
-            outputs,
-        } = load_typed(&model.into())?;
-        Ok(Self {
-            path,
-            typed,
-            frames,
-            outputs,
-        })
+        load_typed(&model.into()).map(Self)
     }
 
     /// A plan for `frames` frames: a concrete length lets tract choose its kernels (the graph is
     /// small: planning takes milliseconds).
     fn plan(&self, frames: usize) -> Result<Arc<TypedRunnableModel>, BeatNetworkError> {
-        let values = HashMap::from([(self.frames.clone(), TDim::from(frames as i64))]);
-        self.typed
+        let values = HashMap::from([(self.0.frames.clone(), TDim::from(frames as i64))]);
+        self.0
+            .typed
             .set_symbols(&values)
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(|e| BeatNetworkError::Model {
-                path: self.path.clone(),
+                path: self.0.path.clone(),
                 reason: chain(&e),
             })
     }
@@ -200,7 +185,7 @@ impl BeatNetwork {
         }
         let outputs = self.run(&bands)?;
         Ok(outputs
-            .chunks_exact(self.outputs)
+            .chunks_exact(self.0.outputs)
             .zip(bands.chunks_exact(N_MELS))
             .map(|(o, b)| activation(o, b))
             .collect())

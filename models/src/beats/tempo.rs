@@ -24,8 +24,9 @@ pub const BINS_PER_OCTAVE: f64 = 12.0;
 /// The tempo of the first bin, beats per minute (the slowest the trackers follow); the last is
 /// 40 · 2^(26/12) ≈ 180 BPM, the fastest they follow on a network.
 pub const SLOWEST_BIN_BPM: f64 = super::state_space::MIN_BPM;
-/// How strongly the belief counts at each beat (the exponent of its likelihood ratio). Chosen on
-/// the network's held-out pieces (see models/README.md).
+/// How strongly the belief counts at each beat (the exponent of its likelihood ratio): 1, its
+/// odds once per beat. (Twice that gave the same held-out F to the sixth run's network, in a
+/// harness that decodes as [`super::offline`] does: 0.817 against 0.819 at its step 2 000.)
 pub const TEMPO_WEIGHT: f64 = 1.0;
 /// The least probability a bin is believed to have: a network sure of the wrong tempo must not
 /// rule the right one out for good.
@@ -88,30 +89,20 @@ impl TempoEvidence {
     /// (uniform over the bins) would, times [`TEMPO_WEIGHT`] / τ. Non-finite or negative
     /// probabilities count as none.
     pub fn log_weights(&self, belief: &TempoBelief, out: &mut [f64]) {
-        let total: f64 = belief
-            .iter()
-            .map(|&p| {
-                if p.is_finite() {
-                    f64::from(p.max(0.0))
-                } else {
-                    0.0
-                }
-            })
-            .sum();
+        let belief = belief.map(|p| {
+            if p.is_finite() {
+                f64::from(p.max(0.0))
+            } else {
+                0.0
+            }
+        });
+        let total: f64 = belief.iter().sum();
         if !(total > 0.0 && total.is_finite()) {
             out.fill(0.0);
             return;
         }
         for (slot, &(below, above, upper, tau)) in out.iter_mut().zip(&self.places) {
-            let read = |k: usize| {
-                let p = f64::from(belief[k]);
-                if p.is_finite() {
-                    p.max(0.0) / total
-                } else {
-                    0.0
-                }
-            };
-            let p = (1.0 - upper) * read(below) + upper * read(above);
+            let p = ((1.0 - upper) * belief[below] + upper * belief[above]) / total;
             *slot = TEMPO_WEIGHT * (p.max(LEAST_BELIEF) * TEMPO_BINS as f64).ln() / tau;
         }
     }

@@ -48,7 +48,7 @@ const OPTIMIZER_FILE: &str = "beat_network.optim.bpk";
 /// The weight of the downbeat's loss beside the beat's.
 const DOWNBEAT_WEIGHT: f32 = 0.5;
 /// The tempo belief's cross-entropy weighed against the beat's.
-const TEMPO_WEIGHT: f32 = 0.2;
+const TEMPO_LOSS_WEIGHT: f32 = 0.2;
 /// Clips of sound with no beat trained on, and held out (other draws).
 const NO_BEAT_CLIPS: usize = 32;
 const HELD_OUT_NO_BEAT_CLIPS: usize = 8;
@@ -544,7 +544,8 @@ impl BeatTrainer {
         .swap_dims(1, 2);
         let loss = bce_with_logits(beat, target(|w| &w.beat))
             + bce_with_logits(downbeat, target(|w| &w.downbeat)) * DOWNBEAT_WEIGHT
-            + masked_cross_entropy(tempo, tempo_target, target(|w| &w.tempo_known)) * TEMPO_WEIGHT;
+            + masked_cross_entropy(tempo, tempo_target, target(|w| &w.tempo_known))
+                * TEMPO_LOSS_WEIGHT;
         let value: f32 = loss.clone().into_scalar();
         if !value.is_finite() {
             return Err(value);
