@@ -19,12 +19,7 @@ import random
 
 from music21 import corpus, meter, stream, tempo
 
-
-def beat_unit_quarters(ts):
-    """Quarter notes per conducted beat."""
-    if ts.numerator in (6, 9, 12) and ts.denominator == 8:
-        return 1.5
-    return 4.0 / ts.denominator
+from beat_unit import beat_quarters
 
 
 def export(score, path, out_dir, default_bpm, max_seconds, forced_bpm=None, expand=True):
@@ -43,7 +38,7 @@ def export(score, path, out_dir, default_bpm, max_seconds, forced_bpm=None, expa
     signatures = {t.ratioString for t in score.recurse().getElementsByClass(meter.TimeSignature)}
     if len(signatures) > 1:
         raise ValueError("changes metre: only single-metre pieces are exported")
-    unit = beat_unit_quarters(ts)
+    unit = beat_quarters(ts.numerator, ts.denominator)
     full = ts.barDuration.quarterLength
     # The beat grid runs from the first full bar, so that a pickup holds the bar's last beats
     # and split bars (at repeats, phrase ends) keep the grid.

@@ -1,5 +1,6 @@
 //! Real scores end to end: `tools/music21_scores.py` exports music21's corpus as MIDI with its
-//! beats, and the rendered music's onsets fall on those beats. Needs music21 (CI installs it) and
+//! beats, and the rendered music's onsets fall on those beats, also after
+//! `tools/retime_scores.py` has moved them to another tempo. Needs music21 (CI installs it) and
 //! a General MIDI SoundFont; says so and skips without them.
 #![cfg(feature = "train")]
 
@@ -9,7 +10,9 @@ use std::process::Command;
 use conductor_models::MelExtractor;
 use conductor_models::dataset::Split;
 use conductor_models::metrics::beat_onset_contrast;
-use conductor_models::synthetic::{Renderer, SyntheticPlan, score_files, write_score_piece};
+use conductor_models::synthetic::{
+    Renderer, ScoreFile, SyntheticPlan, score_files, write_score_piece,
+};
 
 #[test]
 fn exported_chorales_sound_on_their_beats() {
@@ -42,23 +45,63 @@ fn exported_chorales_sound_on_their_beats() {
     }
     let files = score_files(&scores).unwrap();
     assert_eq!(files.len(), 2, "{}", String::from_utf8_lossy(&out.stdout));
+    assert_sounds_on_its_beats(&files, &dir.path().join("data"), &renderer);
+
+    // Re-timed so that the beat is at 120 BPM: the MIDI file's tempo and the beats move alike.
+    let retimed = dir.path().join("retimed");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/retime_scores.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&scores)
+        .arg(&retimed)
+        .args(["--beat-bpm", "120", "120"])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "the re-timer failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let files = score_files(&retimed).unwrap();
+    assert_eq!(files.len(), 2, "{}", String::from_utf8_lossy(&out.stdout));
+    for file in &files {
+        let text = std::fs::read_to_string(&file.beats).unwrap();
+        let beats: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let times: Vec<f64> = beats["beats"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_f64().unwrap())
+            .collect();
+        for pair in times.windows(2) {
+            assert!(
+                (pair[1] - pair[0] - 0.5).abs() < 1e-4,
+                "{:?}: {pair:?}",
+                file.beats
+            );
+        }
+    }
+    assert_sounds_on_its_beats(&files, &dir.path().join("retimed-data"), &renderer);
+}
+
+/// Renders `files` (MIDI with their beats) into a dataset at `root` and checks that the
+/// features change more just after each piece's beats than anywhere.
+fn assert_sounds_on_its_beats(files: &[ScoreFile], root: &Path, renderer: &Renderer) {
     let plan = SyntheticPlan {
         splits: vec![],
         seconds: 60.0,
         seed: 1,
         audio_splits: vec![],
     };
-    let root = dir.path().join("data");
     let mut extractor = MelExtractor::new();
     for (i, file) in files.iter().enumerate() {
-        write_score_piece(&root, "train", i, file, &plan, &renderer, &mut extractor).unwrap();
+        write_score_piece(root, "train", i, file, &plan, renderer, &mut extractor).unwrap();
     }
-    let split = Split::open(&root, "train").unwrap();
+    let split = Split::open(root, "train").unwrap();
     for i in 0..files.len() {
         let piece = split.piece(i).unwrap();
         let beats = piece.beats.unwrap();
-        // The chords change on the beats music21 reported: the features change more just
-        // after them than anywhere.
+        // The chords change on the beats music21 reported.
         let contrast = beat_onset_contrast(&piece.mel, &beats.beats).unwrap();
         eprintln!(
             "{}: onset contrast on the beats {contrast:.1}",

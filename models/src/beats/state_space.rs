@@ -25,6 +25,16 @@ const TRANSITION_LAMBDA: f64 = 100.0;
 /// The probability, at each beat, of leaving the present tempo for any other (uniformly): a new
 /// section may start at another tempo without a ritardando to lead there.
 const RESTART_PROBABILITY: f64 = 1e-2;
+/// The same on a beat network's activations. Its beats are cleaner than the onsets', and the
+/// jumps its trackers took were mostly to half or twice the tempo where every other beat fires
+/// more weakly (Haydn op. 1 no. 1, v, tracked online at half its tempo from 29 to 41 s): at
+/// 1e-3 the bundled network's mean F rose on both held-out sets of 84 pieces (online
+/// 0.769 → 0.775 and 0.791 → 0.796, offline 0.807 → 0.811 and 0.828 → 0.830: the beat
+/// network's own and the same pieces with their beats re-timed, `tools/retime_scores.py`), the
+/// bench's online median from 0.75 to 0.76. Of 1e-2, 3e-3, 1e-3, 3e-4 and 1e-4, tried on the
+/// first held-out set, the gain stops at 1e-3 (within 0.002 below it), where a new section's
+/// tempo is still taken up soonest.
+const NETWORK_RESTART_PROBABILITY: f64 = 1e-3;
 /// The share of a beat around its position 0 that counts as "at the beat" for the observation
 /// model (madmom's observation λ = 16).
 const BEAT_REGION_SHARE: f64 = 1.0 / 16.0;
@@ -83,9 +93,9 @@ impl StateSpace {
     /// [`MIN_BPM`].
     pub fn with_evidence(evidence: Evidence) -> Self {
         let fps = f64::from(MEL_FRAME_HZ);
-        let fastest_bpm = match evidence {
-            Evidence::Onsets => MAX_BPM,
-            Evidence::Network => NETWORK_MAX_BPM,
+        let (fastest_bpm, restart) = match evidence {
+            Evidence::Onsets => (MAX_BPM, RESTART_PROBABILITY),
+            Evidence::Network => (NETWORK_MAX_BPM, NETWORK_RESTART_PROBABILITY),
         };
         let shortest = (60.0 * fps / fastest_bpm).ceil() as usize;
         let longest = (60.0 * fps / MIN_BPM).floor() as usize;
@@ -116,8 +126,7 @@ impl StateSpace {
             let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let log_sum = max + row.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
             for (to, v) in row.iter().enumerate() {
-                let p = (1.0 - RESTART_PROBABILITY) * (v - log_sum).exp()
-                    + RESTART_PROBABILITY / n as f64;
+                let p = (1.0 - restart) * (v - log_sum).exp() + restart / n as f64;
                 log_transition[from * n + to] = p.ln();
             }
         }

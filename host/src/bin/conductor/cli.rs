@@ -445,16 +445,26 @@ pub struct GenerateArgs {
     /// piece from its features; `none`: the network's own timing.
     #[arg(long, value_enum, default_value = "beats")]
     pub sync: conductor_host::runtime::config::SyncMode,
-    /// What the beat tracker follows: the bundled beat network or the onset function.
+    /// The beat tracker's activations.
+    #[command(flatten)]
+    pub tracker: TrackerChoice,
+    /// Output .npy file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// What the beat trackers of `generate` and `beats` follow (`conduct` takes the same flags as
+/// overrides of its configuration's `[sync]`).
+#[derive(Debug, Args)]
+pub struct TrackerChoice {
+    /// What the tracker follows: the bundled beat network's activations (the default; trained,
+    /// see models/README.md) or the onset function.
     #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
     /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
     /// it) instead of the bundled one; only with the network's tracker.
     #[arg(long)]
     pub beat_network: Option<PathBuf>,
-    /// Output .npy file.
-    #[arg(short, long)]
-    pub output: PathBuf,
 }
 
 /// `conductor beats`.
@@ -474,14 +484,9 @@ pub struct BeatsArgs {
     /// instead of the offline pass over the whole piece.
     #[arg(long)]
     pub online: bool,
-    /// What the tracker follows: the bundled beat network's activations (what `generate` and
-    /// `conduct` use by default; trained, see models/README.md) or the onset function.
-    #[arg(long, value_enum, default_value = "network")]
-    pub tracker: conductor_host::runtime::config::BeatTracker,
-    /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
-    /// it) instead of the bundled one; only with the network's tracker.
-    #[arg(long)]
-    pub beat_network: Option<PathBuf>,
+    /// The tracker's activations.
+    #[command(flatten)]
+    pub tracker: TrackerChoice,
     /// Write the beats as JSON (beats, downbeats, beats_in_bar, tempo_curve, confidence).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
@@ -545,9 +550,10 @@ pub struct BenchArgs {
     /// with audio.wav and beats.json, as `conductor-train synth-dataset` writes its test split).
     #[arg(long, requires = "piece_benches")]
     pub pieces: Option<PathBuf>,
-    /// With --beats: the beat network to measure (ONNX, as `conductor-train export-beats`
-    /// writes it) instead of the bundled one.
-    #[arg(long, requires = "beats")]
+    /// With --beats or --conduct: the beat network to measure (ONNX, as `conductor-train
+    /// export-beats` writes it) instead of the bundled one (with --conduct, it replaces the
+    /// configuration's `sync.beat_network`).
+    #[arg(long, requires = "piece_benches")]
     pub beat_network: Option<PathBuf>,
 }
 

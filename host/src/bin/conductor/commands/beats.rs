@@ -21,7 +21,10 @@ use crate::cli::BeatsArgs;
 
 /// Tracks the beats, prints a summary and writes the JSON.
 pub fn beats(args: &BeatsArgs) -> Result<()> {
-    let tracker = Tracker::load(args.tracker.evidence(), args.beat_network.as_deref())?;
+    let tracker = Tracker::load(
+        args.tracker.tracker.evidence(),
+        args.tracker.beat_network.as_deref(),
+    )?;
     let (mel, what) = match (&args.audio, &args.mic) {
         (_, Some(device)) => (
             listen(device.as_deref(), args.duration, &tracker)?,

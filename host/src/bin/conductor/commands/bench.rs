@@ -47,10 +47,19 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Some(dir) => bench::conduct::pieces_in(dir)?,
             None => vec![bench::conduct::demo_piece()?],
         };
-        let (config, origin) = match &args.config {
+        let (mut config, mut origin) = match &args.config {
             Some(path) => (ConductConfig::load(path)?, path.clone()),
             None => (ConductConfig::default(), PathBuf::from("the defaults")),
         };
+        if let Some(network) = &args.beat_network {
+            config.sync.beat_network = Some(network.clone());
+            origin = PathBuf::from(format!(
+                "{} with --beat-network {}",
+                origin.display(),
+                network.display()
+            ));
+        }
+        config.validate(&origin)?;
         let faults = args
             .faults
             .as_deref()

@@ -52,7 +52,11 @@ pub fn generate(args: GenerateArgs) -> Result<()> {
     };
     let track = match args.sync {
         SyncMode::Beats => Some(
-            Tracker::load(args.tracker.evidence(), args.beat_network.as_deref())?.offline(&mel)?,
+            Tracker::load(
+                args.tracker.tracker.evidence(),
+                args.tracker.beat_network.as_deref(),
+            )?
+            .offline(&mel)?,
         ),
         SyncMode::None => None,
     };
