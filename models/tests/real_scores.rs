@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 use conductor_models::MelExtractor;
-use conductor_models::dataset::Split;
+use conductor_models::dataset::{BeatTimes, Split};
 use conductor_models::metrics::beat_onset_contrast;
 use conductor_models::synthetic::{
     Renderer, ScoreFile, SyntheticPlan, score_files, write_score_piece,
@@ -65,15 +65,8 @@ fn exported_chorales_sound_on_their_beats() {
     let files = score_files(&retimed).unwrap();
     assert_eq!(files.len(), 2, "{}", String::from_utf8_lossy(&out.stdout));
     for file in &files {
-        let text = std::fs::read_to_string(&file.beats).unwrap();
-        let beats: serde_json::Value = serde_json::from_str(&text).unwrap();
-        let times: Vec<f64> = beats["beats"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| t.as_f64().unwrap())
-            .collect();
-        for pair in times.windows(2) {
+        let beats = BeatTimes::read(&file.beats).unwrap();
+        for pair in beats.beats.windows(2) {
             assert!(
                 (pair[1] - pair[0] - 0.5).abs() < 1e-4,
                 "{:?}: {pair:?}",
