@@ -79,6 +79,20 @@ fn beats_are_found_offline_and_online_and_junk_is_a_clear_error() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("junk.wav"), "{stderr}");
 
+    // A tempo range the trackers cannot search is refused, naming the flags.
+    let run = conductor()
+        .arg("beats")
+        .arg(&wav)
+        .args(["--max-bpm", "400"])
+        .output()
+        .expect("run");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("--max-bpm") && stderr.contains("400"),
+        "{stderr}"
+    );
+
     let silence = dir.path().join("silence.wav");
     conductor_models::wav::write_pcm16(&silence, &vec![0.0; 5 * 22_050], 1, SAMPLE_RATE_HZ)
         .expect("write");

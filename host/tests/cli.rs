@@ -261,7 +261,7 @@ fn listen_without_a_model_streams_the_bundled_streaming_one() {
 }
 
 #[test]
-fn contradictory_benchmarks_are_refused_by_the_parser() {
+fn contradictory_benchmarks_are_refused_before_anything_runs() {
     for args in [
         &["bench", "--ik", "--listen"][..],
         &["bench", "--beats", "--conduct"],
@@ -272,6 +272,20 @@ fn contradictory_benchmarks_are_refused_by_the_parser() {
         assert!(
             String::from_utf8_lossy(&run.stderr).contains("error:"),
             "{args:?}"
+        );
+    }
+    // --conduct's own flags beside another benchmark are refused, not ignored.
+    for (args, flag) in [
+        (&["bench", "--beats", "--max-bpm", "120"][..], "--max-bpm"),
+        (&["bench", "--ik", "--live"], "--live"),
+        (&["bench", "--sim", "--faults", "f.toml"], "--faults"),
+    ] {
+        let run = conductor().args(args).output().expect("run");
+        assert!(!run.status.success(), "{args:?}");
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            stderr.contains(flag) && stderr.contains("only for"),
+            "{args:?}: {stderr}"
         );
     }
 }

@@ -42,12 +42,16 @@ fn config_show_prints_the_defaults_then_the_file_then_the_flags() {
         "200",
         "--tracker",
         "onsets",
+        "--max-bpm",
+        "120",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let shown: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).expect("TOML");
     assert_eq!(shown["robot"].as_str(), Some("conductor-3dof"));
     assert_eq!(shown["rates"]["control_hz"].as_float(), Some(200.0));
     assert_eq!(shown["sync"]["tracker"].as_str(), Some("onsets"));
+    assert_eq!(shown["sync"]["max_bpm"].as_float(), Some(120.0));
+    assert!(shown["sync"].get("min_bpm").is_none(), "{shown}");
     assert_eq!(shown["limits"]["velocity_scale"].as_float(), Some(0.5));
 }
 

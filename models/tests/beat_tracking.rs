@@ -3,9 +3,9 @@
 
 use conductor_models::beats::tempo::{self, TEMPO_BINS};
 use conductor_models::beats::{
-    Activation, BeatStream, Evidence, render_beats as render, render_clicks as clicks,
-    render_held_chord, render_noise, track_offline, track_offline_activations, track_online,
-    track_online_activations,
+    Activation, BeatStream, Evidence, StateSpace, TempoRange, render_beats as render,
+    render_clicks as clicks, render_held_chord, render_noise, track_offline,
+    track_offline_activations, track_online, track_online_activations,
 };
 use conductor_models::contract::{N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
@@ -235,32 +235,73 @@ fn eighths_firing(belief: &[f32]) -> (Vec<Activation>, Vec<f64>) {
 #[test]
 fn a_tempo_belief_picks_the_beat_among_its_subdivisions() {
     let tempo_of = |track: &conductor_models::beats::BeatTrack| track.median_bpm().unwrap_or(0.0);
+    let network = StateSpace::with_evidence(Evidence::Network);
     // With no belief (a network without the tempo output), the eighths are taken for beats.
     let (activations, beats) = eighths_firing(&[]);
-    let (online, _) = track_online_activations(&activations, Evidence::Network);
-    let offline = track_offline_activations(&activations, Evidence::Network);
+    let (online, _) = track_online_activations(&activations, &network);
+    let offline = track_offline_activations(&activations, &network);
     for track in [&online, &offline] {
         assert!((tempo_of(track) / 180.0 - 1.0).abs() < 0.03, "{track:?}");
     }
     // A belief with no opinion changes nothing.
     let (uniform, _) = eighths_firing(&[1.0 / TEMPO_BINS as f32; TEMPO_BINS]);
     assert_eq!(
-        track_online_activations(&uniform, Evidence::Network)
-            .0
-            .beats,
+        track_online_activations(&uniform, &network).0.beats,
         online.beats
     );
     assert_eq!(
-        track_offline_activations(&uniform, Evidence::Network).beats,
+        track_offline_activations(&uniform, &network).beats,
         offline.beats
     );
     // Believing in 90 BPM, both trackers beat the beats, once each.
     let (believed, _) = eighths_firing(&tempo::target(90.0).expect("in the bins"));
-    let (online, _) = track_online_activations(&believed, Evidence::Network);
-    let offline = track_offline_activations(&believed, Evidence::Network);
+    let (online, _) = track_online_activations(&believed, &network);
+    let offline = track_offline_activations(&believed, &network);
     for track in [&online, &offline] {
         let found = align_ictus(&track.beats, 30.0, &beats);
         assert!((tempo_of(track) / 90.0 - 1.0).abs() < 0.03, "{track:?}");
         assert!(found.f_measure >= 0.9, "{found:?}");
     }
+}
+
+#[test]
+fn a_tempo_range_below_the_subdivisions_beats_the_beats() {
+    // The eighths at 180 BPM fire like beats; a range that stops at 120 BPM (a conductor who
+    // beats this piece in four, not eight) leaves only the beats at 90.
+    let (activations, beats) = eighths_firing(&[]);
+    let range = TempoRange::new(40.0, 120.0).expect("a valid range");
+    let space = StateSpace::with_range(Evidence::Network, range);
+    assert!(space.bpm(0) <= 120.0 && space.bpm(space.intervals.len() - 1) >= 40.0);
+    let (online, _) = track_online_activations(&activations, &space);
+    let offline = track_offline_activations(&activations, &space);
+    for track in [&online, &offline] {
+        let found = align_ictus(&track.beats, 30.0, &beats);
+        assert!(
+            (found.tempo_ratio.unwrap_or(0.0) - 1.0).abs() < 0.03,
+            "{found:?}"
+        );
+        assert!(found.f_measure >= 0.9, "{found:?}");
+    }
+}
+
+#[test]
+fn tempo_ranges_that_cannot_be_tracked_are_refused() {
+    for (slowest, fastest) in [
+        (120.0, 60.0),
+        (90.0, 90.0),
+        (10.0, 120.0),
+        (60.0, 400.0),
+        (f64::NAN, 120.0),
+        (60.0, f64::INFINITY),
+        // Both ends inside one whole 90 Hz frame of each other.
+        (179.0, 180.0),
+    ] {
+        let refused = TempoRange::new(slowest, fastest).expect_err("refused");
+        assert!(refused.to_string().contains("tempo range"), "{refused}");
+    }
+    let own = TempoRange::for_evidence(Evidence::Network);
+    let narrowed =
+        TempoRange::for_evidence_within(Evidence::Network, None, Some(120.0)).expect("valid");
+    assert_eq!(narrowed.slowest_bpm(), own.slowest_bpm());
+    assert_eq!(narrowed.fastest_bpm(), 120.0);
 }

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use conductor_models::MelSpectrogram;
 use conductor_models::beats::{
-    Activation, BeatEstimate, BeatTrack, Evidence, OnlineTracker, StateSpace,
-    track_offline_activations, track_online_activations,
+    Activation, BeatEstimate, BeatTrack, Evidence, OnlineTracker, StateSpace, TempoRange,
+    onset_activations, track_offline_activations, track_online_activations,
 };
 use conductor_models::contract::N_MELS;
 
@@ -29,7 +29,7 @@ pub fn track_offline(
 ) -> Result<BeatTrack, BeatNetworkError> {
     Ok(track_offline_activations(
         &network.activations(mel)?,
-        Evidence::Network,
+        &StateSpace::with_evidence(Evidence::Network),
     ))
 }
 
@@ -41,52 +41,81 @@ pub fn track_online(
 ) -> Result<(BeatTrack, Vec<BeatEstimate>), BeatNetworkError> {
     Ok(track_online_activations(
         &network.activations(mel)?,
-        Evidence::Network,
+        &StateSpace::with_evidence(Evidence::Network),
     ))
 }
 
-/// The trackers on the activations chosen: the onset function, or a beat network's.
+/// The trackers on the activations chosen: the onset function, or a beat network's, over a
+/// range of tempi.
 pub struct Tracker {
     /// The network and its file, when its activations are followed.
     network: Option<(BeatNetwork, ModelFile)>,
+    /// The states the trackers search: what the activations are, and the tempi.
+    space: StateSpace,
 }
 
 impl Tracker {
-    /// The trackers on the onset function (no network).
+    /// The trackers on the onset function (no network), over their own tempo range.
     pub fn onsets() -> Self {
-        Self { network: None }
+        Self {
+            network: None,
+            space: StateSpace::with_evidence(Evidence::Onsets),
+        }
     }
 
-    /// The trackers on the activations of the beat network `model`.
+    /// The trackers on the activations of the beat network `model`, over their own tempo
+    /// range.
     pub fn network(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
         let model = model.into();
         Ok(Self {
             network: Some((BeatNetwork::load(model.clone())?, model)),
+            space: StateSpace::with_evidence(Evidence::Network),
         })
     }
 
-    /// The trackers on the activations `evidence` names: for [`Evidence::Network`], the beat
-    /// network in `network` (ONNX, as `conductor-train export-beats` writes it) or, without
-    /// it, the bundled one. A network file given with [`Evidence::Onsets`] is refused rather
-    /// than ignored.
-    pub fn load(evidence: Evidence, network: Option<&Path>) -> Result<Self, BeatNetworkError> {
-        match (evidence, network) {
-            (Evidence::Onsets, None) => Ok(Self::onsets()),
-            (Evidence::Onsets, Some(path)) => Err(BeatNetworkError::NotFollowed {
-                path: path.to_path_buf(),
-            }),
-            (Evidence::Network, path) => {
-                Self::network(ModelFile::from_arg(path, Bundled::BeatNetwork))
+    /// The trackers on the activations `evidence` names, over `range`: for
+    /// [`Evidence::Network`], the beat network in `network` (ONNX, as `conductor-train
+    /// export-beats` writes it) or, without it, the bundled one. A network file given with
+    /// [`Evidence::Onsets`] is refused rather than ignored.
+    pub fn load(
+        evidence: Evidence,
+        network: Option<&Path>,
+        range: TempoRange,
+    ) -> Result<Self, BeatNetworkError> {
+        let tracker = match (evidence, network) {
+            (Evidence::Onsets, None) => Self::onsets(),
+            (Evidence::Onsets, Some(path)) => {
+                return Err(BeatNetworkError::NotFollowed {
+                    path: path.to_path_buf(),
+                });
             }
+            (Evidence::Network, path) => {
+                Self::network(ModelFile::from_arg(path, Bundled::BeatNetwork))?
+            }
+        };
+        Ok(tracker.within(range))
+    }
+
+    /// The same trackers over the tempi of `range` only.
+    pub fn within(self, range: TempoRange) -> Self {
+        let space = StateSpace::with_range(self.space.evidence, range);
+        Self { space, ..self }
+    }
+
+    /// Every frame's activation of the piece.
+    fn activations(&self, mel: &MelSpectrogram) -> Result<Vec<Activation>, BeatNetworkError> {
+        match &self.network {
+            Some((network, _)) => network.activations(mel),
+            None => Ok(onset_activations(mel)),
         }
     }
 
     /// The beats of a whole piece, offline (Viterbi over the whole piece).
     pub fn offline(&self, mel: &MelSpectrogram) -> Result<BeatTrack, BeatNetworkError> {
-        match &self.network {
-            Some((network, _)) => track_offline(network, mel),
-            None => Ok(conductor_models::beats::track_offline(mel)),
-        }
+        Ok(track_offline_activations(
+            &self.activations(mel)?,
+            &self.space,
+        ))
     }
 
     /// The beats of a whole piece as the causal tracker reports them frame by frame, and its
@@ -95,17 +124,22 @@ impl Tracker {
         &self,
         mel: &MelSpectrogram,
     ) -> Result<(BeatTrack, Vec<BeatEstimate>), BeatNetworkError> {
-        match &self.network {
-            Some((network, _)) => track_online(network, mel),
-            None => Ok(conductor_models::beats::track_online(mel)),
-        }
+        Ok(track_online_activations(
+            &self.activations(mel)?,
+            &self.space,
+        ))
     }
 
     /// A stream of the same trackers that has heard nothing.
     pub fn stream(&self) -> Result<TrackerStream, BeatNetworkError> {
+        let space = self.space.clone();
         Ok(match &self.network {
-            Some((_, model)) => TrackerStream::Network(Box::new(BeatStream::new(model.clone())?)),
-            None => TrackerStream::Onsets(Box::default()),
+            Some((_, model)) => {
+                TrackerStream::Network(Box::new(BeatStream::with_space(model.clone(), space)?))
+            }
+            None => TrackerStream::Onsets(Box::new(
+                conductor_models::beats::BeatStream::with_space(space),
+            )),
         })
     }
 }
@@ -132,11 +166,11 @@ impl TrackerStream {
         }
     }
 
-    /// What the stream's tracker follows.
-    pub fn evidence(&self) -> Evidence {
+    /// The states the stream's tracker searches.
+    pub fn space(&self) -> &StateSpace {
         match self {
-            TrackerStream::Onsets(_) => Evidence::Onsets,
-            TrackerStream::Network(_) => Evidence::Network,
+            TrackerStream::Onsets(stream) => stream.space(),
+            TrackerStream::Network(stream) => stream.tracker.space(),
         }
     }
 }
@@ -150,9 +184,18 @@ pub struct BeatStream {
 impl BeatStream {
     /// A stream on the beat network `model` that has heard nothing.
     pub fn new(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
+        Self::with_space(model, StateSpace::with_evidence(Evidence::Network))
+    }
+
+    /// A stream on the beat network `model` whose tracker searches `space`, that has heard
+    /// nothing.
+    pub fn with_space(
+        model: impl Into<ModelFile>,
+        space: StateSpace,
+    ) -> Result<Self, BeatNetworkError> {
         Ok(Self {
             network: BeatNetworkStream::load(model)?,
-            tracker: OnlineTracker::with_space(StateSpace::with_evidence(Evidence::Network)),
+            tracker: OnlineTracker::with_space(space),
         })
     }
 

@@ -16,6 +16,8 @@
 //! mode = "beats"             # strokes locked to the tracked beats, or "none"
 //! tracker = "network"        # the trackers follow the beat network, or "onsets" (the onset function)
 //! # beat_network = "beats.onnx"  # the network's trackers follow this one (default: the bundled one)
+//! # min_bpm = 40.0            # the slowest tempo tracked (default: the trackers' own)
+//! # max_bpm = 120.0           # the fastest: below running subdivisions taken for beats
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
 //! live_margin_s = 0.03       # live input: how far behind the newest keypoints the loop plays
 //!
@@ -39,7 +41,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use conductor_models::beats::Evidence;
+use conductor_models::beats::state_space::{FASTEST_ALLOWED_BPM, SLOWEST_ALLOWED_BPM};
+use conductor_models::beats::{Evidence, TempoRange, TempoRangeError};
 use firmware_shared::safety::JointLimits;
 use serde::{Deserialize, Serialize};
 
@@ -128,6 +131,14 @@ pub struct Sync {
     /// `conductor-train export-beats` writes it); without it, the bundled one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub beat_network: Option<PathBuf>,
+    /// The slowest tempo the trackers consider, beats per minute; without it, theirs (40).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_bpm: Option<f64>,
+    /// The fastest tempo the trackers consider, beats per minute; without it, theirs (180 on
+    /// the network, 220 on onsets). A piece beaten at twice the tempo one would conduct (its
+    /// running subdivisions taken for beats) is beaten at its beat with a bound below them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_bpm: Option<f64>,
     /// The servos' response lag, s: commands lead the music by it (measured on the bundled
     /// robot in the simulator by `conductor bench --conduct`; each run reports its own).
     pub servo_lag_s: f64,
@@ -142,9 +153,18 @@ impl Default for Sync {
             mode: SyncMode::Beats,
             tracker: BeatTracker::default(),
             beat_network: None,
+            min_bpm: None,
+            max_bpm: None,
             servo_lag_s: 0.05,
             live_margin_s: 0.03,
         }
+    }
+}
+
+impl Sync {
+    /// The tempi the trackers consider: theirs, narrowed by `min_bpm` and `max_bpm`.
+    pub fn tempo_range(&self) -> Result<TempoRange, TempoRangeError> {
+        TempoRange::for_evidence_within(self.tracker.evidence(), self.min_bpm, self.max_bpm)
     }
 }
 
@@ -381,6 +401,15 @@ impl ConductConfig {
         Ok(config)
     }
 
+    /// The file's configuration ([`Self::load`]), or the defaults where there is no file, with
+    /// the name of where it came from (the path, or "the defaults") for messages.
+    pub fn load_or_default(path: Option<&Path>) -> Result<(Self, PathBuf), ConductConfigError> {
+        match path {
+            Some(path) => Ok((Self::load(path)?, path.to_path_buf())),
+            None => Ok((Self::default(), PathBuf::from("the defaults"))),
+        }
+    }
+
     /// Makes the relative paths absolute against `folder`. A robot given by a bundled name
     /// stays as it is.
     fn resolve_against(&mut self, folder: &Path) {
@@ -453,6 +482,16 @@ impl ConductConfig {
                 "sync.beat_network",
                 network.display().to_string(),
                 "no beat network with tracker = \"onsets\" (the onsets' trackers follow none)",
+            );
+        }
+        if let Err(e) = self.sync.tempo_range() {
+            return bad(
+                "sync.min_bpm … sync.max_bpm",
+                format!("{} … {}", e.slowest_bpm, e.fastest_bpm),
+                &format!(
+                    "{SLOWEST_ALLOWED_BPM} ≤ min_bpm < max_bpm ≤ {FASTEST_ALLOWED_BPM} BPM, their \
+                     beats at least one 90 Hz frame apart in length"
+                ),
             );
         }
         let positive = |v: f64| v.is_finite() && v > 0.0;
@@ -615,6 +654,23 @@ mod tests {
         )
         .expect_err("network with onsets");
         assert!(err.to_string().contains("sync.beat_network"), "{err}");
+        // A tempo range the trackers cannot search.
+        for range in [
+            "max_bpm = 500.0",
+            "min_bpm = 150.0\nmax_bpm = 120.0",
+            "min_bpm = nan",
+        ] {
+            let err = ConductConfig::parse(&format!("[sync]\n{range}"), Path::new("c.toml"))
+                .expect_err(range);
+            assert!(
+                err.to_string().contains("sync.min_bpm … sync.max_bpm"),
+                "{err}"
+            );
+        }
+        let narrowed = ConductConfig::parse("[sync]\nmax_bpm = 120.0", Path::new("c.toml"))
+            .expect("a narrower range");
+        let range = narrowed.sync.tempo_range().expect("valid");
+        assert_eq!((range.slowest_bpm(), range.fastest_bpm()), (40.0, 120.0));
 
         let limits = [JointLimits {
             min_rad: -1.0,

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use conductor_kinematics::retarget::{RetargetError, Retargeter};
+use conductor_models::beats::TempoRangeError;
 use conductor_sim::{PtyServos, Scenario};
 
 use crate::audio::{PlaybackError, Player};
@@ -124,6 +125,9 @@ pub enum ConductError {
     /// The configuration.
     #[error(transparent)]
     Config(#[from] ConductConfigError),
+    /// The trackers' tempo range (`sync.min_bpm`, `sync.max_bpm`).
+    #[error(transparent)]
+    TempoRange(#[from] TempoRangeError),
     /// The simulated robot.
     #[error(transparent)]
     Simulated(#[from] SimulatedRobotError),
@@ -386,6 +390,7 @@ fn start_and_run(run: &ConductRun<'_>) -> Result<ConductReport, ConductError> {
         SyncMode::Beats => Some(Tracker::load(
             config.sync.tracker.evidence(),
             config.sync.beat_network.as_deref(),
+            config.sync.tempo_range()?,
         )?),
         SyncMode::None => None,
     };

@@ -41,7 +41,7 @@ pub use live::LiveLock;
 pub use lock::{LOCK_HORIZON_S, lock_to_beats};
 pub use online::{BeatEstimate, OnlineTracker};
 pub use rendered::{render_beats, render_clicks, render_held_chord, render_noise};
-pub use state_space::{Evidence, StateSpace};
+pub use state_space::{Evidence, StateSpace, TempoRange, TempoRangeError};
 
 /// How far past a beat the online confidence is looked at by the offline pass, s: the causal
 /// confidence needs a few beats of music to rise.
@@ -142,6 +142,19 @@ impl BeatStream {
         Self::default()
     }
 
+    /// A stream whose tracker searches `space` (onset activations) that has heard nothing.
+    pub fn with_space(space: StateSpace) -> Self {
+        Self {
+            activation: OnsetActivation::new(),
+            tracker: OnlineTracker::with_space(space),
+        }
+    }
+
+    /// The states its tracker searches.
+    pub fn space(&self) -> &StateSpace {
+        self.tracker.space()
+    }
+
     /// The next 90 Hz frame's bands ([`N_MELS`], highest first): the activation of the frame
     /// and what the tracker knows after it.
     pub fn push(&mut self, bands: &[f32; N_MELS]) -> (Activation, BeatEstimate) {
@@ -153,20 +166,20 @@ impl BeatStream {
 /// Runs the causal tracker over a whole spectrogram: the beats as it reported them, frame by
 /// frame, and its estimate after every frame.
 pub fn track_online(mel: &MelSpectrogram) -> (BeatTrack, Vec<BeatEstimate>) {
-    track_online_activations(&activations(mel), Evidence::Onsets)
+    track_online_activations(&onset_activations(mel), &StateSpace::new())
 }
 
-/// Runs the causal tracker over given activations (one per 90 Hz frame), of the kind
-/// `evidence` says.
+/// Runs the causal tracker over given activations (one per 90 Hz frame) in `space` (which
+/// says what the activations are, and the tempi searched).
 pub fn track_online_activations(
     activations: &[Activation],
-    evidence: Evidence,
+    space: &StateSpace,
 ) -> (BeatTrack, Vec<BeatEstimate>) {
-    follow(activations, StateSpace::with_evidence(evidence))
+    follow(activations, space.clone())
 }
 
-/// Every frame's activation.
-fn activations(mel: &MelSpectrogram) -> Vec<Activation> {
+/// Every frame's onset activation.
+pub fn onset_activations(mel: &MelSpectrogram) -> Vec<Activation> {
     let mut activation = OnsetActivation::new();
     (0..mel.frames())
         .map(|t| {
@@ -216,19 +229,18 @@ fn follow(activations: &[Activation], space: StateSpace) -> (BeatTrack, Vec<Beat
 /// tracker is confident (its median confidence over [`CONFIDENCE_LOOKAHEAD_S`] after each beat)
 /// and the music is not silent, and the bar from the cues of the whole piece's beats.
 pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
-    track_offline_activations(&activations(mel), Evidence::Onsets)
+    track_offline_activations(&onset_activations(mel), &StateSpace::new())
 }
 
-/// Tracks a whole piece offline (as [`track_offline`]) from given activations of the kind
-/// `evidence` says.
-pub fn track_offline_activations(activations: &[Activation], evidence: Evidence) -> BeatTrack {
-    let space = StateSpace::with_evidence(evidence);
+/// Tracks a whole piece offline (as [`track_offline`]) from given activations in `space`
+/// (which says what the activations are, and the tempi searched).
+pub fn track_offline_activations(activations: &[Activation], space: &StateSpace) -> BeatTrack {
     let (_, estimates) = follow(activations, space.clone());
     let fps = f64::from(MEL_FRAME_HZ);
     let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;
     let mut frames = Vec::new();
     let mut confidence = Vec::new();
-    for (frame, _) in offline::viterbi_beats(&space, activations) {
+    for (frame, _) in offline::viterbi_beats(space, activations) {
         let mut reach: Vec<f64> = estimates[frame..(frame + lookahead).min(estimates.len())]
             .iter()
             .map(|e| e.confidence)

@@ -44,6 +44,101 @@ const PREFERRED_BPM: f64 = 105.0;
 /// Spread of that preference, octaves (one standard deviation).
 const PREFERENCE_OCTAVES: f64 = 1.0;
 
+/// The slowest tempo a range may start at, beats per minute (a beat of 3 s).
+pub const SLOWEST_ALLOWED_BPM: f64 = 20.0;
+/// The fastest tempo a range may reach, beats per minute (a beat of 0.2 s, 18 frames).
+pub const FASTEST_ALLOWED_BPM: f64 = 300.0;
+
+/// The tempi a tracker considers, beats per minute (madmom's `min_bpm` and `max_bpm`). Music
+/// whose beat could be heard at two levels is tracked at the one inside: a conductor who beats
+/// a quick 4/4 in two, or a slow one in eight, narrows the range to say so.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TempoRange {
+    slowest_bpm: f64,
+    fastest_bpm: f64,
+}
+
+/// A tempo range that cannot be tracked.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error(
+    "tempo range {slowest_bpm}–{fastest_bpm} BPM: expected {SLOWEST_ALLOWED_BPM} ≤ slowest < \
+     fastest ≤ {FASTEST_ALLOWED_BPM} BPM, with at least one whole 90 Hz frame between their beats"
+)]
+pub struct TempoRangeError {
+    /// The slowest tempo asked for, beats per minute.
+    pub slowest_bpm: f64,
+    /// The fastest tempo asked for, beats per minute.
+    pub fastest_bpm: f64,
+}
+
+impl TempoRange {
+    /// The range from `slowest_bpm` to `fastest_bpm`, checked.
+    pub fn new(slowest_bpm: f64, fastest_bpm: f64) -> Result<Self, TempoRangeError> {
+        let range = Self {
+            slowest_bpm,
+            fastest_bpm,
+        };
+        let allowed = |v: f64| (SLOWEST_ALLOWED_BPM..=FASTEST_ALLOWED_BPM).contains(&v);
+        if allowed(slowest_bpm)
+            && allowed(fastest_bpm)
+            && slowest_bpm < fastest_bpm
+            && range.shortest_interval() < range.longest_interval()
+        {
+            Ok(range)
+        } else {
+            Err(TempoRangeError {
+                slowest_bpm,
+                fastest_bpm,
+            })
+        }
+    }
+
+    /// The trackers' own range for activations of the given kind: [`MIN_BPM`] to
+    /// [`MAX_BPM`] on onsets, to [`NETWORK_MAX_BPM`] on a network.
+    pub fn for_evidence(evidence: Evidence) -> Self {
+        Self {
+            slowest_bpm: MIN_BPM,
+            fastest_bpm: match evidence {
+                Evidence::Onsets => MAX_BPM,
+                Evidence::Network => NETWORK_MAX_BPM,
+            },
+        }
+    }
+
+    /// That range with either end replaced, checked.
+    pub fn for_evidence_within(
+        evidence: Evidence,
+        slowest_bpm: Option<f64>,
+        fastest_bpm: Option<f64>,
+    ) -> Result<Self, TempoRangeError> {
+        let own = Self::for_evidence(evidence);
+        Self::new(
+            slowest_bpm.unwrap_or(own.slowest_bpm),
+            fastest_bpm.unwrap_or(own.fastest_bpm),
+        )
+    }
+
+    /// The slowest tempo, beats per minute.
+    pub fn slowest_bpm(&self) -> f64 {
+        self.slowest_bpm
+    }
+
+    /// The fastest tempo, beats per minute.
+    pub fn fastest_bpm(&self) -> f64 {
+        self.fastest_bpm
+    }
+
+    /// The shortest whole-frame beat interval inside the range, frames.
+    fn shortest_interval(&self) -> usize {
+        (60.0 * f64::from(MEL_FRAME_HZ) / self.fastest_bpm).ceil() as usize
+    }
+
+    /// The longest whole-frame beat interval inside the range, frames.
+    fn longest_interval(&self) -> usize {
+        (60.0 * f64::from(MEL_FRAME_HZ) / self.slowest_bpm).floor() as usize
+    }
+}
+
 /// The intervals and the transitions between them at a beat.
 #[derive(Clone, Debug)]
 pub struct StateSpace {
@@ -88,18 +183,22 @@ impl StateSpace {
         Self::with_evidence(Evidence::Onsets)
     }
 
-    /// The state space for activations of the given kind: every whole-frame interval from
-    /// its fastest tempo ([`MAX_BPM`] on onsets, [`NETWORK_MAX_BPM`] on a network) to
-    /// [`MIN_BPM`].
+    /// The state space for activations of the given kind over its own tempo range
+    /// ([`TempoRange::for_evidence`]).
     pub fn with_evidence(evidence: Evidence) -> Self {
+        Self::with_range(evidence, TempoRange::for_evidence(evidence))
+    }
+
+    /// The state space for activations of the given kind: every whole-frame interval of
+    /// `range`.
+    pub fn with_range(evidence: Evidence, range: TempoRange) -> Self {
         let fps = f64::from(MEL_FRAME_HZ);
-        let (fastest_bpm, restart) = match evidence {
-            Evidence::Onsets => (MAX_BPM, RESTART_PROBABILITY),
-            Evidence::Network => (NETWORK_MAX_BPM, NETWORK_RESTART_PROBABILITY),
+        let restart = match evidence {
+            Evidence::Onsets => RESTART_PROBABILITY,
+            Evidence::Network => NETWORK_RESTART_PROBABILITY,
         };
-        let shortest = (60.0 * fps / fastest_bpm).ceil() as usize;
-        let longest = (60.0 * fps / MIN_BPM).floor() as usize;
-        let intervals: Vec<usize> = (shortest..=longest).collect();
+        let intervals: Vec<usize> =
+            (range.shortest_interval()..=range.longest_interval()).collect();
         let mut offsets = Vec::with_capacity(intervals.len());
         let mut states = 0;
         for &tau in &intervals {

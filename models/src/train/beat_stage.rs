@@ -34,7 +34,7 @@ use super::run::{RunDir, read_json};
 use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
 use crate::beat_network::{BEAT_OUTPUTS, BeatNetwork, OUTPUTS};
 use crate::beats::tempo::{self, TEMPO_BINS};
-use crate::beats::{self, Activation, Evidence};
+use crate::beats::{self, Activation, Evidence, StateSpace};
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
 use crate::dataset::Split;
 use crate::metrics::align_ictus;
@@ -336,11 +336,12 @@ pub fn evaluate_beats(
     pieces: &[BeatPiece],
     without_beat: &[BeatPiece],
 ) -> HeldOut {
+    let space = StateSpace::with_evidence(Evidence::Network);
     let (mut false_beats, mut minutes) = (0usize, 0.0);
     for piece in without_beat {
         let activations = activations(net, piece);
-        let (online, _) = beats::track_online_activations(&activations, Evidence::Network);
-        let offline = beats::track_offline_activations(&activations, Evidence::Network);
+        let (online, _) = beats::track_online_activations(&activations, &space);
+        let offline = beats::track_offline_activations(&activations, &space);
         false_beats += online.beats.len() + offline.beats.len();
         minutes += piece.frames() as f64 / f64::from(MEL_FRAME_HZ) / 60.0;
     }
@@ -349,9 +350,9 @@ pub fn evaluate_beats(
         let frames = piece.frames();
         let activations = activations(net, piece);
         let span = frames as f64 / f64::from(MEL_FRAME_HZ);
-        let (track, _) = beats::track_online_activations(&activations, Evidence::Network);
+        let (track, _) = beats::track_online_activations(&activations, &space);
         online += align_ictus(&track.beats, span, &piece.beats).f_measure;
-        let track = beats::track_offline_activations(&activations, Evidence::Network);
+        let track = beats::track_offline_activations(&activations, &space);
         let alignment = align_ictus(&track.beats, span, &piece.beats);
         offline += alignment.f_measure;
         if alignment

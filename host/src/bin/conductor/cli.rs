@@ -94,6 +94,14 @@ pub struct ConfigOverrides {
     /// it) instead of the bundled one; only with the network's tracker (`sync.beat_network`).
     #[arg(long)]
     pub beat_network: Option<PathBuf>,
+    /// The slowest tempo the trackers consider, beats per minute (`sync.min_bpm`; theirs: 40).
+    #[arg(long)]
+    pub min_bpm: Option<f64>,
+    /// The fastest tempo the trackers consider, beats per minute (`sync.max_bpm`; theirs: 180
+    /// on the network): below a piece's running subdivisions, so that they are not taken for
+    /// its beat.
+    #[arg(long)]
+    pub max_bpm: Option<f64>,
     /// The generator's noise seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -465,6 +473,32 @@ pub struct TrackerChoice {
     /// it) instead of the bundled one; only with the network's tracker.
     #[arg(long)]
     pub beat_network: Option<PathBuf>,
+    /// The slowest tempo the tracker considers, beats per minute (theirs: 40).
+    #[arg(long)]
+    pub min_bpm: Option<f64>,
+    /// The fastest tempo the tracker considers, beats per minute (theirs: 180 on the network,
+    /// 220 on onsets): below a piece's running subdivisions, so that they are not taken for
+    /// its beat.
+    #[arg(long)]
+    pub max_bpm: Option<f64>,
+}
+
+impl TrackerChoice {
+    /// The trackers chosen, over the tempo range chosen.
+    pub fn load(&self) -> anyhow::Result<conductor_host::beats::Tracker> {
+        let evidence = self.tracker.evidence();
+        let range = conductor_models::beats::TempoRange::for_evidence_within(
+            evidence,
+            self.min_bpm,
+            self.max_bpm,
+        )
+        .map_err(|e| anyhow::anyhow!("--min-bpm / --max-bpm: {e}"))?;
+        Ok(conductor_host::beats::Tracker::load(
+            evidence,
+            self.beat_network.as_deref(),
+            range,
+        )?)
+    }
 }
 
 /// `conductor beats`.
@@ -555,6 +589,14 @@ pub struct BenchArgs {
     /// configuration's `sync.beat_network`).
     #[arg(long, requires = "piece_benches")]
     pub beat_network: Option<PathBuf>,
+    /// With --conduct: the slowest tempo the trackers consider, beats per minute (replaces
+    /// the configuration's `sync.min_bpm`).
+    #[arg(long, requires = "conduct")]
+    pub min_bpm: Option<f64>,
+    /// With --conduct: the fastest tempo the trackers consider, beats per minute (replaces
+    /// the configuration's `sync.max_bpm`).
+    #[arg(long, requires = "conduct")]
+    pub max_bpm: Option<f64>,
 }
 
 /// `conductor servos`.

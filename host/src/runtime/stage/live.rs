@@ -321,6 +321,6 @@ impl LiveBeats {
 
     /// The beats the causal tracker reported as it heard them.
     fn track(&self) -> BeatTrack {
-        track_online_activations(&self.activations, self.tracker.evidence()).0
+        track_online_activations(&self.activations, self.tracker.space()).0
     }
 }

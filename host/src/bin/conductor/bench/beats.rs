@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use conductor_models::MelExtractor;
 use conductor_models::beats::{
-    BeatTrack, Evidence, track_offline as onset_offline, track_offline_activations,
+    BeatTrack, Evidence, StateSpace, track_offline as onset_offline, track_offline_activations,
     track_online as onset_online, track_online_activations,
 };
 use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
@@ -200,11 +200,10 @@ pub fn run(
         // The network run once over the whole piece for the offline pass and for the bar of the
         // streamed tracker, which its causal twin on these activations gives (equal, tested).
         let activations = network.activations(&mel)?;
-        let network_offline = track_offline_activations(&activations, Evidence::Network);
-        let network_online_bar = BarScore::of(
-            &track_online_activations(&activations, Evidence::Network).0,
-            piece,
-        );
+        let space = StateSpace::with_evidence(Evidence::Network);
+        let network_offline = track_offline_activations(&activations, &space);
+        let network_online_bar =
+            BarScore::of(&track_online_activations(&activations, &space).0, piece);
         bars.push(vec![
             (ONLINE, BarScore::of(&online, piece)),
             (NETWORK_ONLINE, network_online_bar),

@@ -21,10 +21,7 @@ use crate::cli::BeatsArgs;
 
 /// Tracks the beats, prints a summary and writes the JSON.
 pub fn beats(args: &BeatsArgs) -> Result<()> {
-    let tracker = Tracker::load(
-        args.tracker.tracker.evidence(),
-        args.tracker.beat_network.as_deref(),
-    )?;
+    let tracker = args.tracker.load()?;
     let (mel, what) = match (&args.audio, &args.mic) {
         (_, Some(device)) => (
             listen(device.as_deref(), args.duration, &tracker)?,

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 
 use conductor_host::inference::{Bundled, ModelFile};
 use conductor_host::runtime::ConductConfig;
@@ -12,6 +12,20 @@ use crate::cli::BenchArgs;
 
 /// Runs the mode `args` chose (the generator against onnxruntime without one).
 pub fn run(args: BenchArgs) -> Result<()> {
+    // clap lets these through beside another mode (`requires` counts the mode group as given),
+    // where they would be ignored.
+    if !args.conduct {
+        let conduct_only = [
+            ("--faults", args.faults.is_some()),
+            ("--live", args.live),
+            ("--config", args.config.is_some()),
+            ("--min-bpm", args.min_bpm.is_some()),
+            ("--max-bpm", args.max_bpm.is_some()),
+        ];
+        if let Some((flag, _)) = conduct_only.iter().find(|(_, given)| *given) {
+            bail!("{flag} is only for `conductor bench --conduct`");
+        }
+    }
     if args.ik {
         let work_dir = tempfile::tempdir().context("temporary folder for the benchmark inputs")?;
         let result = bench::ik::run(
@@ -47,10 +61,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Some(dir) => bench::conduct::pieces_in(dir)?,
             None => vec![bench::conduct::demo_piece()?],
         };
-        let (mut config, mut origin) = match &args.config {
-            Some(path) => (ConductConfig::load(path)?, path.clone()),
-            None => (ConductConfig::default(), PathBuf::from("the defaults")),
-        };
+        let (mut config, mut origin) = ConductConfig::load_or_default(args.config.as_deref())?;
         if let Some(network) = &args.beat_network {
             config.sync.beat_network = Some(network.clone());
             origin = PathBuf::from(format!(
@@ -58,6 +69,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 origin.display(),
                 network.display()
             ));
+        }
+        if args.min_bpm.is_some() || args.max_bpm.is_some() {
+            config.sync.min_bpm = args.min_bpm.or(config.sync.min_bpm);
+            config.sync.max_bpm = args.max_bpm.or(config.sync.max_bpm);
+            origin = PathBuf::from(format!("{} with --min-bpm / --max-bpm", origin.display()));
         }
         config.validate(&origin)?;
         let faults = args

@@ -22,10 +22,7 @@ use crate::cli::{ConductArgs, ConfigCommand, ConfigOverrides, RenderArgs};
 
 /// The configuration: defaults, then the file, then the flags; checked.
 fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBuf)> {
-    let (mut config, origin) = match &settings.config {
-        Some(path) => (ConductConfig::load(path)?, path.clone()),
-        None => (ConductConfig::default(), PathBuf::from("the defaults")),
-    };
+    let (mut config, origin) = ConductConfig::load_or_default(settings.config.as_deref())?;
     let overridden = settings.robot.is_some()
         || settings.map.is_some()
         || settings.bus.is_some()
@@ -37,6 +34,8 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
         || settings.sync.is_some()
         || settings.tracker.is_some()
         || settings.beat_network.is_some()
+        || settings.min_bpm.is_some()
+        || settings.max_bpm.is_some()
         || settings.seed.is_some();
     if let Some(v) = &settings.robot {
         config.robot.clone_from(v);
@@ -70,6 +69,12 @@ fn effective_config(settings: &ConfigOverrides) -> Result<(ConductConfig, PathBu
     }
     if let Some(v) = &settings.beat_network {
         config.sync.beat_network = Some(v.clone());
+    }
+    if let Some(v) = settings.min_bpm {
+        config.sync.min_bpm = Some(v);
+    }
+    if let Some(v) = settings.max_bpm {
+        config.sync.max_bpm = Some(v);
     }
     if let Some(v) = settings.seed {
         config.seed = v;

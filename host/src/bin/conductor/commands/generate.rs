@@ -4,7 +4,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use conductor_host::beats::Tracker;
 use conductor_host::inference::{
     Bundled, GeneratorModel, ModelFile, draw_noise, generate_motion, noise_seconds_for,
 };
@@ -51,13 +50,7 @@ pub fn generate(args: GenerateArgs) -> Result<()> {
         (None, None) => bail!("give an audio file or --mel"),
     };
     let track = match args.sync {
-        SyncMode::Beats => Some(
-            Tracker::load(
-                args.tracker.tracker.evidence(),
-                args.tracker.beat_network.as_deref(),
-            )?
-            .offline(&mel)?,
-        ),
+        SyncMode::Beats => Some(args.tracker.load()?.offline(&mel)?),
         SyncMode::None => None,
     };
     let frames = mel.frames();
