@@ -107,6 +107,42 @@ fn beats_are_found_offline_and_online_and_junk_is_a_clear_error() {
 }
 
 #[test]
+fn a_fast_beat_gets_a_hint_and_a_range_below_it_beats_at_half_the_tempo() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let wav = dir.path().join("fast.wav");
+    // 20 s in four at 168 BPM from 0.5 s.
+    let beats: Vec<f64> = (0..54).map(|k| 0.5 + f64::from(k) * 60.0 / 168.0).collect();
+    let audio = render_beats(&beats, 4, 20.0);
+    let peak = audio.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let scaled: Vec<f32> = audio.iter().map(|v| 0.9 * v / peak).collect();
+    conductor_models::wav::write_pcm16(&wav, &scaled, 1, SAMPLE_RATE_HZ).expect("write wav");
+    let tempo = |range: &[&str]| {
+        let out = dir.path().join("beats.json");
+        let stderr = succeeds(
+            conductor()
+                .arg("beats")
+                .arg(&wav)
+                .args(["--tracker", "onsets"])
+                .args(range)
+                .arg("-o")
+                .arg(&out),
+        );
+        let track: BeatTrack = conductor_tests::read_json_as(&out);
+        (track.median_bpm().expect("a tempo"), stderr)
+    };
+    let (bpm, stderr) = tempo(&[]);
+    assert!((bpm / 168.0 - 1.0).abs() < 0.02, "{bpm} BPM");
+    assert!(
+        stderr.contains("hint:") && stderr.contains("--max-bpm 118"),
+        "{stderr}"
+    );
+    // Told that the beat is slower than 120 BPM, it beats every other one, and says nothing.
+    let (bpm, stderr) = tempo(&["--max-bpm", "118"]);
+    assert!((bpm / 84.0 - 1.0).abs() < 0.02, "{bpm} BPM");
+    assert!(!stderr.contains("hint:"), "{stderr}");
+}
+
+#[test]
 fn generate_locks_the_strokes_to_the_beats_unless_told_not_to() {
     let dir = tempfile::tempdir().expect("temp dir");
     let wav = dir.path().join("piece.wav");

@@ -60,6 +60,24 @@ fn summarise(what: &str, track: &BeatTrack, duration_s: f64) {
         track.downbeats.len(),
         track.mode,
     );
+    if let Some(hint) = fast_beat_hint(track) {
+        eprintln!("{hint}");
+    }
+}
+
+/// Tracked beats at least this fast are likelier a subdivision than the beat one would
+/// conduct, beats per minute: conductors beat in one or two above about 150.
+const FAST_BEAT_BPM: f64 = 150.0;
+
+/// For beats tracked at [`FAST_BEAT_BPM`] or faster, what to do if they are the music's
+/// subdivisions: the bound that leaves the beat at half that tempo inside and them outside.
+pub fn fast_beat_hint(track: &BeatTrack) -> Option<String> {
+    let bpm = track.median_bpm().filter(|&bpm| bpm >= FAST_BEAT_BPM)?;
+    Some(format!(
+        "hint: {bpm:.0} BPM is fast for a conducted beat; if the music's beat is half of it, \
+         --max-bpm {:.0} (sync.max_bpm) tracks that instead",
+        0.7 * bpm
+    ))
 }
 
 fn write(path: &Path, json: &str) -> Result<()> {

@@ -336,6 +336,9 @@ fn summary(report: &ConductReport) {
     }
     if let Some(track) = &report.tracked_beats {
         eprintln!("beats tracked: {}; strokes locked to them", track.summary());
+        if let Some(hint) = super::beats::fast_beat_hint(track) {
+            eprintln!("{hint}");
+        }
     }
     if let Some(b) = &report.beats {
         let against = match report.beats_reference.as_deref() {

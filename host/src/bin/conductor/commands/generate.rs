@@ -81,6 +81,9 @@ pub fn generate(args: GenerateArgs) -> Result<()> {
                 "beats tracked: {}; strokes locked to them (--sync none keeps the network's timing)",
                 track.summary()
             );
+            if let Some(hint) = super::beats::fast_beat_hint(track) {
+                eprintln!("{hint}");
+            }
             lock_to_beats(&motion, &track.beats, &track.beats_in_bar)
         }
         None => motion,
