@@ -12,8 +12,8 @@ use crate::cli::BenchArgs;
 
 /// Runs the mode `args` chose (the generator against onnxruntime without one).
 pub fn run(args: BenchArgs) -> Result<()> {
-    // clap lets these through beside another mode (`requires` counts the mode group as given),
-    // where they would be ignored.
+    // clap's `requires = "conduct"` does not stop these beside another mode (`bench --beats
+    // --faults F` ran the beats bench), where they would be ignored.
     if !args.conduct {
         let conduct_only = [
             ("--faults", args.faults.is_some()),
