@@ -3,7 +3,7 @@
 //! swell like bowed strings the trackers on its activations find the known beats; in silence,
 //! noise, a held chord and clicks at 30 and 400 BPM they invent none.
 
-use conductor_host::beats::{self, BeatNetwork, BeatNetworkStream, bundled_network};
+use conductor_host::beats::{BeatNetwork, BeatNetworkStream, Tracker, bundled_network};
 use conductor_host::inference::ModelFile;
 use conductor_models::beats::{BeatTrack, render_clicks, render_held_chord, render_noise};
 use conductor_models::contract::N_MELS;
@@ -62,9 +62,9 @@ fn the_streamed_network_equals_the_whole_piece_run() {
 
 /// The bundled network's trackers on `mel`: its beats offline and online.
 fn network_tracks(mel: &MelSpectrogram) -> [BeatTrack; 2] {
-    let network = BeatNetwork::load(bundled_network()).expect("network");
-    let offline = beats::track_offline(&network, mel).expect("offline");
-    let (online, _) = beats::track_online(&network, mel).expect("online");
+    let tracker = Tracker::network(bundled_network()).expect("network");
+    let offline = tracker.offline(mel).expect("offline");
+    let (online, _) = tracker.online(mel).expect("online");
     [offline, online]
 }
 

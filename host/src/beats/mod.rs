@@ -21,30 +21,6 @@ pub fn bundled_network() -> ModelFile {
     ModelFile::Bundled(Bundled::BeatNetwork)
 }
 
-/// The beats of a whole piece, offline (Viterbi over the whole piece, see
-/// [`track_offline_activations`]).
-pub fn track_offline(
-    network: &BeatNetwork,
-    mel: &MelSpectrogram,
-) -> Result<BeatTrack, BeatNetworkError> {
-    Ok(track_offline_activations(
-        &network.activations(mel)?,
-        &StateSpace::with_evidence(Evidence::Network),
-    ))
-}
-
-/// The beats of a whole piece as the causal tracker reports them frame by frame, and its
-/// estimate after every frame.
-pub fn track_online(
-    network: &BeatNetwork,
-    mel: &MelSpectrogram,
-) -> Result<(BeatTrack, Vec<BeatEstimate>), BeatNetworkError> {
-    Ok(track_online_activations(
-        &network.activations(mel)?,
-        &StateSpace::with_evidence(Evidence::Network),
-    ))
-}
-
 /// The trackers on the activations chosen: the onset function, or a beat network's, over a
 /// range of tempi.
 pub struct Tracker {
