@@ -251,6 +251,7 @@ fn beat_config(data: &Path, steps: usize) -> BeatConfig {
         eval_every: 3,
         init: None,
         no_beat_share: 0.0,
+        channels: 32,
     }
 }
 
@@ -320,6 +321,33 @@ fn the_beat_network_learns_resumes_keeps_its_best_and_exports() {
         warm[0].loss,
         whole[0].loss
     );
+    // Widened to 48 channels (`--channels 48`), it starts there too, and its checkpoints are
+    // of the wide network; a width the project does not load is refused.
+    let wide = BeatConfig {
+        channels: 48,
+        ..init.clone()
+    };
+    let wide_steps = run_beats(&root.path().join("wide"), &wide, false);
+    assert!(
+        wide_steps[0].loss < 0.7 * whole[0].loss,
+        "widened from the trained weights {} vs from random ones {}",
+        wide_steps[0].loss,
+        whole[0].loss
+    );
+    let saved = conductor_models::beat_network::BeatNetwork::load_file(
+        &root.path().join("wide").join(BEAT_NETWORK_FILE),
+        false,
+        &Device::default(),
+    )
+    .unwrap();
+    assert_eq!(saved.channels(), 48);
+    let odd = BeatConfig {
+        channels: 20,
+        ..init.clone()
+    };
+    let (run, _) = RunDir::open(&root.path().join("odd"), &odd, false).unwrap();
+    let error = train_beat_network(&odd, &run, None, &mut |_| {}).unwrap_err();
+    assert!(error.to_string().contains("20 channels"), "{error}");
     let missing = BeatConfig {
         init: Some(root.path().join("none.bpk")),
         ..beat_config(&data, 1)

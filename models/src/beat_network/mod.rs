@@ -12,6 +12,9 @@
 //! bars at any tracked tempo, which is what lets the network tell beats from strong off-beats.
 
 pub mod onnx;
+mod widen;
+
+pub use widen::{WidenError, widened};
 
 use burn::module::Module;
 use burn::nn::conv::{Conv1d, Conv1dConfig};
@@ -23,8 +26,10 @@ use crate::beats::tempo::TEMPO_BINS;
 use crate::contract::N_MELS;
 use crate::kernels::flex_ops::{conv1d_module, grouped_conv1d};
 
-/// Channels of every hidden layer.
+/// Channels of every hidden layer of a network made by [`BeatNetwork::new`] (the bundled one's).
 pub const CHANNELS: usize = 32;
+/// The hidden widths a module file is looked for at by [`BeatNetwork::load_file`].
+pub const WIDTHS: [usize; 5] = [32, 48, 64, 96, 128];
 /// Frames the input convolution spans (the frame and the two before it).
 pub const INPUT_KERNEL: usize = 3;
 /// Kernel size of the blocks' dilated convolutions.
@@ -66,26 +71,61 @@ pub struct BeatNetwork {
 }
 
 /// A causal convolution: zero padding of its whole reach before the sequence, none after.
-fn causal(channels_in: usize, kernel: usize, dilation: usize, device: &Device) -> Conv1d {
-    Conv1dConfig::new(channels_in, CHANNELS, kernel)
+fn causal(
+    channels_in: usize,
+    channels_out: usize,
+    kernel: usize,
+    dilation: usize,
+    device: &Device,
+) -> Conv1d {
+    Conv1dConfig::new(channels_in, channels_out, kernel)
         .with_dilation(dilation)
         .with_padding(PaddingConfig1d::Explicit((kernel - 1) * dilation, 0))
         .init(device)
 }
 
 impl BeatNetwork {
-    /// A freshly initialised network on `device`.
+    /// A freshly initialised network of [`CHANNELS`] hidden channels on `device`.
     pub fn new(device: &Device) -> Self {
+        Self::with_channels(CHANNELS, device)
+    }
+
+    /// A freshly initialised network of `channels` hidden channels on `device`.
+    pub fn with_channels(channels: usize, device: &Device) -> Self {
         Self {
-            input: causal(N_MELS, INPUT_KERNEL, 1, device),
+            input: causal(N_MELS, channels, INPUT_KERNEL, 1, device),
             blocks: (0..BLOCKS)
-                .map(|i| causal(CHANNELS, BLOCK_KERNEL, 1 << i, device))
+                .map(|i| causal(channels, channels, BLOCK_KERNEL, 1 << i, device))
                 .collect(),
-            output: Conv1dConfig::new(CHANNELS, BEAT_OUTPUTS, 1).init(device),
-            tempo_hidden: Conv1dConfig::new(CHANNELS, CHANNELS, 1).init(device),
-            tempo: Conv1dConfig::new(CHANNELS, TEMPO_BINS, 1).init(device),
+            output: Conv1dConfig::new(channels, BEAT_OUTPUTS, 1).init(device),
+            tempo_hidden: Conv1dConfig::new(channels, channels, 1).init(device),
+            tempo: Conv1dConfig::new(channels, TEMPO_BINS, 1).init(device),
             dropout: DropoutConfig::new(DROPOUT).init(),
         }
+    }
+
+    /// Its hidden channels.
+    pub fn channels(&self) -> usize {
+        self.input.weight.val().dims()[0]
+    }
+
+    /// The network in a module file (`.bpk`) of any of the [`WIDTHS`]. With `partial`, a file
+    /// that lacks some of the network's tensors loads too (a network saved before the tempo
+    /// output: those keep fresh weights); every tensor of the file must still land in it.
+    pub fn load_file(
+        path: &std::path::Path,
+        partial: bool,
+        device: &Device,
+    ) -> Result<Self, burn::store::RecordError> {
+        let record = burn::store::ModuleRecord::load(path)?.allow_partial(partial);
+        let mut failure = None;
+        for channels in WIDTHS {
+            match Self::with_channels(channels, device).try_load_record(record.clone()) {
+                Ok(net) => return Ok(net),
+                Err(e) => failure = Some(e),
+            }
+        }
+        Err(failure.unwrap_or_else(|| burn::store::RecordError::Io("no width to try".into())))
     }
 
     /// `(N, T, 128)` mel frames → `(N, OUTPUTS, T)` logits: the beat, the downbeat, then the

@@ -317,6 +317,10 @@ struct TrainBeatsArgs {
     /// chords, every target 0), so that the trackers do not beat to them.
     #[arg(long, default_value_t = 0.0)]
     no_beat_share: f64,
+    /// The network's hidden channels (32, 48, 64, 96 or 128); an --init network of fewer is
+    /// widened to them, computing what it did, its new channels learning from there.
+    #[arg(long, default_value_t = beat_network::CHANNELS)]
+    channels: usize,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -819,6 +823,7 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         eval_every: args.eval_every,
         init: args.init.clone(),
         no_beat_share: args.no_beat_share,
+        channels: args.channels,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);
@@ -855,8 +860,7 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
 
 fn export_beats(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
     let device = Device::default();
-    let net = beat_network::BeatNetwork::new(&device)
-        .try_load_file(path)
+    let net = beat_network::BeatNetwork::load_file(path, false, &device)
         .map_err(|e| anyhow::anyhow!("{}: not a beat network module file: {e}", path.display()))?;
     beat_network::onnx::write_onnx(&net, output)?;
     let mel: Vec<f32> = Tensor::<2>::random(

@@ -32,7 +32,7 @@ use super::augment::{self, FEATURE_RANGE_DB};
 use super::no_beat::{NO_BEAT_CLIP_S, no_beat_pieces};
 use super::run::{RunDir, read_json};
 use super::{BEST_FILE, TrainError, load_trained, save_best, save_trained, step_seed};
-use crate::beat_network::{BEAT_OUTPUTS, BeatNetwork, OUTPUTS};
+use crate::beat_network::{BEAT_OUTPUTS, BeatNetwork, CHANNELS, OUTPUTS, WIDTHS, widened};
 use crate::beats::tempo::{self, TEMPO_BINS};
 use crate::beats::{self, Activation, Evidence, StateSpace};
 use crate::contract::{MEL_FRAME_HZ, N_MELS};
@@ -88,10 +88,25 @@ pub struct BeatConfig {
     /// before it existed had none.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub no_beat_share: f64,
+    /// The network's hidden channels. An `init` network of fewer is widened to them
+    /// ([`widened`]); runs written before it existed had [`CHANNELS`].
+    #[serde(
+        default = "default_channels",
+        skip_serializing_if = "is_default_channels"
+    )]
+    pub channels: usize,
 }
 
 fn is_zero(share: &f64) -> bool {
     *share == 0.0
+}
+
+fn default_channels() -> usize {
+    CHANNELS
+}
+
+fn is_default_channels(channels: &usize) -> bool {
+    *channels == CHANNELS
 }
 
 /// A piece's features and beats, in memory.
@@ -202,6 +217,12 @@ pub fn train_beat_network(
             config.window_s * 1.25
         )));
     }
+    if !WIDTHS.contains(&config.channels) {
+        return Err(TrainError::Config(format!(
+            "a network of {} channels cannot be trained (one of {WIDTHS:?})",
+            config.channels
+        )));
+    }
     if !(0.0..1.0).contains(&config.no_beat_share) {
         return Err(TrainError::Config(format!(
             "a share of {} of the windows with no beat cannot train (0 to below 1)",
@@ -225,12 +246,12 @@ pub fn train_beat_network(
         no_beat_pieces(HELD_OUT_NO_BEAT_CLIPS, !config.seed).map_err(no_beat_error)?;
     let device = Device::default().autodiff();
     device.seed(config.seed);
-    let mut trainer = BeatTrainer::new(&device, config.learning_rate);
+    let mut trainer = BeatTrainer::new(&device, config.learning_rate, config.channels);
     let start = resume_from.unwrap_or(0);
     if start > 0 {
         trainer.load(run)?;
     } else if let Some(init) = &config.init {
-        trainer.net = load_init(trainer.net.clone(), init)?;
+        trainer.net = load_init(init, config.channels, &device)?;
     }
     let mut best: Option<HeldOut> = read_json(&run.file(BEST_FILE)).ok();
     for step in start..config.steps {
@@ -283,7 +304,7 @@ pub fn train_beat_network(
     }
     let best_path = run.file(BEST_BEAT_NETWORK_FILE);
     if best_path.is_file() {
-        BeatNetwork::new(&Device::default())
+        BeatNetwork::with_channels(config.channels, &Device::default())
             .try_load_file(&best_path)
             .map_err(|e| TrainError::checkpoint(&best_path, e))
     } else {
@@ -291,17 +312,21 @@ pub fn train_beat_network(
     }
 }
 
-/// `net` with the weights of `init`. A network saved before the tempo output was added loads
-/// too: its tempo head keeps `net`'s fresh weights (every tensor of `init` must still land in
-/// `net`, so another network's file is refused).
-fn load_init(net: BeatNetwork, init: &std::path::Path) -> Result<BeatNetwork, TrainError> {
-    net.clone().try_load_file(init).or_else(|_| {
-        let record = burn::store::ModuleRecord::load(init)
-            .map_err(|e| TrainError::checkpoint(init, e))?
-            .allow_partial(true);
-        net.try_load_record(record)
-            .map_err(|e| TrainError::checkpoint(init, e))
-    })
+/// The network in `init`, widened to `channels` if it has fewer. A network saved before the
+/// tempo output was added loads too: its tempo head has fresh weights (every tensor of `init`
+/// must still land in the network, so another network's file is refused).
+fn load_init(
+    init: &std::path::Path,
+    channels: usize,
+    device: &Device,
+) -> Result<BeatNetwork, TrainError> {
+    let net =
+        BeatNetwork::load_file(init, true, device).map_err(|e| TrainError::checkpoint(init, e))?;
+    if net.channels() == channels {
+        return Ok(net);
+    }
+    widened(&net, channels, device)
+        .map_err(|e| TrainError::Config(format!("{}: {e}", init.display())))
 }
 
 /// `net`'s activations over `piece` whole.
@@ -508,9 +533,9 @@ struct BeatTrainer {
 }
 
 impl BeatTrainer {
-    fn new(device: &Device, learning_rate: f64) -> Self {
+    fn new(device: &Device, learning_rate: f64, channels: usize) -> Self {
         Self {
-            net: BeatNetwork::new(device),
+            net: BeatNetwork::with_channels(channels, device),
             optim: AdamConfig::new().with_epsilon(1e-8).init(),
             learning_rate,
         }
@@ -709,31 +734,55 @@ mod tests {
     }
 
     #[test]
-    fn a_network_saved_before_the_tempo_output_starts_from_its_weights() {
+    fn a_network_saved_before_the_tempo_output_starts_from_its_weights_at_any_width() {
         let device = Device::default();
         let old = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("runs/beat-network-no-beat/beat_network.best.bpk");
         let fresh = BeatNetwork::new(&device);
         assert!(fresh.clone().try_load_file(&old).is_err());
-        let loaded = load_init(fresh.clone(), &old).expect("loads");
+        let loaded = load_init(&old, CHANNELS, &device).expect("loads");
         let values = |t: Tensor<3>| t.into_data().try_to_vec::<f32>().unwrap();
-        // The trunk and the beat head are the file's, the tempo head the fresh one.
+        // The trunk and the beat head are the file's.
+        let record = burn::store::ModuleRecord::load(&old)
+            .unwrap()
+            .allow_partial(true);
+        let direct = fresh.clone().try_load_record(record).unwrap();
+        for (a, b) in [
+            (&loaded.input, &direct.input),
+            (&loaded.blocks[7], &direct.blocks[7]),
+            (&loaded.output, &direct.output),
+        ] {
+            assert_eq!(values(a.weight.val()), values(b.weight.val()));
+        }
         assert_ne!(
             values(loaded.input.weight.val()),
             values(fresh.input.weight.val())
         );
-        assert_ne!(
-            values(loaded.output.weight.val()),
-            values(fresh.output.weight.val())
+        // Widened, it beats as it did: the beat and downbeat logits are the narrow network's.
+        let wide = load_init(&old, 64, &device).expect("widens");
+        assert_eq!(wide.channels(), 64);
+        let mel = Tensor::<3>::random(
+            [1, 400, N_MELS],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            &device,
         );
-        assert_eq!(
-            values(loaded.tempo.weight.val()),
-            values(fresh.tempo.weight.val())
-        );
-        // A file that is not a beat network is refused.
+        let beat_logits =
+            |net: &BeatNetwork| values(net.logits(mel.clone()).narrow(1, 0, BEAT_OUTPUTS));
+        let (narrow, widened) = (beat_logits(&loaded), beat_logits(&wide));
+        let worst = narrow
+            .iter()
+            .zip(&widened)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-4, "widening moved the beat logits by {worst}");
+        // Not narrower, and a file that is not a beat network is refused.
+        assert!(matches!(
+            load_init(&old, 16, &device),
+            Err(TrainError::Config(_))
+        ));
         let dir = tempfile::tempdir().unwrap();
         let junk = dir.path().join("junk.bpk");
         std::fs::write(&junk, b"not a record").unwrap();
-        assert!(load_init(fresh, &junk).is_err());
+        assert!(load_init(&junk, CHANNELS, &device).is_err());
     }
 }
