@@ -204,19 +204,7 @@ pub fn train_beat_network(
             config.window_s, config.batch
         )));
     }
-    let train = load_beat_pieces(&config.data, &config.split)?;
-    let held_out = load_beat_pieces(&config.data, &config.eval_split)?;
-    // A stretch makes a window of up to 1.25× its length from the piece.
-    let usable: Vec<usize> = (0..train.len())
-        .filter(|&i| train[i].frames() > window * 5 / 4 + 1)
-        .collect();
-    if usable.is_empty() {
-        return Err(TrainError::Config(format!(
-            "no piece with beats in split {} is longer than {:.1} s",
-            config.split,
-            config.window_s * 1.25
-        )));
-    }
+    // What the configuration alone rules out is refused before any piece is read.
     if !WIDTHS.contains(&config.channels) {
         return Err(TrainError::Config(format!(
             "a network of {} channels cannot be trained (one of {WIDTHS:?})",
@@ -233,6 +221,19 @@ pub fn train_beat_network(
         return Err(TrainError::Config(format!(
             "windows of {} s are too long for the {NO_BEAT_CLIP_S} s clips with no beat",
             config.window_s
+        )));
+    }
+    let train = load_beat_pieces(&config.data, &config.split)?;
+    let held_out = load_beat_pieces(&config.data, &config.eval_split)?;
+    // A stretch makes a window of up to 1.25× its length from the piece.
+    let usable: Vec<usize> = (0..train.len())
+        .filter(|&i| train[i].frames() > window * 5 / 4 + 1)
+        .collect();
+    if usable.is_empty() {
+        return Err(TrainError::Config(format!(
+            "no piece with beats in split {} is longer than {:.1} s",
+            config.split,
+            config.window_s * 1.25
         )));
     }
     let no_beat_error = |e| TrainError::Config(format!("rendering sound with no beat: {e}"));
