@@ -84,6 +84,93 @@ fn the_trackers_on_the_network_find_the_demo_beats() {
     );
 }
 
+/// The bundled causal network's file with `lookahead` as its lookahead metadata (a
+/// `metadata_props` entry, ModelProto's field 14, appended: protobuf merges it in).
+fn causal_network_hearing_ahead(dir: &std::path::Path, lookahead: &str) -> std::path::PathBuf {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/bundled");
+    let mut bytes = std::fs::read(root.join("beat-network.onnx")).expect("bundled network");
+    let field = |tag: u8, body: &[u8]| {
+        let mut out = vec![tag, u8::try_from(body.len()).expect("short")];
+        out.extend_from_slice(body);
+        out
+    };
+    let entry = [
+        field(0x0a, b"lookahead_frames"),
+        field(0x12, lookahead.as_bytes()),
+    ]
+    .concat();
+    bytes.extend(field(0x72, &entry));
+    let path = dir.join(format!("hears-{lookahead}.onnx"));
+    std::fs::write(&path, bytes).expect("write");
+    path
+}
+
+#[test]
+fn a_network_that_hears_ahead_is_read_that_much_later_and_never_streamed() {
+    let (mel, known) = demo();
+    let dir = tempfile::tempdir().expect("tempdir");
+    // The causal network's graph, said to hear 45 frames ahead: each frame's activations are
+    // those it gives 45 frames later.
+    let path = causal_network_hearing_ahead(dir.path(), "45");
+    let causal = BeatNetwork::load(bundled_network())
+        .expect("causal")
+        .activations(&mel)
+        .expect("activations");
+    let ahead = BeatNetwork::load(&path).expect("loads");
+    assert_eq!(ahead.lookahead_frames(), 45);
+    let shifted = ahead.activations(&mel).expect("activations");
+    assert_eq!(shifted.len(), mel.frames());
+    for t in 0..mel.frames() - 45 {
+        assert!(
+            (shifted[t].beat - causal[t + 45].beat).abs() < 1e-5,
+            "frame {t}"
+        );
+        // The bands (the silence and accent cues) stay the frame's own.
+        assert_eq!(shifted[t].silent, causal[t].silent, "frame {t}");
+    }
+    // It cannot be streamed; the trackers take the bundled causal network for streams.
+    let err = BeatNetworkStream::load(&path).err().expect("refused");
+    assert!(
+        err.to_string().contains("hears-45.onnx") && err.to_string().contains("45 frames"),
+        "{err}"
+    );
+    let tracker = Tracker::network(ModelFile::File(path)).expect("tracker");
+    assert!(tracker.stream().is_ok());
+
+    // A network trained to hear 0.8 s past each beat (models/runs/beat-network-lookahead/,
+    // not bundled): its offline tracker finds the demo's beats, and the trackers' causal side
+    // is the bundled network's.
+    let trained = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/runs/beat-network-lookahead/beat-network.onnx");
+    assert_eq!(
+        BeatNetwork::load(&trained)
+            .expect("loads")
+            .lookahead_frames(),
+        72
+    );
+    let tracker = Tracker::network(ModelFile::File(trained)).expect("tracker");
+    let found = align_ictus(&tracker.offline(&mel).expect("offline").beats, 32.0, &known);
+    assert!(found.f_measure >= 0.9, "{found:?}");
+    let [_, bundled_online] = network_tracks(&mel);
+    assert_eq!(
+        tracker.online(&mel).expect("online").0.beats,
+        bundled_online.beats
+    );
+}
+
+#[test]
+fn a_malformed_lookahead_is_refused_naming_the_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for bad in ["soon", "-3", "5000"] {
+        let path = causal_network_hearing_ahead(dir.path(), bad);
+        let err = BeatNetwork::load(&path).err().expect("refused").to_string();
+        assert!(
+            err.contains(&format!("hears-{bad}.onnx")) && err.contains("lookahead_frames"),
+            "{err}"
+        );
+    }
+}
+
 #[test]
 fn a_file_that_is_not_a_beat_network_is_refused_naming_it() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -120,7 +207,6 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
         assert!(run.status.success(), "{stderr}");
         conductor_tests::read_json_as(&out)
     };
-    let bundled_file = root.join("../bundled/beat-network.onnx");
     for online in [false, true] {
         let mode: &[&std::ffi::OsStr] = if online { &["--online".as_ref()] } else { &[] };
         let track = beats(mode, &format!("beats-{online}.json"));
@@ -137,6 +223,7 @@ fn beats_on_the_command_line_follows_the_network_by_default() {
         assert!(found.f_measure >= 0.9, "online {online}: {found:?}");
 
         // The bundled network's own file, named by --beat-network, gives the same beats.
+        let bundled_file = root.join("../bundled/beat-network.onnx");
         let named = [mode, &["--beat-network".as_ref(), bundled_file.as_os_str()]].concat();
         let again = beats(&named, &format!("named-{online}.json"));
         assert_eq!(again.beats, track.beats, "online {online}");

@@ -252,6 +252,7 @@ fn beat_config(data: &Path, steps: usize) -> BeatConfig {
         init: None,
         no_beat_share: 0.0,
         channels: 32,
+        lookahead_frames: 0,
     }
 }
 
@@ -381,7 +382,7 @@ fn the_beat_network_learns_resumes_keeps_its_best_and_exports() {
         .try_load_file(root.path().join("whole").join(BEST_BEAT_NETWORK_FILE))
         .unwrap();
     let path = root.path().join("beats.onnx");
-    conductor_models::beat_network::onnx::write_onnx(&net, &path).unwrap();
+    conductor_models::beat_network::onnx::write_onnx(&net, 0, &path).unwrap();
     let piece = Split::open(&data, "test").unwrap().piece(0).unwrap();
     let worst = conductor_models::beat_network::onnx::max_difference_with_tract(
         &net,

@@ -16,7 +16,7 @@ pub use network::{BeatNetwork, BeatNetworkError, BeatNetworkStream};
 
 use crate::inference::model_file::{Bundled, ModelFile};
 
-/// The bundled beat network.
+/// The bundled beat network (causal).
 pub fn bundled_network() -> ModelFile {
     ModelFile::Bundled(Bundled::BeatNetwork)
 }
@@ -24,8 +24,12 @@ pub fn bundled_network() -> ModelFile {
 /// The trackers on the activations chosen: the onset function, or a beat network's, over a
 /// range of tempi.
 pub struct Tracker {
-    /// The network and its file, when its activations are followed.
+    /// The causal network and its file, when a network's activations are followed: the
+    /// causal tracker's, live and on files.
     network: Option<(BeatNetwork, ModelFile)>,
+    /// The network the offline tracker follows, where it is another one: one that hears past
+    /// each beat ([`BeatNetwork::lookahead_frames`]).
+    offline_network: Option<BeatNetwork>,
     /// The states the trackers search: what the activations are, and the tempi.
     space: StateSpace,
 }
@@ -35,24 +39,38 @@ impl Tracker {
     pub fn onsets() -> Self {
         Self {
             network: None,
+            offline_network: None,
             space: StateSpace::with_evidence(Evidence::Onsets),
         }
     }
 
     /// The trackers on the activations of the beat network `model`, over their own tempo
-    /// range.
+    /// range. A causal network serves both trackers; one that hears past each beat
+    /// ([`BeatNetwork::lookahead_frames`]) serves the offline tracker, and the bundled causal
+    /// network the causal tracker.
     pub fn network(model: impl Into<ModelFile>) -> Result<Self, BeatNetworkError> {
         let model = model.into();
+        let network = BeatNetwork::load(model.clone())?;
+        let (causal, offline) = if network.lookahead_frames() == 0 {
+            ((network, model), None)
+        } else {
+            let bundled = bundled_network();
+            (
+                (BeatNetwork::load(bundled.clone())?, bundled),
+                Some(network),
+            )
+        };
         Ok(Self {
-            network: Some((BeatNetwork::load(model.clone())?, model)),
+            network: Some(causal),
+            offline_network: offline,
             space: StateSpace::with_evidence(Evidence::Network),
         })
     }
 
     /// The trackers on the activations `evidence` names, over `range`: for
     /// [`Evidence::Network`], the beat network in `network` (ONNX, as `conductor-train
-    /// export-beats` writes it) or, without it, the bundled one. A network file given with
-    /// [`Evidence::Onsets`] is refused rather than ignored.
+    /// export-beats` writes it: see [`Tracker::network`]) or, without it, the bundled one. A
+    /// network file given with [`Evidence::Onsets`] is refused rather than ignored.
     pub fn load(
         evidence: Evidence,
         network: Option<&Path>,
@@ -78,7 +96,7 @@ impl Tracker {
         Self { space, ..self }
     }
 
-    /// Every frame's activation of the piece.
+    /// Every frame's activation of the piece, as the causal tracker hears them.
     fn activations(&self, mel: &MelSpectrogram) -> Result<Vec<Activation>, BeatNetworkError> {
         match &self.network {
             Some((network, _)) => network.activations(mel),
@@ -86,10 +104,21 @@ impl Tracker {
         }
     }
 
+    /// Every frame's activation of the piece, as the offline tracker hears them.
+    fn offline_activations(
+        &self,
+        mel: &MelSpectrogram,
+    ) -> Result<Vec<Activation>, BeatNetworkError> {
+        match &self.offline_network {
+            Some(network) => network.activations(mel),
+            None => self.activations(mel),
+        }
+    }
+
     /// The beats of a whole piece, offline (Viterbi over the whole piece).
     pub fn offline(&self, mel: &MelSpectrogram) -> Result<BeatTrack, BeatNetworkError> {
         Ok(track_offline_activations(
-            &self.activations(mel)?,
+            &self.offline_activations(mel)?,
             &self.space,
         ))
     }

@@ -2,6 +2,11 @@
 //! `(1, T, 29)`: beat, downbeat and the tempo belief's 27 bins; or `(1, T, 2)`, a network made
 //! before the tempo output) run with tract: over a whole piece at once, or streamed one 90 Hz
 //! frame at a time with tract-pulse. The network is causal, so both give the same activations.
+//!
+//! A network for whole files (`train-beats --lookahead-frames N`, the file's metadata
+//! `lookahead_frames`) hears `N` frames past each frame before it speaks of it: its
+//! activations are read that much later, after the piece has been followed by `N` frames of
+//! silence. It cannot be streamed.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -47,6 +52,16 @@ pub enum BeatNetworkError {
     /// tract failed while running it.
     #[error("beat network: {0}")]
     Run(String),
+    /// A network that hears past each beat was asked to run on a stream.
+    #[error(
+        "{path}: this beat network hears {frames} frames (90 Hz) past each beat, so it follows whole files only, not a stream"
+    )]
+    NotCausal {
+        /// The model file.
+        path: PathBuf,
+        /// Its lookahead, frames.
+        frames: usize,
+    },
     /// A beat network was given to trackers that follow the onset function.
     #[error("{path}: a beat network is followed only by the network's trackers, not the onsets'")]
     NotFollowed {
@@ -55,12 +70,38 @@ pub enum BeatNetworkError {
     },
 }
 
-/// A loaded network: its graph, time symbol, label and outputs per frame.
+/// The metadata property that holds a network's lookahead, as tract names it.
+const LOOKAHEAD_PROPERTY: &str = "onnx.metadata_props.lookahead_frames";
+/// The longest lookahead taken (frames): more than the network's receptive field is not a
+/// network this project makes.
+const MAX_LOOKAHEAD_FRAMES: usize = 1024;
+
+/// A loaded network: its graph, time symbol, label, outputs per frame and lookahead (frames).
 struct Loaded {
     typed: TypedModel,
     frames: Symbol,
     path: PathBuf,
     outputs: usize,
+    lookahead_frames: usize,
+}
+
+/// The lookahead that `typed`'s metadata names (0 without one).
+fn lookahead_frames(typed: &TypedModel) -> Result<usize, String> {
+    let Some(value) = typed.properties.get(LOOKAHEAD_PROPERTY) else {
+        return Ok(0);
+    };
+    let text = value
+        .try_as_plain_ram()
+        .ok()
+        .and_then(|v| v.as_slice::<String>().ok().and_then(|s| s.first().cloned()))
+        .ok_or("its lookahead_frames metadata is not text")?;
+    text.trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|&n| n <= MAX_LOOKAHEAD_FRAMES)
+        .ok_or(format!(
+            "its lookahead_frames metadata {text:?} is not a number of frames from 0 to {MAX_LOOKAHEAD_FRAMES}"
+        ))
 }
 
 /// Loads, checks and declutters the ONNX beat network.
@@ -118,11 +159,13 @@ fn load_typed(model: &ModelFile) -> Result<Loaded, BeatNetworkError> {
             expected(BEAT_OUTPUTS)
         )));
     };
+    let lookahead_frames = lookahead_frames(&typed).map_err(bad)?;
     Ok(Loaded {
         typed,
         frames,
         path,
         outputs,
+        lookahead_frames,
     })
 }
 
@@ -172,10 +215,16 @@ impl BeatNetwork {
         Ok(view.as_slice::<f32>().map_err(run)?.to_vec())
     }
 
+    /// Frames (90 Hz) it hears past each frame before it speaks of it: 0 for a causal network.
+    pub fn lookahead_frames(&self) -> usize {
+        self.0.lookahead_frames
+    }
+
     /// Every frame's activations of a whole spectrogram. Non-finite bands are read as silence
-    /// (0), as the stream reads them.
+    /// (0), as the stream reads them; a network with a lookahead hears the piece followed by
+    /// that much silence.
     pub fn activations(&self, mel: &MelSpectrogram) -> Result<Vec<Activation>, BeatNetworkError> {
-        let bands: Vec<f32> = mel
+        let mut bands: Vec<f32> = mel
             .as_flat()
             .iter()
             .map(|v| if v.is_finite() { *v } else { 0.0 })
@@ -183,10 +232,13 @@ impl BeatNetwork {
         if bands.is_empty() {
             return Ok(Vec::new());
         }
+        let frames = bands.len() / N_MELS;
+        bands.resize((frames + self.0.lookahead_frames) * N_MELS, 0.0);
         let outputs = self.run(&bands)?;
         Ok(outputs
             .chunks_exact(self.0.outputs)
-            .zip(bands.chunks_exact(N_MELS))
+            .skip(self.0.lookahead_frames)
+            .zip(bands.chunks_exact(N_MELS).take(frames))
             .map(|(o, b)| activation(o, b))
             .collect())
     }
@@ -206,8 +258,15 @@ impl BeatNetworkStream {
             typed,
             frames,
             path,
+            lookahead_frames,
             ..
         } = load_typed(&model.into())?;
+        if lookahead_frames > 0 {
+            return Err(BeatNetworkError::NotCausal {
+                path,
+                frames: lookahead_frames,
+            });
+        }
         let bad = |reason: String| BeatNetworkError::Model {
             path: path.clone(),
             reason,

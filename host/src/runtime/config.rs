@@ -15,7 +15,7 @@
 //! [sync]
 //! mode = "beats"             # strokes locked to the tracked beats, or "none"
 //! tracker = "network"        # the trackers follow the beat network, or "onsets" (the onset function)
-//! # beat_network = "beats.onnx"  # the network's trackers follow this one (default: the bundled one)
+//! # beat_network = "beats.onnx"  # the network's trackers follow this one (default: the bundled ones)
 //! # min_bpm = 40.0            # the slowest tempo tracked (default: the trackers' own)
 //! # max_bpm = 120.0           # the fastest: below running subdivisions taken for beats
 //! servo_lag_s = 0.05         # commands lead the music by the servos' response lag
@@ -128,7 +128,8 @@ pub struct Sync {
     /// What the beat trackers follow.
     pub tracker: BeatTracker,
     /// The beat network the trackers follow when `tracker = "network"` (ONNX, as
-    /// `conductor-train export-beats` writes it); without it, the bundled one.
+    /// `conductor-train export-beats` writes it); without it, the bundled ones. One that hears
+    /// past each beat serves whole files, and the bundled causal network the live path.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub beat_network: Option<PathBuf>,
     /// The slowest tempo the trackers consider, beats per minute; without it, theirs (40).

@@ -3,6 +3,11 @@
 //! probabilities), `T` symbolic. Each causal
 //! convolution is a zero `Pad` before the sequence and an unpadded `Conv`, which tract-pulse
 //! streams without delay.
+//!
+//! A network trained to hear past each beat (`train-beats --lookahead-frames N`: its activation
+//! of frame `t` comes out at frame `t + N`) says so in the file's metadata,
+//! [`LOOKAHEAD_PROPERTY`] = `N`, so that the runtime reads its activations that much later,
+//! and only for whole files.
 
 use std::path::Path;
 
@@ -26,9 +31,13 @@ pub const MEL_INPUT: &str = "mel";
 pub const BEATS_OUTPUT: &str = "beats";
 /// Name of the time symbol (90 Hz frames).
 pub const FRAMES_SYMBOL: &str = "T";
+/// The metadata key of a network's lookahead (90 Hz frames, a decimal integer); a file
+/// without it has none.
+pub const LOOKAHEAD_PROPERTY: &str = "lookahead_frames";
 
-/// Builds the ONNX model of `net`.
-pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
+/// Builds the ONNX model of `net`, whose activation of each frame comes out `lookahead_frames`
+/// frames after it.
+pub fn to_onnx(net: &BeatNetwork, lookahead_frames: usize) -> Result<pb::ModelProto, ExportError> {
     let mut g = GraphBuilder::default();
     let causal =
         |g: &mut GraphBuilder, x: &str, reach: usize| g.zero_pad(x, &[0, 0, reach as i64, 0, 0, 0]);
@@ -79,15 +88,26 @@ pub fn to_onnx(net: &BeatNetwork) -> Result<pb::ModelProto, ExportError> {
         )],
         ..Default::default()
     };
-    Ok(model_proto(
+    let mut model = model_proto(
         graph,
-        "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 29) beat and downbeat activations in [0, 1], then the probabilities of 27 tempo bins 1/12 octave apart from 40 BPM.",
-    ))
+        "conductor's causal beat network. mel: (1, T, 128) M²S-GAN features at 90 Hz; beats: (1, T, 29) beat and downbeat activations in [0, 1], then the probabilities of 27 tempo bins 1/12 octave apart from 40 BPM; each frame's are those of the frame lookahead_frames before it (metadata; 0 if absent).",
+    );
+    if lookahead_frames > 0 {
+        model.metadata_props.push(pb::StringStringEntryProto {
+            key: LOOKAHEAD_PROPERTY.into(),
+            value: lookahead_frames.to_string(),
+        });
+    }
+    Ok(model)
 }
 
-/// Writes the ONNX model of `net` to `path`.
-pub fn write_onnx(net: &BeatNetwork, path: &Path) -> Result<(), ExportError> {
-    write_model(&to_onnx(net)?, path)
+/// Writes the ONNX model of `net` (its lookahead as [`to_onnx`] takes it) to `path`.
+pub fn write_onnx(
+    net: &BeatNetwork,
+    lookahead_frames: usize,
+    path: &Path,
+) -> Result<(), ExportError> {
+    write_model(&to_onnx(net, lookahead_frames)?, path)
 }
 
 /// Runs `net` with burn and the ONNX file at `path` with tract on the same `mel` (`(T, 128)`
@@ -130,7 +150,7 @@ mod tests {
         let net = BeatNetwork::new(&device);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("beats.onnx");
-        write_onnx(&net, &path).unwrap();
+        write_onnx(&net, 0, &path).unwrap();
         let mel: Vec<f32> = burn::tensor::Tensor::<2>::random(
             [700, N_MELS],
             burn::tensor::Distribution::Uniform(0.0, 1.0),
@@ -142,5 +162,27 @@ mod tests {
         drop(turn);
         let worst = max_difference_with_tract(&net, &path, &mel).unwrap();
         assert!(worst < 1e-5, "burn and tract differ by {worst}");
+    }
+
+    #[test]
+    fn a_lookahead_is_written_in_the_metadata_that_tract_reads() {
+        let net = BeatNetwork::new(&Device::default());
+        let property = |model: &pb::ModelProto| {
+            model
+                .metadata_props
+                .iter()
+                .find(|p| p.key == LOOKAHEAD_PROPERTY)
+                .map(|p| p.value.clone())
+        };
+        assert_eq!(property(&to_onnx(&net, 0).unwrap()), None);
+        assert_eq!(property(&to_onnx(&net, 72).unwrap()).as_deref(), Some("72"));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ahead.onnx");
+        write_onnx(&net, 72, &path).unwrap();
+        let model =
+            tract_onnx::prelude::Framework::model_for_path(&tract_onnx::onnx(), &path).unwrap();
+        let value = &model.properties[&format!("onnx.metadata_props.{LOOKAHEAD_PROPERTY}")];
+        let view = value.try_as_plain_ram().unwrap();
+        assert_eq!(view.as_slice::<String>().unwrap(), ["72".to_string()]);
     }
 }

@@ -89,6 +89,10 @@ enum Command {
         /// Output ONNX file.
         #[arg(short, long)]
         output: PathBuf,
+        /// Frames (90 Hz) the network hears past each beat (train-beats --lookahead-frames);
+        /// by default its run's, from the config.json beside the module file (0 without one).
+        #[arg(long)]
+        lookahead_frames: Option<usize>,
     },
     /// Write a trained generator (generator.bpk of a train-gan run) as ONNX for the runtime;
     /// checked: burn and tract must agree on a random input.
@@ -321,6 +325,10 @@ struct TrainBeatsArgs {
     /// widened to them, computing what it did, its new channels learning from there.
     #[arg(long, default_value_t = beat_network::CHANNELS)]
     channels: usize,
+    /// Frames (90 Hz) of music after each beat the network hears before it says where the beat
+    /// was: 0 is the causal network of the live path; more makes one for whole files only.
+    #[arg(long, default_value_t = 0)]
+    lookahead_frames: usize,
     /// Continue the run in --output from its last checkpoint.
     #[arg(long)]
     resume: bool,
@@ -434,7 +442,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::TrainM2snet(args) => train_m2snet_command(&args),
         Command::TrainGan(args) => train_gan_command(&args),
         Command::TrainBeats(args) => train_beats_command(&args),
-        Command::ExportBeats { network, output } => export_beats(&network, &output),
+        Command::ExportBeats {
+            network,
+            output,
+            lookahead_frames,
+        } => export_beats(&network, &output, lookahead_frames),
         Command::Export { generator, output } => export(&generator, &output),
         Command::Eval(args) => eval(&args),
         Command::Bench(args) => bench(&args),
@@ -824,6 +836,7 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
         init: args.init.clone(),
         no_beat_share: args.no_beat_share,
         channels: args.channels,
+        lookahead_frames: args.lookahead_frames,
     };
     let (run, state) = RunDir::open(&args.output, &config, args.resume)?;
     let done = state.map_or(0, |s| s.step);
@@ -858,11 +871,37 @@ fn train_beats_command(args: &TrainBeatsArgs) -> Result<()> {
     Ok(())
 }
 
-fn export_beats(path: &std::path::Path, output: &std::path::Path) -> Result<()> {
+/// The lookahead of the beat network in the module file `path`: that of the run whose
+/// `config.json` lies beside it, or 0 where none does.
+fn run_lookahead_frames(path: &std::path::Path) -> Result<usize> {
+    let config = path.with_file_name("config.json");
+    if !config.is_file() {
+        return Ok(0);
+    }
+    let text = std::fs::read_to_string(&config)
+        .with_context(|| format!("reading {}", config.display()))?;
+    let run: BeatConfig = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a train-beats run's configuration (give --lookahead-frames)",
+            config.display()
+        )
+    })?;
+    Ok(run.lookahead_frames)
+}
+
+fn export_beats(
+    path: &std::path::Path,
+    output: &std::path::Path,
+    lookahead_frames: Option<usize>,
+) -> Result<()> {
     let device = Device::default();
     let net = beat_network::BeatNetwork::load_file(path, false, &device)
         .map_err(|e| anyhow::anyhow!("{}: not a beat network module file: {e}", path.display()))?;
-    beat_network::onnx::write_onnx(&net, output)?;
+    let lookahead_frames = match lookahead_frames {
+        Some(frames) => frames,
+        None => run_lookahead_frames(path)?,
+    };
+    beat_network::onnx::write_onnx(&net, lookahead_frames, output)?;
     let mel: Vec<f32> = Tensor::<2>::random(
         [
             CHECK_SECONDS * conductor_models::contract::MEL_FRAME_HZ as usize,

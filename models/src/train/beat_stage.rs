@@ -95,10 +95,20 @@ pub struct BeatConfig {
         skip_serializing_if = "is_default_channels"
     )]
     pub channels: usize,
+    /// Frames (90 Hz) of music after a beat that the network hears before it is asked about
+    /// that beat: its activation for frame `t` comes out at frame `t + lookahead_frames`. 0 (the
+    /// default, and every run written before it existed) is the causal network of the live
+    /// path; more makes a network for whole files, which knows what follows each beat.
+    #[serde(default, skip_serializing_if = "is_no_lookahead")]
+    pub lookahead_frames: usize,
 }
 
 fn is_zero(share: &f64) -> bool {
     *share == 0.0
+}
+
+fn is_no_lookahead(frames: &usize) -> bool {
+    *frames == 0
 }
 
 fn default_channels() -> usize {
@@ -267,7 +277,7 @@ pub fn train_beat_network(
                 } else {
                     &train[usable[rng.random_range(0..usable.len())]]
                 };
-                Window::draw(piece, window, &mut rng)
+                Window::draw(piece, window, config.lookahead_frames, &mut rng)
             })
             .collect();
         let loss = trainer
@@ -280,8 +290,10 @@ pub fn train_beat_network(
         let done = step + 1;
         let evaluate =
             !held_out.is_empty() && (done % config.eval_every.max(1) == 0 || done == config.steps);
-        let scores =
-            evaluate.then(|| evaluate_beats(&trainer.net.valid(), &held_out, &held_out_no_beat));
+        let scores = evaluate.then(|| {
+            let net = trainer.net.valid();
+            evaluate_beats(&net, config.lookahead_frames, &held_out, &held_out_no_beat)
+        });
         let record = BeatStep {
             step: done,
             steps: config.steps,
@@ -330,11 +342,14 @@ fn load_init(
         .map_err(|e| TrainError::Config(format!("{}: {e}", init.display())))
 }
 
-/// `net`'s activations over `piece` whole.
-fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
+/// `net`'s activations over `piece` whole, each frame's read `lookahead` frames after it (the
+/// piece followed by that much silence, so that its last beats are heard too).
+fn activations(net: &BeatNetwork, lookahead: usize, piece: &BeatPiece) -> Vec<Activation> {
     let frames = piece.frames();
+    let mut mel = piece.mel.clone();
+    mel.resize((frames + lookahead) * N_MELS, 0.0);
     let mel = Tensor::<3>::from_data(
-        TensorData::new(piece.mel.clone(), [1, frames, N_MELS]),
+        TensorData::new(mel, [1, frames + lookahead, N_MELS]),
         &Device::default(),
     );
     let out = net
@@ -344,7 +359,8 @@ fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
         .unwrap_or_default();
     (0..frames)
         .map(|t| {
-            let o = out.get(OUTPUTS * t..OUTPUTS * (t + 1)).unwrap_or(&[]);
+            let at = t + lookahead;
+            let o = out.get(OUTPUTS * at..OUTPUTS * (at + 1)).unwrap_or(&[]);
             Activation::from_network(
                 o.first().copied().unwrap_or(0.0),
                 o.get(1).copied().unwrap_or(0.0),
@@ -355,17 +371,19 @@ fn activations(net: &BeatNetwork, piece: &BeatPiece) -> Vec<Activation> {
         .collect()
 }
 
-/// Runs `net` over each piece whole and scores the trackers on its activations, and counts
-/// the beats they find in `without_beat` (sound with no beat).
+/// Runs `net` (hearing `lookahead` frames past each beat: [`BeatConfig::lookahead_frames`])
+/// over each piece whole and scores the trackers on its activations, and counts the beats they
+/// find in `without_beat` (sound with no beat).
 pub fn evaluate_beats(
     net: &BeatNetwork,
+    lookahead: usize,
     pieces: &[BeatPiece],
     without_beat: &[BeatPiece],
 ) -> HeldOut {
     let space = StateSpace::with_evidence(Evidence::Network);
     let (mut false_beats, mut minutes) = (0usize, 0.0);
     for piece in without_beat {
-        let activations = activations(net, piece);
+        let activations = activations(net, lookahead, piece);
         let (online, _) = beats::track_online_activations(&activations, &space);
         let offline = beats::track_offline_activations(&activations, &space);
         false_beats += online.beats.len() + offline.beats.len();
@@ -374,7 +392,7 @@ pub fn evaluate_beats(
     let (mut online, mut offline, mut loss, mut at_tempo) = (0.0, 0.0, 0.0, 0.0);
     for piece in pieces {
         let frames = piece.frames();
-        let activations = activations(net, piece);
+        let activations = activations(net, lookahead, piece);
         let span = frames as f64 / f64::from(MEL_FRAME_HZ);
         let (track, _) = beats::track_online_activations(&activations, &space);
         online += align_ictus(&track.beats, span, &piece.beats).f_measure;
@@ -474,7 +492,9 @@ struct Window {
 impl Window {
     /// A window of `frames` frames from a random place of `piece`, at a random tempo, in a random
     /// room.
-    fn draw(piece: &BeatPiece, frames: usize, rng: &mut ChaCha8Rng) -> Self {
+    /// Its targets are `lookahead` frames late: each frame is asked about the frame that many
+    /// before it.
+    fn draw(piece: &BeatPiece, frames: usize, lookahead: usize, rng: &mut ChaCha8Rng) -> Self {
         let fps = f64::from(MEL_FRAME_HZ);
         // Played 0.8–1.25× as fast: each window frame is `stretch` piece frames on.
         let stretch = (rng.random_range(-1.0f64..1.0) * 1.25f64.ln()).exp();
@@ -496,7 +516,8 @@ impl Window {
             .iter()
             .map(|d| (d / FEATURE_RANGE_DB + 1.0).clamp(0.0, 1.0))
             .collect();
-        let start_s = start as f64 / fps;
+        // The window's frame `j` is asked about the piece's time at its frame `j − lookahead`.
+        let start_s = (start as f64 - lookahead as f64 * stretch) / fps;
         let (tempo, tempo_known) = tempo_targets(&piece.beats, start_s, stretch, frames);
         Self {
             mel,
@@ -628,10 +649,33 @@ mod tests {
         };
         for seed in 0..8 {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let w = Window::draw(&piece, 450, &mut rng);
+            let w = Window::draw(&piece, 450, 0, &mut rng);
             assert_eq!(w.mel.len(), 450 * N_MELS);
             assert!(w.mel.iter().all(|v| (0.0..=1.0).contains(v)));
             assert!(w.beat.contains(&1.0));
+        }
+    }
+
+    #[test]
+    fn a_lookahead_asks_each_frame_about_the_frame_that_many_before_it() {
+        let piece = BeatPiece {
+            mel: (0..900 * N_MELS).map(|i| (i % 5) as f32 / 5.0).collect(),
+            beats: (1..20).map(|k| f64::from(k) * 0.5).collect(),
+            downbeats: (0..5).map(|k| 0.5 + 2.0 * f64::from(k)).collect(),
+        };
+        let lookahead = 45;
+        for seed in 0..4 {
+            // The same draws (place, stretch, room), so the same features.
+            let now = Window::draw(&piece, 450, 0, &mut ChaCha8Rng::seed_from_u64(seed));
+            let late = Window::draw(&piece, 450, lookahead, &mut ChaCha8Rng::seed_from_u64(seed));
+            assert_eq!(now.mel, late.mel);
+            assert_eq!(now.beat[..450 - lookahead], late.beat[lookahead..]);
+            assert_eq!(now.downbeat[..450 - lookahead], late.downbeat[lookahead..]);
+            assert_eq!(
+                now.tempo_known[..450 - lookahead],
+                late.tempo_known[lookahead..]
+            );
+            assert!(now.beat[..450 - lookahead].contains(&1.0));
         }
     }
 
@@ -642,6 +686,7 @@ mod tests {
             let w = Window::draw(
                 piece,
                 15 * MEL_FRAME_HZ as usize,
+                0,
                 &mut ChaCha8Rng::seed_from_u64(7),
             );
             assert!(w.mel.iter().all(|v| (0.0..=1.0).contains(v)), "clip {k}");

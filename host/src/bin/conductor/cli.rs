@@ -91,7 +91,9 @@ pub struct ConfigOverrides {
     #[arg(long, value_enum)]
     pub tracker: Option<conductor_host::runtime::config::BeatTracker>,
     /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
-    /// it) instead of the bundled one; only with the network's tracker (`sync.beat_network`).
+    /// it) instead of the bundled ones; only with the network's tracker (`sync.beat_network`).
+    /// One that hears past each beat (`train-beats --lookahead-frames`) serves whole files,
+    /// and the bundled causal network the live path.
     #[arg(long)]
     pub beat_network: Option<PathBuf>,
     /// The slowest tempo the trackers consider, beats per minute (`sync.min_bpm`; theirs: 40).
@@ -470,7 +472,9 @@ pub struct TrackerChoice {
     #[arg(long, value_enum, default_value = "network")]
     pub tracker: conductor_host::runtime::config::BeatTracker,
     /// The beat network the tracker follows (ONNX, as `conductor-train export-beats` writes
-    /// it) instead of the bundled one; only with the network's tracker.
+    /// it) instead of the bundled ones; only with the network's tracker. One that hears past
+    /// each beat (`train-beats --lookahead-frames`) serves the offline tracker, and the bundled
+    /// causal network `--online` and `--mic`.
     #[arg(long)]
     pub beat_network: Option<PathBuf>,
     /// The slowest tempo the tracker considers, beats per minute (theirs: 40).
@@ -585,8 +589,9 @@ pub struct BenchArgs {
     #[arg(long, requires = "piece_benches")]
     pub pieces: Option<PathBuf>,
     /// With --beats or --conduct: the beat network to measure (ONNX, as `conductor-train
-    /// export-beats` writes it) instead of the bundled one (with --conduct, it replaces the
-    /// configuration's `sync.beat_network`).
+    /// export-beats` writes it) instead of the bundled ones (with --conduct, it replaces the
+    /// configuration's `sync.beat_network`). One that hears past each beat is measured
+    /// offline, beside the bundled causal network online.
     #[arg(long, requires = "piece_benches")]
     pub beat_network: Option<PathBuf>,
     /// With --conduct: the slowest tempo the trackers consider, beats per minute (replaces

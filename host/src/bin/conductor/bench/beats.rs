@@ -8,15 +8,13 @@ use std::time::Instant;
 
 use conductor_models::MelExtractor;
 use conductor_models::beats::{
-    BeatTrack, Evidence, StateSpace, track_offline as onset_offline, track_offline_activations,
-    track_online as onset_online, track_online_activations,
+    BeatTrack, track_offline as onset_offline, track_online as onset_online,
 };
 use conductor_models::contract::{MEL_FRAME_HZ, N_MELS, SAMPLE_RATE_HZ};
 use conductor_models::metrics::align_ictus;
 
 use super::conduct::BenchPiece;
-use conductor_host::beats::{BeatNetwork, BeatNetworkError, BeatStream};
-use conductor_host::inference::ModelFile;
+use conductor_host::beats::{BeatNetworkError, Tracker};
 
 /// The trackers conductor brings: the causal tracker on the onset function (the runtime's).
 pub const ONLINE: &str = "conductor (online)";
@@ -157,16 +155,16 @@ pub enum BenchBeatsError {
     },
 }
 
-/// Runs conductor's trackers (the beat network's: `beat_network`) on every piece, then the
-/// references and the scoring.
+/// Runs conductor's trackers (the onset function's and those of `network`, the beat
+/// networks' trackers at their own tempo range) on every piece, then the references and the
+/// scoring.
 pub fn run(
     pieces: &[BenchPiece],
     python: &str,
     script: &Path,
     work_dir: &Path,
-    beat_network: &ModelFile,
+    network: &Tracker,
 ) -> Result<BeatsBench, BenchBeatsError> {
-    let network = BeatNetwork::load(beat_network.clone())?;
     let mut inputs = Vec::new();
     let mut bars = Vec::new();
     let mut online_s = 0.0;
@@ -184,7 +182,7 @@ pub fn run(
         let online = onset_online(&mel).0;
         online_s += started.elapsed().as_secs_f64();
         // The same on the network's activations, the network streamed.
-        let mut stream = BeatStream::new(beat_network.clone())?;
+        let mut stream = network.stream()?;
         let started = Instant::now();
         let mut network_online = Vec::new();
         for t in 0..mel.frames() {
@@ -197,13 +195,10 @@ pub fn run(
         network_s += started.elapsed().as_secs_f64();
         audio_s += mel.frames() as f64 / f64::from(MEL_FRAME_HZ);
         let offline = onset_offline(&mel);
-        // The network run once over the whole piece for the offline pass and for the bar of the
+        // The networks run over the whole piece for the offline pass and for the bar of the
         // streamed tracker, which its causal twin on these activations gives (equal, tested).
-        let activations = network.activations(&mel)?;
-        let space = StateSpace::with_evidence(Evidence::Network);
-        let network_offline = track_offline_activations(&activations, &space);
-        let network_online_bar =
-            BarScore::of(&track_online_activations(&activations, &space).0, piece);
+        let network_offline = network.offline(&mel)?;
+        let network_online_bar = BarScore::of(&network.online(&mel)?.0, piece);
         bars.push(vec![
             (ONLINE, BarScore::of(&online, piece)),
             (NETWORK_ONLINE, network_online_bar),

@@ -4,8 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 
+use conductor_host::beats::Tracker;
 use conductor_host::inference::{Bundled, ModelFile};
 use conductor_host::runtime::ConductConfig;
+use conductor_models::beats::{Evidence, TempoRange};
 
 use crate::bench;
 use crate::cli::BenchArgs;
@@ -51,7 +53,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
             &args.python,
             &script,
             work_dir.path(),
-            &ModelFile::from_arg(args.beat_network.as_deref(), Bundled::BeatNetwork),
+            &Tracker::load(
+                Evidence::Network,
+                args.beat_network.as_deref(),
+                TempoRange::for_evidence(Evidence::Network),
+            )?,
         )?;
         say_raw!("{}", bench::beats::report(&result));
         return Ok(());
