@@ -236,13 +236,17 @@ fn eighths_firing(belief: &[f32]) -> (Vec<Activation>, Vec<f64>) {
 fn a_tempo_belief_picks_the_beat_among_its_subdivisions() {
     let tempo_of = |track: &conductor_models::beats::BeatTrack| track.median_bpm().unwrap_or(0.0);
     let network = StateSpace::with_evidence(Evidence::Network);
-    // With no belief (a network without the tempo output), the eighths are taken for beats.
+    // With no belief (a network without the tempo output), the causal tracker takes the
+    // eighths for beats; the offline one, which hears the whole piece's tempo first (the
+    // beats repeat most at 90 BPM), does not.
     let (activations, beats) = eighths_firing(&[]);
     let (online, _) = track_online_activations(&activations, &network);
     let offline = track_offline_activations(&activations, &network);
-    for track in [&online, &offline] {
-        assert!((tempo_of(track) / 180.0 - 1.0).abs() < 0.03, "{track:?}");
-    }
+    assert!((tempo_of(&online) / 180.0 - 1.0).abs() < 0.03, "{online:?}");
+    assert!(
+        (tempo_of(&offline) / 90.0 - 1.0).abs() < 0.03,
+        "{offline:?}"
+    );
     // A belief with no opinion changes nothing.
     let (uniform, _) = eighths_firing(&[1.0 / TEMPO_BINS as f32; TEMPO_BINS]);
     assert_eq!(

@@ -27,6 +27,7 @@ pub mod lock;
 pub mod metre;
 pub mod offline;
 pub mod online;
+pub mod piece_tempo;
 mod rendered;
 pub mod state_space;
 pub mod tempo;
@@ -233,8 +234,16 @@ pub fn track_offline(mel: &MelSpectrogram) -> BeatTrack {
 }
 
 /// Tracks a whole piece offline (as [`track_offline`]) from given activations in `space`
-/// (which says what the activations are, and the tempi searched).
+/// (which says what the activations are, and the tempi searched). On a beat network's
+/// activations, only the tempi near the whole piece's are searched
+/// ([`piece_tempo::piece_interval`], within [`piece_tempo::REACH_OCTAVES`]).
 pub fn track_offline_activations(activations: &[Activation], space: &StateSpace) -> BeatTrack {
+    let narrowed = match space.evidence {
+        Evidence::Network => piece_tempo::piece_interval(activations, &space.intervals)
+            .map(|tau| space.around_interval(tau, piece_tempo::REACH_OCTAVES)),
+        Evidence::Onsets => None,
+    };
+    let space = narrowed.as_ref().unwrap_or(space);
     let (_, estimates) = follow(activations, space.clone());
     let fps = f64::from(MEL_FRAME_HZ);
     let lookahead = (CONFIDENCE_LOOKAHEAD_S * fps) as usize;

@@ -248,6 +248,24 @@ impl StateSpace {
         }
     }
 
+    /// The same space over only those of its intervals within `octaves` of `interval`
+    /// (frames) either side; itself where that would leave none.
+    pub fn around_interval(&self, interval: usize, octaves: f64) -> Self {
+        let (Some(&shortest), Some(&longest)) = (self.intervals.first(), self.intervals.last())
+        else {
+            return self.clone();
+        };
+        let fps = f64::from(MEL_FRAME_HZ);
+        let bpm = 60.0 * fps / interval as f64;
+        // Half a frame beyond its own ends, so that the range keeps exactly its intervals.
+        let slowest = (60.0 * fps / (longest as f64 + 0.5)).max(bpm * (-octaves).exp2());
+        let fastest = (60.0 * fps / (shortest as f64 - 0.5)).min(bpm * octaves.exp2());
+        TempoRange::new(slowest, fastest).map_or_else(
+            |_| self.clone(),
+            |range| Self::with_range(self.evidence, range),
+        )
+    }
+
     /// The likelihood of a frame's beat activation `a` at the beat and away from it, up to a
     /// common factor, as [`Self::evidence`] says it counts.
     pub fn observation(&self, a: f32) -> (f64, f64) {
