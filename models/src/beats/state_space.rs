@@ -258,8 +258,12 @@ impl StateSpace {
         let fps = f64::from(MEL_FRAME_HZ);
         let bpm = 60.0 * fps / interval as f64;
         // Half a frame beyond its own ends, so that the range keeps exactly its intervals.
-        let slowest = (60.0 * fps / (longest as f64 + 0.5)).max(bpm * (-octaves).exp2());
-        let fastest = (60.0 * fps / (shortest as f64 - 0.5)).min(bpm * octaves.exp2());
+        let slowest = (60.0 * fps / (longest as f64 + 0.5))
+            .max(bpm * (-octaves).exp2())
+            .max(SLOWEST_ALLOWED_BPM);
+        let fastest = (60.0 * fps / (shortest as f64 - 0.5))
+            .min(bpm * octaves.exp2())
+            .min(FASTEST_ALLOWED_BPM);
         TempoRange::new(slowest, fastest).map_or_else(
             |_| self.clone(),
             |range| Self::with_range(self.evidence, range),
