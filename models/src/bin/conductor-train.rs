@@ -878,14 +878,8 @@ fn run_lookahead_frames(path: &std::path::Path) -> Result<usize> {
     if !config.is_file() {
         return Ok(0);
     }
-    let text = std::fs::read_to_string(&config)
-        .with_context(|| format!("reading {}", config.display()))?;
-    let run: BeatConfig = serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{}: not a train-beats run's configuration (give --lookahead-frames)",
-            config.display()
-        )
-    })?;
+    let run: BeatConfig = conductor_models::train::read_json(&config)
+        .context("not a train-beats run's configuration (give --lookahead-frames)")?;
     Ok(run.lookahead_frames)
 }
 
